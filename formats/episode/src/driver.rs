@@ -1,0 +1,168 @@
+//! The traits a format driver implements: probe a path, open a Source, create a Sink,
+//! validate a dataset. The CLI only ever talks to these.
+
+use std::any::Any;
+use std::path::{Path, PathBuf};
+
+use crate::dtype::DType;
+use crate::episode::{AttrValue, Episode};
+use crate::error::DriverError;
+use crate::segment::Segment;
+
+/// How sure a driver is that a path is in its format.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Probe {
+    No,
+    /// The name suggests it (an extension), the content was not checked.
+    Maybe,
+    /// The content has the format's signature.
+    Yes,
+}
+
+/// What kind of values a feature holds per step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FeatureKind {
+    Numeric,
+    /// A numeric uint8 tensor of shape H x W x C that is a camera image.
+    RawImage,
+    EncodedImage,
+    Video,
+    Text,
+}
+
+/// One feature of a dataset as `info` shows it.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct FeatureInfo {
+    pub key: String,
+    pub kind: FeatureKind,
+    pub dtype: Option<DType>,
+    /// Shape of one step.
+    pub step_shape: Vec<usize>,
+    /// Storage details in the format's own words (`gzip level 4, chunks [25, 21, 21, 1]`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub storage: Option<String>,
+}
+
+/// One episode as listed by a Source, before anything is read.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct EpisodeEntry {
+    pub key: String,
+    pub len: usize,
+}
+
+/// Dataset-level information every Source can give without reading episodes.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct DatasetInfo {
+    pub format: String,
+    pub path: PathBuf,
+    pub name: String,
+    /// Control frequency in Hz.
+    pub fps: Option<f64>,
+    /// Where the fps came from (`env_args.env_kwargs.control_freq`, a default, ...).
+    pub fps_source: String,
+    pub features: Vec<FeatureInfo>,
+    /// Dataset-level native attributes, for humans.
+    pub attributes: Vec<(String, AttrValue)>,
+    /// Named subsets (robomimic filter keys, splits) and their episode counts.
+    pub subsets: Vec<(String, usize)>,
+    pub size_bytes: u64,
+}
+
+/// Per-dedup-chunk similarity as the SCIZOR reference stores it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ChunkSimilarity {
+    pub start: usize,
+    pub end: usize,
+    /// NaN for a singleton cluster.
+    pub max_sim: f64,
+}
+
+/// Scores a dataset carries inside itself (the SCIZOR reference layouts).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EpisodeScores {
+    /// Per-transition suboptimality before the alpha mix.
+    pub subop: Option<Vec<f64>>,
+    pub dedup_chunks: Option<Vec<ChunkSimilarity>>,
+}
+
+/// A dataset opened for reading. Episodes are read one at a time, on demand.
+pub trait Source: Send + Sync {
+    fn info(&self) -> &DatasetInfo;
+    /// Episodes in the format's canonical order (robomimic: integer suffix of the demo name).
+    fn episodes(&self) -> &[EpisodeEntry];
+    /// Reads one whole episode into memory.
+    fn read_episode(&self, index: usize) -> Result<Episode, DriverError>;
+    /// Scores stored inside the dataset, if any.
+    fn native_scores(&self, index: usize) -> Result<Option<EpisodeScores>, DriverError>;
+    /// Lets a Sink of the same format reach the stored bytes and copy them unchanged.
+    fn as_any(&self) -> &dyn Any;
+}
+
+/// How a Sink should write.
+#[derive(Clone, Debug, Default)]
+pub struct SinkOptions {
+    /// Keep source episode keys and every frame (`prune --mode mask`) instead of numbering
+    /// output episodes afresh.
+    pub keep_episode_keys: bool,
+    /// Record, per output episode, the source episode and frame range and a sample mask.
+    pub record_provenance: bool,
+    /// Settings of the run, stored at dataset level where the format has room (JSON).
+    pub run_settings: Option<String>,
+}
+
+/// What a Sink wrote.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct SinkReport {
+    pub episodes: usize,
+    pub steps: usize,
+    /// Episodes copied as stored bytes, without decoding.
+    pub episodes_copied_whole: usize,
+}
+
+/// A dataset being written. Segments arrive in output order.
+pub trait Sink {
+    /// Writes one segment of a source episode as a new episode and returns its key.
+    fn write_segment(&mut self, source: &dyn Source, segment: &Segment) -> Result<String, DriverError>;
+    /// Writes dataset-level data (totals, filter keys, indexes) and closes the output.
+    fn finish(self: Box<Self>) -> Result<SinkReport, DriverError>;
+}
+
+/// One broken invariant found by `validate`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Violation {
+    pub episode: Option<String>,
+    pub key: Option<String>,
+    pub message: String,
+}
+
+impl std::fmt::Display for Violation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if let Some(ep) = &self.episode {
+            write!(f, "episode {ep}: ")?;
+        }
+        if let Some(key) = &self.key {
+            write!(f, "key {key}: ")?;
+        }
+        f.write_str(&self.message)
+    }
+}
+
+/// A format: everything the CLI needs to read, write and check it.
+pub trait Driver: Sync {
+    /// The name users type after `--from` / `--to`.
+    fn name(&self) -> &'static str;
+    fn description(&self) -> &'static str;
+    fn probe(&self, path: &Path) -> Probe;
+    fn open(&self, path: &Path) -> Result<Box<dyn Source>, DriverError>;
+    /// Creates an output at `path` (a temporary name chosen by the caller, renamed on
+    /// success) shaped after `source`.
+    fn create(
+        &self,
+        path: &Path,
+        source: &dyn Source,
+        options: &SinkOptions,
+    ) -> Result<Box<dyn Sink>, DriverError>;
+    /// Checks the format's invariants; an empty list means valid.
+    fn validate(&self, path: &Path) -> Result<Vec<Violation>, DriverError>;
+}

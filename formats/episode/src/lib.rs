@@ -1,0 +1,23 @@
+//! The format-neutral episode model of scizor-convert and the traits every format driver
+//! implements.
+//!
+//! Every driver reads into and writes from these types, so a new format only has to speak
+//! this vocabulary; no driver knows another. This crate has no I/O dependencies on purpose:
+//! it is the contract between the pipeline (`scizor-convert`) and the drivers (`formats/*`).
+
+pub mod column;
+pub mod driver;
+pub mod dtype;
+pub mod episode;
+pub mod error;
+pub mod segment;
+
+pub use column::{Column, NumericColumn};
+pub use driver::{
+    DatasetInfo, Driver, EpisodeEntry, EpisodeScores, FeatureInfo, FeatureKind, Probe, Sink,
+    SinkOptions, SinkReport, Source, Violation,
+};
+pub use dtype::DType;
+pub use episode::{AttrValue, Episode, Provenance};
+pub use error::{DriverError, Location};
+pub use segment::{FrameRole, Segment};
