@@ -1,1 +1,74 @@
-pub fn _x(){}
+//! The robomimic HDF5 driver: robomimic, robosuite, LIBERO, MimicGen and SCIZOR-scored files
+//! (`/data/demo_<i>` groups, `/mask` filter keys), read and written through libhdf5.
+//!
+//! Fidelity first: every dataset, group and attribute travels in its stored datatype with
+//! its chunking and filters, including ones this driver does not know.
+
+mod h5;
+mod layout;
+mod sink;
+mod source;
+mod validate;
+
+use std::io::Read;
+use std::path::Path;
+
+use scizor_episode::{Driver, DriverError, Probe, Sink, SinkOptions, Source, Violation};
+
+pub use layout::{demo_number, PER_CHUNK_NAMES, PER_EPISODE_NAMES, REMOVAL_REASON, SAMPLE_MASK};
+pub use sink::RobomimicSink;
+pub use source::RobomimicSource;
+
+/// The HDF5 signature; libhdf5 also looks for it after a user block at 512, 1024, 2048, ...
+const HDF5_SIGNATURE: &[u8; 8] = b"\x89HDF\r\n\x1a\n";
+
+pub struct RobomimicDriver;
+
+impl Driver for RobomimicDriver {
+    fn name(&self) -> &'static str {
+        "robomimic"
+    }
+
+    fn description(&self) -> &'static str {
+        "robomimic-layout HDF5 (robomimic, robosuite, LIBERO, MimicGen; .hdf5 / .h5)"
+    }
+
+    fn probe(&self, path: &Path) -> Probe {
+        if path.is_file() {
+            return if has_hdf5_signature(path) { Probe::Yes } else { Probe::No };
+        }
+        match path.extension().and_then(|e| e.to_str()) {
+            Some("hdf5" | "h5" | "he5") => Probe::Maybe,
+            _ => Probe::No,
+        }
+    }
+
+    fn open(&self, path: &Path) -> Result<Box<dyn Source>, DriverError> {
+        Ok(Box::new(RobomimicSource::open(path)?))
+    }
+
+    fn create(&self, path: &Path, source: &dyn Source, options: &SinkOptions) -> Result<Box<dyn Sink>, DriverError> {
+        Ok(Box::new(RobomimicSink::create(path, source, options)?))
+    }
+
+    fn validate(&self, path: &Path) -> Result<Vec<Violation>, DriverError> {
+        validate::validate(path)
+    }
+}
+
+fn has_hdf5_signature(path: &Path) -> bool {
+    let Ok(mut file) = std::fs::File::open(path) else { return false };
+    let mut head = vec![0u8; 8];
+    let mut offset = 0u64;
+    while offset <= 1 << 20 {
+        use std::io::Seek;
+        if file.seek(std::io::SeekFrom::Start(offset)).is_err() || file.read_exact(&mut head).is_err() {
+            return false;
+        }
+        if head == HDF5_SIGNATURE {
+            return true;
+        }
+        offset = if offset == 0 { 512 } else { offset * 2 };
+    }
+    false
+}

@@ -1,0 +1,232 @@
+//! Writing robomimic files from segments of a robomimic source.
+//!
+//! Cost follows what changes: a demo kept whole is copied with H5Ocopy (its chunks move as
+//! stored, compressed bytes are never decoded); a cut demo gets its per-step datasets sliced
+//! with the source's datatype, chunking and filters, its per-episode data copied, and its
+//! per-chunk SCIZOR rows dropped (they describe frames that no longer line up).
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use hdf5::{File, Group};
+use scizor_episode::{DriverError, Segment, Sink, SinkOptions, SinkReport, Source};
+
+use crate::h5;
+use crate::layout::{h5_error, Role, PROVENANCE_ATTRS, REMOVAL_REASON, SAMPLE_MASK};
+use crate::source::{read_masks, RobomimicSource};
+
+pub struct RobomimicSink {
+    path: PathBuf,
+    file: File,
+    data: Group,
+    options: SinkOptions,
+    /// (output demo, source demo) in output order.
+    outputs: Vec<(String, String)>,
+    total: i64,
+    copied_whole: usize,
+    source_masks: Vec<(String, Vec<String>)>,
+    source_file: File,
+    source_had_total: bool,
+    source_had_num_demos: bool,
+}
+
+fn native<'a>(path: &Path, source: &'a dyn Source) -> Result<&'a RobomimicSource, DriverError> {
+    source.as_any().downcast_ref::<RobomimicSource>().ok_or_else(|| {
+        DriverError::new(
+            path,
+            format!("writing robomimic HDF5 from a {} dataset is not supported yet", source.info().format),
+        )
+    })
+}
+
+impl RobomimicSink {
+    pub fn create(path: &Path, source: &dyn Source, options: &SinkOptions) -> Result<Self, DriverError> {
+        let src = native(path, source)?;
+        let fail = |what: &str, e: &dyn std::fmt::Display| h5_error(path, what, e);
+        let file = File::create(path).map_err(|e| fail("cannot create the output", &e))?;
+        h5::copy_attributes(&src.file, &file, &[]).map_err(|e| fail("copying file attributes", &e))?;
+        for name in src.file.member_names().map_err(|e| fail("listing the source root", &e))? {
+            if name != "data" && name != "mask" {
+                src.file.group("/").and_then(|root| root.loc_type_by_name(&name).map(|_| root))
+                    .and_then(|root| copy_member(&root, &name, &file))
+                    .map_err(|e| fail(&format!("copying /{name}"), &e))?;
+            }
+        }
+        let src_data = src.file.group("data").map_err(|e| fail("opening /data", &e))?;
+        let data = file.create_group("data").map_err(|e| fail("creating /data", &e))?;
+        h5::copy_attributes(&src_data, &data, &[]).map_err(|e| fail("copying /data attributes", &e))?;
+        for name in &src.data_extras {
+            copy_member(&src_data, name, &data).map_err(|e| fail(&format!("copying /data/{name}"), &e))?;
+        }
+        let attrs = src_data.attr_names().unwrap_or_default();
+        Ok(Self {
+            path: path.to_path_buf(),
+            file,
+            data,
+            options: options.clone(),
+            outputs: Vec::new(),
+            total: 0,
+            copied_whole: 0,
+            source_masks: read_masks(&src.path, &src.file)?,
+            source_file: src.file.clone(),
+            source_had_total: attrs.iter().any(|a| a == "total"),
+            source_had_num_demos: attrs.iter().any(|a| a == "num_demos"),
+        })
+    }
+
+    fn error(&self, demo: &str, what: &str, e: impl std::fmt::Display) -> DriverError {
+        h5_error(&self.path, what, e).episode(demo.to_string())
+    }
+
+    fn write_cut(&self, src: &RobomimicSource, segment: &Segment, out: &Group, name: &str) -> Result<(), DriverError> {
+        let (src_demo, src_group) = src.demo_group(segment.source_index)?;
+        let (members, groups) = src.members(segment.source_index)?;
+        let skip: Vec<&str> = PROVENANCE_ATTRS.to_vec();
+        h5::copy_attributes(&src_group, out, &skip).map_err(|e| self.error(name, "copying demo attributes", e))?;
+        for path in &groups {
+            let g = out.create_group(path).map_err(|e| self.error(name, &format!("creating group {path}"), e))?;
+            let sg = src_group.group(path).map_err(|e| self.error(name, &format!("opening group {path}"), e))?;
+            h5::copy_attributes(&sg, &g, &[]).map_err(|e| self.error(name, &format!("copying attributes of {path}"), e))?;
+        }
+        for m in &members {
+            if m.path == SAMPLE_MASK || m.path == REMOVAL_REASON {
+                continue;
+            }
+            let (parent_path, leaf) = match m.path.rsplit_once('/') {
+                Some((p, l)) => (p, l),
+                None => ("", m.path.as_str()),
+            };
+            let parent = if parent_path.is_empty() {
+                out.clone()
+            } else {
+                out.group(parent_path).map_err(|e| self.error(name, "opening output group", e))?
+            };
+            let located = |e: &dyn std::fmt::Display| {
+                DriverError::new(&src.path, e.to_string()).episode(src_demo.name.clone()).key(m.path.clone())
+            };
+            match m.role {
+                Role::PerStep => h5::copy_rows(&m.dataset, &parent, leaf, segment.start, segment.end)
+                    .map_err(|e| located(&e))?,
+                Role::PerEpisode => m.dataset.copy_to(&parent, leaf).map_err(|e| located(&e))?,
+                Role::PerChunk => {}
+            }
+        }
+        h5::write_int_attr(out, "num_samples", segment.len() as i64).map_err(|e| self.error(name, "writing num_samples", e))
+    }
+
+    fn annotate(&self, out: &Group, name: &str, segment: &Segment) -> Result<(), DriverError> {
+        let err = |what: &str, e: &dyn std::fmt::Display| h5_error(&self.path, what, e).episode(name.to_string());
+        for stale in [SAMPLE_MASK, REMOVAL_REASON] {
+            if out.link_exists(stale) {
+                out.unlink(stale).map_err(|e| err("replacing an old scizor dataset", &e))?;
+            }
+        }
+        if self.options.record_provenance {
+            h5::write_string_attr(out, "scizor_source_demo", &segment.source_key).map_err(|e| err("provenance", &e))?;
+            for (attr, value) in [("scizor_source_start", segment.start), ("scizor_source_end", segment.end)] {
+                if out.attr(attr).is_ok() {
+                    out.delete_attr(attr).map_err(|e| err("provenance", &e))?;
+                }
+                out.new_attr::<i64>().create(attr).and_then(|a| a.write_scalar(&(value as i64))).map_err(|e| err("provenance", &e))?;
+            }
+        }
+        let mask = segment.sample_mask();
+        out.new_dataset::<u8>().shape(mask.len()).create(SAMPLE_MASK)
+            .and_then(|d| d.write_raw(&mask)).map_err(|e| err("writing scizor_sample_mask", &e))?;
+        if let Some(scores) = &segment.scores {
+            out.new_dataset::<u8>().shape(scores.removal_reason.len()).create(REMOVAL_REASON)
+                .and_then(|d| d.write_raw(&scores.removal_reason)).map_err(|e| err("writing scizor_removal_reason", &e))?;
+            if let (Some(subop), false) = (&scores.subop, out.link_exists("subop_score")) {
+                out.new_dataset::<f64>().shape(subop.len()).create("subop_score")
+                    .and_then(|d| d.write_raw(subop)).map_err(|e| err("writing subop_score", &e))?;
+            }
+        }
+        Ok(())
+    }
+
+    fn write_masks(&self) -> Result<(), DriverError> {
+        let err = |what: &str, e: &dyn std::fmt::Display| h5_error(&self.path, what, e).key("mask");
+        if self.source_masks.is_empty() {
+            return Ok(());
+        }
+        let src_mask = self.source_file.group("mask").map_err(|e| err("opening the source /mask", &e))?;
+        if self.options.keep_episode_keys {
+            return self.source_file.group("/").and_then(|root| root.loc_type_by_name("mask").map(|_| root))
+                .and_then(|root| copy_member(&root, "mask", &self.file))
+                .map_err(|e| err("copying /mask", &e));
+        }
+        let mask = self.file.create_group("mask").map_err(|e| err("creating /mask", &e))?;
+        h5::copy_attributes(&src_mask, &mask, &[]).map_err(|e| err("copying /mask attributes", &e))?;
+        let mut by_source: HashMap<&str, Vec<&str>> = HashMap::new();
+        for (out, src) in &self.outputs {
+            by_source.entry(src.as_str()).or_default().push(out.as_str());
+        }
+        for (key, demos) in &self.source_masks {
+            let names: Vec<String> = demos
+                .iter()
+                .flat_map(|d| by_source.get(d.as_str()).cloned().unwrap_or_default())
+                .map(str::to_string)
+                .collect();
+            h5::write_fixed_string_array(&mask, key, &names).map_err(|e| err(&format!("writing mask/{key}"), &e))?;
+            let src_ds = src_mask.dataset(key).map_err(|e| err("opening a source filter key", &e))?;
+            let out_ds = mask.dataset(key).map_err(|e| err("opening a filter key", &e))?;
+            h5::copy_attributes(&src_ds, &out_ds, &[]).map_err(|e| err("copying filter key attributes", &e))?;
+        }
+        Ok(())
+    }
+}
+
+/// Copies one member (group or dataset) of `from` with H5Ocopy: stored bytes, every attribute.
+fn copy_member(from: &Group, name: &str, to: &hdf5::Location) -> hdf5::Result<()> {
+    match from.group(name) {
+        Ok(g) => g.copy_to(to, name),
+        Err(_) => from.dataset(name)?.copy_to(to, name),
+    }
+}
+
+impl Sink for RobomimicSink {
+    fn write_segment(&mut self, source: &dyn Source, segment: &Segment) -> Result<String, DriverError> {
+        let src = native(&self.path, source)?;
+        let name = if self.options.keep_episode_keys {
+            segment.source_key.clone()
+        } else {
+            format!("demo_{}", self.outputs.len())
+        };
+        let out = if segment.is_whole_episode() {
+            let (_, src_group) = src.demo_group(segment.source_index)?;
+            src_group.copy_to(&self.data, &name).map_err(|e| self.error(&name, "copying the demo", e))?;
+            self.copied_whole += 1;
+            self.data.group(&name).map_err(|e| self.error(&name, "opening the copied demo", e))?
+        } else {
+            let out = self.data.create_group(&name).map_err(|e| self.error(&name, "creating the demo", e))?;
+            self.write_cut(src, segment, &out, &name)?;
+            out
+        };
+        if self.options.record_provenance || segment.scores.is_some() {
+            self.annotate(&out, &name, segment)?;
+        }
+        self.total += segment.len() as i64;
+        self.outputs.push((name.clone(), segment.source_key.clone()));
+        Ok(name)
+    }
+
+    fn finish(self: Box<Self>) -> Result<SinkReport, DriverError> {
+        let err = |what: &str, e: &dyn std::fmt::Display| h5_error(&self.path, what, e).key("data");
+        if self.source_had_total || !self.options.keep_episode_keys {
+            h5::write_int_attr(&self.data, "total", self.total).map_err(|e| err("writing total", &e))?;
+        }
+        if self.source_had_num_demos {
+            h5::write_int_attr(&self.data, "num_demos", self.outputs.len() as i64).map_err(|e| err("writing num_demos", &e))?;
+        }
+        if let Some(settings) = &self.options.run_settings {
+            h5::write_string_attr(&self.data, "scizor_settings", settings).map_err(|e| err("writing scizor_settings", &e))?;
+        }
+        self.write_masks()?;
+        self.file.flush().map_err(|e| err("flushing the output", &e))?;
+        Ok(SinkReport {
+            episodes: self.outputs.len(),
+            steps: self.total as usize,
+            episodes_copied_whole: self.copied_whole,
+        })
+    }
+}
