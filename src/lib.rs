@@ -1,1 +1,14 @@
+//! scizor-convert: move robot-learning datasets between formats without losing anything,
+//! and curate them with SCIZOR scores, writing the result back in the native format.
+//!
+//! The pipeline, left to right (docs/architecture.md): a format driver's Source yields
+//! episodes, `normalize` gives the 7-DoF delta end-effector view and the timeline,
+//! `curation` turns scores into a plan of segments, and a Sink writes them natively.
+
+pub mod cli;
+pub mod curation;
 pub mod normalize;
+pub mod output;
+pub mod pipeline;
+pub mod progress;
+pub mod registry;

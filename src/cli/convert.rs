@@ -1,0 +1,85 @@
+//! `convert IN OUT`: every episode, whole. Within one format this is a lossless copy: the
+//! same episode keys, values, dtypes, attributes, chunking and compression.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use scizor_episode::{Segment, SinkOptions};
+use serde_json::json;
+
+use super::common::{human_bytes, open_input, print_json};
+use super::CliResult;
+use crate::{pipeline, registry};
+
+#[derive(clap::Args)]
+#[command(after_help = "Examples:\n  scizor-convert convert demos.hdf5 copy.hdf5\n  scizor-convert convert demos.hdf5 copy.hdf5 --to robomimic --json")]
+pub struct Args {
+    /// Dataset to read
+    input: PathBuf,
+    /// Where to write (never the input; an existing output needs --force)
+    output: PathBuf,
+    /// Format of the input when it cannot be told from the file
+    #[arg(long)]
+    from: Option<String>,
+    /// Format to write (default: from the output name, else the input's format)
+    #[arg(long)]
+    to: Option<String>,
+    /// Replace an existing output
+    #[arg(long)]
+    force: bool,
+    /// Print one JSON summary instead of text
+    #[arg(long)]
+    json: bool,
+    /// No progress bar, no summary
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+pub fn run(args: Args) -> CliResult {
+    let started = Instant::now();
+    let (in_driver, source) = open_input(&args.input, args.from.as_deref())?;
+    let out_driver = registry::for_output(&args.output, args.to.as_deref(), in_driver)?;
+    let plan: Vec<Vec<Segment>> = source
+        .episodes()
+        .iter()
+        .enumerate()
+        .map(|(i, e)| {
+            vec![Segment {
+                source_index: i,
+                source_key: e.key.clone(),
+                start: 0,
+                end: e.len,
+                roles: vec![scizor_episode::FrameRole::Sample; e.len],
+                source_len: e.len,
+                scores: None,
+            }]
+        })
+        .collect();
+    let options = SinkOptions {
+        keep_episode_keys: in_driver.name() == out_driver.name(),
+        record_provenance: false,
+        run_settings: None,
+    };
+    let written = pipeline::write_plan(
+        source.as_ref(), out_driver, &args.output, args.force, &options, &plan, args.quiet || args.json, "converting",
+    )?;
+    let elapsed = started.elapsed().as_secs_f64();
+    let bytes_in = source.info().size_bytes;
+    if args.json {
+        print_json(&json!({
+            "input": args.input, "output": written.path,
+            "from": in_driver.name(), "to": out_driver.name(),
+            "episodes_in": source.episodes().len(), "episodes_out": written.report.episodes,
+            "episodes_copied_whole": written.report.episodes_copied_whole,
+            "steps": written.report.steps, "bytes_in": bytes_in, "bytes_out": written.bytes, "elapsed_s": elapsed,
+        }));
+    } else if !args.quiet {
+        println!(
+            "converted {} -> {} ({} -> {}): {} episodes, {} steps, {} -> {} in {elapsed:.2} s",
+            args.input.display(), written.path.display(), in_driver.name(), out_driver.name(),
+            written.report.episodes, written.report.steps, human_bytes(bytes_in), human_bytes(written.bytes),
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

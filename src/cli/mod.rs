@@ -1,0 +1,83 @@
+//! The command line: one file per subcommand, each with its own arguments and `run`; shared
+//! input, threshold and output handling in `common`.
+
+mod common;
+mod convert;
+mod info;
+mod prune;
+mod score;
+mod validate;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+const EXAMPLES: &str = "\
+Examples:
+  scizor-convert info demos.hdf5
+  scizor-convert validate demos.hdf5
+  scizor-convert prune demos.hdf5 curated.hdf5                 # in-file SCIZOR scores, robomimic preset
+  scizor-convert prune demos.hdf5 curated.hdf5 --scores scores.parquet --subop-remove 0.2
+  scizor-convert prune demos.hdf5 curated.hdf5 --chunking bc-transformer --json
+  scizor-convert prune demos.hdf5 annotated.hdf5 --mode mask
+  scizor-convert convert demos.hdf5 copy.hdf5
+  scizor-convert score demos.hdf5 --out scores.parquet";
+
+#[derive(Parser)]
+#[command(
+    name = "scizor-convert",
+    version,
+    about = "Convert and curate robot-learning datasets with SCIZOR scores",
+    long_about = "Convert robot-learning datasets between their native formats without losing anything, \
+                  and curate them: remove suboptimal and redundant transitions (SCIZOR) and write the \
+                  result back in the native format, with chunking done before removal.",
+    after_help = EXAMPLES
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Show episodes, steps, features, fps and sizes of a dataset
+    Info(info::Args),
+    /// Check a dataset against its format's invariants
+    Validate(validate::Args),
+    /// Convert a dataset (losslessly when the format stays the same)
+    Convert(convert::Args),
+    /// Remove suboptimal and redundant transitions, keeping each sample's context
+    Prune(prune::Args),
+    /// Write a dataset's scores to a sidecar Parquet table
+    Score(score::Args),
+}
+
+/// An error for the user: one message, a non-zero exit.
+#[derive(Debug)]
+pub struct CliError(pub String);
+
+impl<E: std::error::Error> From<E> for CliError {
+    fn from(e: E) -> Self {
+        CliError(e.to_string())
+    }
+}
+
+pub type CliResult = Result<ExitCode, CliError>;
+
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Info(args) => info::run(args),
+        Command::Validate(args) => validate::run(args),
+        Command::Convert(args) => convert::run(args),
+        Command::Prune(args) => prune::run(args),
+        Command::Score(args) => score::run(args),
+    };
+    match result {
+        Ok(code) => code,
+        Err(CliError(message)) => {
+            eprintln!("error: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,195 @@
+//! `prune IN OUT`: remove suboptimal and redundant transitions and write the rest in the
+//! native format, with chunking before removal so every sample keeps its context.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::ValueEnum;
+use scizor_episode::{FrameRole, Segment, SinkOptions};
+use serde_json::json;
+
+use super::common::{gather_scores, human_bytes, open_input, print_json, ChunkingArgs, ThresholdArgs};
+use super::{CliError, CliResult};
+use crate::curation::plan::{self, REMOVED_BY_KEEP_MASK, REMOVED_DUPLICATE, REMOVED_SUBOPTIMAL};
+use crate::{pipeline, registry};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// Write only the kept frames (and their context), one output episode per segment
+    Cut,
+    /// Keep every frame; write the removal mask and the scores into the output instead
+    Mask,
+}
+
+#[derive(clap::Args)]
+#[command(after_help = "\
+Scores come from --scores (a Parquet table: episode, frame, any of subop_score, dedup_max_sim, keep)
+or from the input itself (robomimic: data/<demo>/subop_score, max_sim, max_sim_idx).
+
+Examples:
+  scizor-convert prune demos.hdf5 curated.hdf5
+  scizor-convert prune demos.hdf5 curated.hdf5 --scores scores.parquet --preset paper
+  scizor-convert prune demos.hdf5 curated.hdf5 --subop-remove 0.2 --dedup-threshold 0.99
+  scizor-convert prune demos.hdf5 curated.hdf5 --chunking bc-transformer --plan-out plan.json
+  scizor-convert prune demos.hdf5 annotated.hdf5 --mode mask --json")]
+pub struct Args {
+    /// Dataset to prune
+    input: PathBuf,
+    /// Where to write the pruned dataset (never the input; an existing output needs --force)
+    output: PathBuf,
+    /// Sidecar score table (Parquet); default: the scores stored in the input
+    #[arg(long, value_name = "FILE")]
+    scores: Option<PathBuf>,
+    #[command(flatten)]
+    thresholds: ThresholdArgs,
+    #[command(flatten)]
+    chunking: ChunkingArgs,
+    /// cut: drop removed frames; mask: keep every frame and record the decision
+    #[arg(long, value_enum, default_value = "cut")]
+    mode: Mode,
+    /// Also write the plan (every output segment with its source range and sample mask) as JSON
+    #[arg(long, value_name = "FILE")]
+    plan_out: Option<PathBuf>,
+    /// Format of the input when it cannot be told from the file
+    #[arg(long)]
+    from: Option<String>,
+    /// Format to write (default: the input's format)
+    #[arg(long)]
+    to: Option<String>,
+    /// Replace an existing output
+    #[arg(long)]
+    force: bool,
+    /// Print one JSON summary instead of text
+    #[arg(long)]
+    json: bool,
+    /// No progress bar, no summary
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+#[derive(Default, serde::Serialize)]
+struct Counts {
+    transitions_in: usize,
+    transitions_kept: usize,
+    removed_suboptimal: usize,
+    removed_duplicate: usize,
+    removed_both: usize,
+    removed_by_keep_mask: usize,
+    context_frames: usize,
+    frames_written: usize,
+}
+
+pub fn run(args: Args) -> CliResult {
+    let started = Instant::now();
+    let (in_driver, source) = open_input(&args.input, args.from.as_deref())?;
+    let out_driver = registry::for_output(&args.output, args.to.as_deref(), in_driver)?;
+    let scores = gather_scores(source.as_ref(), args.scores.as_ref())?;
+    let thresholds = args.thresholds.resolve();
+    let chunking = args.chunking.resolve();
+    let lens: Vec<usize> = source.episodes().iter().map(|e| e.len).collect();
+    let decisions = plan::decide(&scores, &lens, &thresholds);
+
+    let plan: Vec<Vec<Segment>> = source
+        .episodes()
+        .iter()
+        .enumerate()
+        .map(|(i, e)| match args.mode {
+            Mode::Cut => plan::plan_episode(i, &e.key, &decisions.removed[i], chunking),
+            Mode::Mask => vec![plan::mask_episode(
+                i, &e.key, &decisions.removed[i], scores.episodes[i].subop.as_ref(), &scores.episodes[i].dedup_chunks,
+            )],
+        })
+        .collect();
+
+    let mut counts = Counts { transitions_in: lens.iter().sum(), ..Default::default() };
+    for removed in &decisions.removed {
+        for r in removed {
+            match (*r & REMOVED_SUBOPTIMAL != 0, *r & REMOVED_DUPLICATE != 0, *r & REMOVED_BY_KEEP_MASK != 0) {
+                (false, false, false) => counts.transitions_kept += 1,
+                (true, true, _) => counts.removed_both += 1,
+                (true, false, _) => counts.removed_suboptimal += 1,
+                (false, true, _) => counts.removed_duplicate += 1,
+                (false, false, true) => counts.removed_by_keep_mask += 1,
+            }
+        }
+    }
+    for seg in plan.iter().flatten() {
+        counts.frames_written += seg.len();
+        counts.context_frames += seg.roles.iter().filter(|r| **r == FrameRole::Context).count();
+    }
+
+    let settings = json!({
+        "tool": format!("scizor-convert {}", env!("CARGO_PKG_VERSION")),
+        "command": "prune",
+        "mode": args.mode,
+        "scores": scores.origin,
+        "thresholds": thresholds,
+        "subop_threshold": decisions.subop_threshold,
+        "dedup_threshold": decisions.dedup_threshold,
+        "chunking": chunking,
+    });
+    let options = SinkOptions {
+        keep_episode_keys: args.mode == Mode::Mask,
+        record_provenance: args.mode == Mode::Cut,
+        run_settings: Some(settings.to_string()),
+    };
+    if plan.iter().all(Vec::is_empty) {
+        return Err(CliError(format!(
+            "{}: these thresholds remove every transition; nothing to write",
+            args.input.display()
+        )));
+    }
+    let written = pipeline::write_plan(
+        source.as_ref(), out_driver, &args.output, args.force, &options, &plan, args.quiet || args.json, "pruning",
+    )?;
+    if let Some(path) = &args.plan_out {
+        let segments: Vec<_> = plan
+            .iter()
+            .flatten()
+            .zip(&written.keys)
+            .map(|(s, key)| json!({
+                "output": key, "source": s.source_key, "start": s.start, "end": s.end, "sample_mask": s.sample_mask(),
+            }))
+            .collect();
+        std::fs::write(path, serde_json::to_string(&json!({ "segments": segments, "settings": settings }))?)
+            .map_err(|e| CliError(format!("{}: cannot write the plan: {e}", path.display())))?;
+    }
+
+    let elapsed = started.elapsed().as_secs_f64();
+    let bytes_in = source.info().size_bytes;
+    let summary = json!({
+        "input": args.input, "output": written.path, "from": in_driver.name(), "to": out_driver.name(),
+        "mode": args.mode,
+        "transitions_in": counts.transitions_in, "transitions_kept": counts.transitions_kept,
+        "removed_suboptimal": counts.removed_suboptimal, "removed_duplicate": counts.removed_duplicate,
+        "removed_both": counts.removed_both, "removed_by_keep_mask": counts.removed_by_keep_mask,
+        "context_frames": counts.context_frames, "frames_written": counts.frames_written,
+        "episodes_in": source.episodes().len(), "episodes_out": written.report.episodes,
+        "episodes_scored": scores.scored_episodes(),
+        "episodes_copied_whole": written.report.episodes_copied_whole,
+        "bytes_in": bytes_in, "bytes_out": written.bytes, "elapsed_s": elapsed,
+        "subop_threshold": decisions.subop_threshold, "dedup_threshold": decisions.dedup_threshold,
+        "scores": scores.origin, "settings": settings,
+    });
+    if args.json {
+        print_json(&summary);
+    } else if !args.quiet {
+        let removed = counts.transitions_in - counts.transitions_kept;
+        let thr = |v: Option<f64>| v.map(|t| format!("{t:.4}")).unwrap_or_else(|| "off".into());
+        println!("pruned {} -> {} in {elapsed:.2} s", args.input.display(), written.path.display());
+        println!("  scores       {}", scores.origin);
+        println!("  thresholds   mixed subop score > {}, dedup similarity > {} (alpha {})",
+            thr(decisions.subop_threshold), thr(decisions.dedup_threshold), thresholds.alpha);
+        println!("  transitions  {} in, {} kept, {removed} removed (suboptimal {}, duplicate {}, both {}, keep mask {})",
+            counts.transitions_in, counts.transitions_kept, counts.removed_suboptimal,
+            counts.removed_duplicate, counts.removed_both, counts.removed_by_keep_mask);
+        println!("  context      {} removed frames written as history/chunk context (H {}, K {})",
+            counts.context_frames, chunking.history, chunking.horizon);
+        println!("  episodes     {} in, {} out ({} copied whole)",
+            source.episodes().len(), written.report.episodes, written.report.episodes_copied_whole);
+        println!("  bytes        {} in, {} out", human_bytes(bytes_in), human_bytes(written.bytes));
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,10 @@
+//! Curation: scores in, a plan of segments out.
+//!
+//! `scores` gathers per-transition suboptimality and per-chunk dedup similarity (from the
+//! dataset itself or a sidecar table), `thresholds` turns them into a removal mask the way
+//! the SCIZOR reference does, and `plan` applies chunking before removal to cut episodes
+//! into segments whose samples keep their full history and action chunk.
+
+pub mod plan;
+pub mod scores;
+pub mod thresholds;

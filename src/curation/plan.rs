@@ -1,0 +1,274 @@
+//! From scores to segments: thresholds decide which transitions are removed, then chunking
+//! before removal decides what is written.
+//!
+//! For a consumer with observation history H and action chunk K, a kept frame t needs frames
+//! [t-H+1, t+K-1] of its source trajectory. Those frames are written even when removed, as
+//! context; everything else removed is dropped. Each maximal run of written frames becomes
+//! one output episode, so every sample sees exactly the history and chunk it had in the full
+//! trajectory (scizor-method.md §8).
+
+use scizor_episode::driver::ChunkSimilarity;
+use scizor_episode::segment::SegmentScores;
+use scizor_episode::{FrameRole, Segment};
+
+use super::scores::DatasetScores;
+use super::thresholds::{self, Thresholds};
+
+pub const REMOVED_SUBOPTIMAL: u8 = 1;
+pub const REMOVED_DUPLICATE: u8 = 2;
+pub const REMOVED_BY_KEEP_MASK: u8 = 4;
+
+/// The consumer's window: history H, action chunk K (both >= 1), and the longest run of
+/// dropped frames that is written as context anyway to avoid splitting an episode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct Chunking {
+    pub history: usize,
+    pub horizon: usize,
+    pub merge_gap: usize,
+}
+
+impl Default for Chunking {
+    fn default() -> Self {
+        Self { history: 1, horizon: 1, merge_gap: 0 }
+    }
+}
+
+/// Removal decisions for every frame of every episode.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Decisions {
+    /// Per episode, per frame: 0 = kept, else the REMOVED_* bits.
+    pub removed: Vec<Vec<u8>>,
+    /// The numeric thresholds the rules resolved to (for the summary and the output).
+    pub subop_threshold: Option<f64>,
+    pub dedup_threshold: Option<f64>,
+}
+
+/// Applies thresholds to every episode's scores. Episodes without scores keep every frame.
+pub fn decide(scores: &DatasetScores, lens: &[usize], th: &Thresholds) -> Decisions {
+    let mut removed: Vec<Vec<u8>> = lens.iter().map(|len| vec![0u8; *len]).collect();
+    let mixed: Vec<Option<Vec<f64>>> =
+        scores.episodes.iter().map(|e| e.subop.as_ref().map(|s| thresholds::alpha_mix(s, th.alpha))).collect();
+    let all_mixed: Vec<f64> = mixed.iter().flatten().flatten().copied().collect();
+    let subop_threshold = th.subop.and_then(|rule| thresholds::subop_threshold(rule, &all_mixed));
+    if let Some(thr) = subop_threshold {
+        for (ep, m) in mixed.iter().enumerate() {
+            for (f, v) in m.iter().flatten().enumerate() {
+                if *v > thr {
+                    removed[ep][f] |= REMOVED_SUBOPTIMAL;
+                }
+            }
+        }
+    }
+    let chunks: Vec<(usize, &ChunkSimilarity)> =
+        scores.episodes.iter().enumerate().flat_map(|(ep, e)| e.dedup_chunks.iter().map(move |c| (ep, c))).collect();
+    let mut dedup_threshold = None;
+    if let Some(rule) = th.dedup {
+        let refs: Vec<&ChunkSimilarity> = chunks.iter().map(|(_, c)| *c).collect();
+        let (flags, thr) = thresholds::flag_duplicate_chunks(rule, th.dedup_method, &refs);
+        dedup_threshold = thr;
+        for ((ep, chunk), flagged) in chunks.iter().zip(flags) {
+            if flagged {
+                for f in chunk.start..chunk.end.min(removed[*ep].len()) {
+                    removed[*ep][f] |= REMOVED_DUPLICATE;
+                }
+            }
+        }
+    }
+    for (ep, e) in scores.episodes.iter().enumerate() {
+        for (f, keep) in e.keep.iter().flatten().enumerate() {
+            if !keep {
+                removed[ep][f] |= REMOVED_BY_KEEP_MASK;
+            }
+        }
+    }
+    Decisions { removed, subop_threshold, dedup_threshold }
+}
+
+/// The role of every frame of one episode; None means dropped.
+pub fn frame_roles(removed: &[u8], chunking: Chunking) -> Vec<Option<FrameRole>> {
+    let len = removed.len();
+    let history = chunking.history.max(1);
+    let horizon = chunking.horizon.max(1);
+    // Difference array over the context windows [t-H+1, t+K-1] of every sample t.
+    let mut cover = vec![0i64; len + 1];
+    for (t, r) in removed.iter().enumerate() {
+        if *r == 0 {
+            cover[t.saturating_sub(history - 1)] += 1;
+            cover[(t + horizon).min(len)] -= 1;
+        }
+    }
+    let mut roles = Vec::with_capacity(len);
+    let mut running = 0;
+    for (t, r) in removed.iter().enumerate() {
+        running += cover[t];
+        roles.push(match (*r == 0, running > 0) {
+            (true, _) => Some(FrameRole::Sample),
+            (false, true) => Some(FrameRole::Context),
+            (false, false) => None,
+        });
+    }
+    // Short gaps are written as context rather than split the episode.
+    if chunking.merge_gap > 0 {
+        let mut t = 0;
+        while t < len {
+            if roles[t].is_some() {
+                t += 1;
+                continue;
+            }
+            let gap_start = t;
+            while t < len && roles[t].is_none() {
+                t += 1;
+            }
+            let bounded = gap_start > 0 && t < len;
+            if bounded && t - gap_start <= chunking.merge_gap {
+                roles[gap_start..t].iter_mut().for_each(|r| *r = Some(FrameRole::Context));
+            }
+        }
+    }
+    roles
+}
+
+/// Cuts one episode into segments of written frames.
+pub fn plan_episode(
+    index: usize,
+    key: &str,
+    removed: &[u8],
+    chunking: Chunking,
+) -> Vec<Segment> {
+    let roles = frame_roles(removed, chunking);
+    let mut segments = Vec::new();
+    let mut t = 0;
+    while t < roles.len() {
+        if roles[t].is_none() {
+            t += 1;
+            continue;
+        }
+        let start = t;
+        while t < roles.len() && roles[t].is_some() {
+            t += 1;
+        }
+        segments.push(Segment {
+            source_index: index,
+            source_key: key.to_string(),
+            start,
+            end: t,
+            roles: roles[start..t].iter().map(|r| r.unwrap()).collect(),
+            source_len: roles.len(),
+            scores: None,
+        });
+    }
+    segments
+}
+
+/// `--mode mask`: the whole episode, removed frames flagged instead of cut, scores attached.
+pub fn mask_episode(index: usize, key: &str, removed: &[u8], subop: Option<&Vec<f64>>, chunks: &[ChunkSimilarity]) -> Segment {
+    let mut dedup = vec![f64::NAN; removed.len()];
+    for c in chunks {
+        for f in c.start..c.end.min(removed.len()) {
+            dedup[f] = c.max_sim;
+        }
+    }
+    Segment {
+        source_index: index,
+        source_key: key.to_string(),
+        start: 0,
+        end: removed.len(),
+        roles: removed.iter().map(|r| if *r == 0 { FrameRole::Sample } else { FrameRole::Removed }).collect(),
+        source_len: removed.len(),
+        scores: Some(SegmentScores {
+            subop: subop.cloned(),
+            dedup_max_sim: if chunks.is_empty() { None } else { Some(dedup) },
+            removal_reason: removed.to_vec(),
+        }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::curation::scores::EpisodeScoreSet;
+    use crate::curation::thresholds::{FractionMethod, Rule};
+
+    fn mask(pattern: &str) -> Vec<u8> {
+        pattern.bytes().map(|b| if b == b'x' { REMOVED_SUBOPTIMAL } else { 0 }).collect()
+    }
+
+    fn ranges(segments: &[Segment]) -> Vec<(usize, usize)> {
+        segments.iter().map(|s| (s.start, s.end)).collect()
+    }
+
+    #[test]
+    fn without_context_removed_frames_split_the_episode() {
+        let segs = plan_episode(0, "demo_0", &mask("..xx...x.."), Chunking::default());
+        assert_eq!(ranges(&segs), vec![(0, 2), (4, 7), (8, 10)]);
+        assert!(segs.iter().all(|s| s.roles.iter().all(|r| *r == FrameRole::Sample)));
+    }
+
+    #[test]
+    fn history_and_horizon_keep_context_frames() {
+        // H = 2 needs one frame before each sample, K = 3 two frames after.
+        let c = Chunking { history: 2, horizon: 3, merge_gap: 0 };
+        let segs = plan_episode(0, "d", &mask("xxxx.xxxxxx.xx"), c);
+        assert_eq!(ranges(&segs), vec![(3, 7), (10, 14)]);
+        use FrameRole::*;
+        assert_eq!(segs[0].roles, vec![Context, Sample, Context, Context]);
+        assert_eq!(segs[1].roles, vec![Context, Sample, Context, Context]);
+    }
+
+    #[test]
+    fn segments_closer_than_the_needed_context_merge() {
+        // Samples at 2 and 6; with K = 3 frame 2 needs 3..4, with H = 2 frame 6 needs 5:
+        // the windows touch, so one segment.
+        let c = Chunking { history: 2, horizon: 3, merge_gap: 0 };
+        let segs = plan_episode(0, "d", &mask("xx.xxx.xx"), c);
+        assert_eq!(ranges(&segs), vec![(1, 9)]);
+        // A gap of one dropped frame splits unless merge_gap allows it.
+        let split = plan_episode(0, "d", &mask(".xxx."), Chunking { history: 1, horizon: 2, merge_gap: 0 });
+        assert_eq!(ranges(&split), vec![(0, 2), (4, 5)]);
+        let merged = plan_episode(0, "d", &mask(".xxx."), Chunking { history: 1, horizon: 2, merge_gap: 2 });
+        assert_eq!(ranges(&merged), vec![(0, 5)]);
+        assert_eq!(merged[0].sample_count(), 2);
+    }
+
+    #[test]
+    fn fully_removed_episodes_vanish_and_whole_ones_stay_whole() {
+        assert!(plan_episode(0, "d", &mask("xxxx"), Chunking { history: 10, horizon: 10, merge_gap: 0 }).is_empty());
+        let whole = plan_episode(0, "d", &mask("...."), Chunking::default());
+        assert!(whole.len() == 1 && whole[0].is_whole_episode());
+    }
+
+    #[test]
+    fn decide_mixes_then_thresholds_and_flags_chunks() {
+        let scores = DatasetScores {
+            origin: "test".into(),
+            episodes: vec![
+                EpisodeScoreSet {
+                    subop: Some(vec![0.0, 0.0, 1.0, 1.0]),
+                    dedup_chunks: vec![
+                        ChunkSimilarity { start: 0, end: 2, max_sim: 0.2 },
+                        ChunkSimilarity { start: 2, end: 4, max_sim: 0.995 },
+                    ],
+                    keep: None,
+                },
+                EpisodeScoreSet { subop: None, dedup_chunks: vec![], keep: Some(vec![true, false]) },
+            ],
+        };
+        let th = Thresholds {
+            subop: Some(Rule::Absolute(0.7)),
+            dedup: Some(Rule::Absolute(0.99)),
+            dedup_method: FractionMethod::Rank,
+            alpha: 0.5,
+            per_dataset: false,
+        };
+        // mean 0.5 -> mixed [0.25, 0.25, 0.75, 0.75]
+        let d = decide(&scores, &[4, 2], &th);
+        assert_eq!(d.removed[0], vec![0, 0, REMOVED_SUBOPTIMAL | REMOVED_DUPLICATE, REMOVED_SUBOPTIMAL | REMOVED_DUPLICATE]);
+        assert_eq!(d.removed[1], vec![0, REMOVED_BY_KEEP_MASK]);
+        let no_alpha = decide(&scores, &[4, 2], &Thresholds { alpha: 0.0, subop: Some(Rule::Absolute(0.9)), dedup: None, ..th.clone() });
+        assert_eq!(no_alpha.removed[0], vec![0, 0, 1, 1]);
+        let ratio = decide(&scores, &[4, 2], &Thresholds { subop: Some(Rule::RemoveFraction(0.5)), dedup: None, ..th });
+        // percentile 50 of [0.25, 0.25, 0.75, 0.75] = 0.5 -> both 0.75 frames removed
+        assert_eq!(ratio.subop_threshold, Some(0.5));
+        assert_eq!(ratio.removed[0].iter().filter(|r| **r != 0).count(), 2);
+    }
+}

@@ -1,0 +1,299 @@
+//! Scores for every transition of a dataset: read from the dataset itself (the SCIZOR
+//! reference layouts) or from a sidecar Parquet table, and written back as a sidecar.
+//!
+//! Sidecar contract: columns `episode` (utf8 key), `frame` (int64, index in the source
+//! episode) and any of `subop_score` (float64, before the α mix), `dedup_max_sim` (float64,
+//! the frame's chunk similarity), `keep` (bool), plus optional `dedup_chunk` (int64 chunk
+//! number inside the episode; without it chunks are the 2 s windows of the timeline).
+
+use std::collections::HashMap;
+use std::fs::File;
+use std::path::Path;
+use std::sync::Arc;
+
+use arrow::array::{Array, ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray};
+use arrow::datatypes::{DataType, Field, Schema};
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::arrow::ArrowWriter;
+use parquet::file::properties::WriterProperties;
+use parquet::file::metadata::KeyValue;
+use scizor_episode::driver::ChunkSimilarity;
+use scizor_episode::Source;
+
+use crate::normalize::timeline;
+
+/// Scores of one episode.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EpisodeScoreSet {
+    /// Per-transition suboptimality before the α mix.
+    pub subop: Option<Vec<f64>>,
+    /// Dedup chunks with their similarity, ascending by start.
+    pub dedup_chunks: Vec<ChunkSimilarity>,
+    /// An imported removal decision: false removes the frame.
+    pub keep: Option<Vec<bool>>,
+}
+
+/// Scores for every episode of a Source, indexed like `Source::episodes()`.
+#[derive(Clone, Debug, Default)]
+pub struct DatasetScores {
+    /// Where the scores came from, for the summary.
+    pub origin: String,
+    pub episodes: Vec<EpisodeScoreSet>,
+}
+
+impl DatasetScores {
+    pub fn has_any(&self) -> bool {
+        self.episodes.iter().any(|e| e.subop.is_some() || !e.dedup_chunks.is_empty() || e.keep.is_some())
+    }
+
+    pub fn scored_episodes(&self) -> usize {
+        self.episodes.iter().filter(|e| e.subop.is_some() || !e.dedup_chunks.is_empty() || e.keep.is_some()).count()
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ScoreError {
+    #[error("{file}: {message}")]
+    Table { file: String, message: String },
+    #[error(transparent)]
+    Driver(#[from] scizor_episode::DriverError),
+}
+
+fn table_error(file: &Path, message: impl Into<String>) -> ScoreError {
+    ScoreError::Table { file: file.display().to_string(), message: message.into() }
+}
+
+/// Scores stored inside the dataset in the SCIZOR reference layout.
+pub fn from_source(source: &dyn Source) -> Result<DatasetScores, ScoreError> {
+    let mut episodes = Vec::with_capacity(source.episodes().len());
+    for index in 0..source.episodes().len() {
+        let native = source.native_scores(index)?;
+        episodes.push(match native {
+            Some(s) => EpisodeScoreSet { subop: s.subop, dedup_chunks: s.dedup_chunks.unwrap_or_default(), keep: None },
+            None => EpisodeScoreSet::default(),
+        });
+    }
+    Ok(DatasetScores { origin: format!("{} (in-file SCIZOR scores)", source.info().path.display()), episodes })
+}
+
+fn column<'a>(batch: &'a RecordBatch, name: &str, file: &Path, want: &DataType) -> Result<Option<ArrayRef>, ScoreError> {
+    let Some(col) = batch.column_by_name(name) else { return Ok(None) };
+    let _ = batch;
+    arrow::compute::cast(col, want)
+        .map(Some)
+        .map_err(|e| table_error(file, format!("column {name} cannot be read as {want}: {e}")))
+}
+
+/// Frame values of one episode collected from the table, before checking completeness.
+#[derive(Default)]
+struct Collected {
+    subop: Vec<Option<f64>>,
+    dedup: Vec<Option<f64>>,
+    chunk: Vec<Option<i64>>,
+    keep: Vec<Option<bool>>,
+    seen: Vec<bool>,
+}
+
+/// Reads a sidecar score table for `source`. Every row must name an episode of the source
+/// and a frame inside it; an episode with rows must have a row for every frame.
+pub fn from_sidecar(path: &Path, source: &dyn Source) -> Result<DatasetScores, ScoreError> {
+    let file = File::open(path).map_err(|e| table_error(path, format!("cannot open: {e}")))?;
+    let reader = ParquetRecordBatchReaderBuilder::try_new(file)
+        .map_err(|e| table_error(path, format!("not a Parquet file: {e}")))?
+        .build()
+        .map_err(|e| table_error(path, format!("cannot read: {e}")))?;
+    let index: HashMap<&str, usize> =
+        source.episodes().iter().enumerate().map(|(i, e)| (e.key.as_str(), i)).collect();
+    let mut collected: Vec<Option<Collected>> = (0..source.episodes().len()).map(|_| None).collect();
+    let (mut has_subop, mut has_dedup, mut has_keep, mut has_chunk) = (false, false, false, false);
+    for batch in reader {
+        let batch = batch.map_err(|e| table_error(path, format!("cannot read a row group: {e}")))?;
+        let episode = column(&batch, "episode", path, &DataType::Utf8)?
+            .ok_or_else(|| table_error(path, "missing column episode"))?;
+        let frame = column(&batch, "frame", path, &DataType::Int64)?.ok_or_else(|| table_error(path, "missing column frame"))?;
+        let subop = column(&batch, "subop_score", path, &DataType::Float64)?;
+        let dedup = column(&batch, "dedup_max_sim", path, &DataType::Float64)?;
+        let chunk = column(&batch, "dedup_chunk", path, &DataType::Int64)?;
+        let keep = column(&batch, "keep", path, &DataType::Boolean)?;
+        has_subop |= subop.is_some();
+        has_dedup |= dedup.is_some();
+        has_keep |= keep.is_some();
+        has_chunk |= chunk.is_some();
+        let episode = episode.as_any().downcast_ref::<StringArray>().expect("cast to utf8");
+        let frame = frame.as_any().downcast_ref::<Int64Array>().expect("cast to int64");
+        let f64_col = |a: &Option<ArrayRef>| a.as_ref().map(|a| a.as_any().downcast_ref::<Float64Array>().expect("cast").clone());
+        let (subop, dedup) = (f64_col(&subop), f64_col(&dedup));
+        let chunk = chunk.as_ref().map(|a| a.as_any().downcast_ref::<Int64Array>().expect("cast").clone());
+        let keep = keep.as_ref().map(|a| a.as_any().downcast_ref::<BooleanArray>().expect("cast").clone());
+        for row in 0..batch.num_rows() {
+            if episode.is_null(row) || frame.is_null(row) {
+                return Err(table_error(path, format!("row {row}: episode and frame must not be null")));
+            }
+            let key = episode.value(row);
+            let &ep = index.get(key).ok_or_else(|| {
+                table_error(path, format!("episode {key} is not in {}", source.info().path.display()))
+            })?;
+            let len = source.episodes()[ep].len;
+            let f = frame.value(row);
+            if f < 0 || f as usize >= len {
+                return Err(table_error(path, format!("episode {key}: frame {f} is outside its {len} frames")));
+            }
+            let c = collected[ep].get_or_insert_with(|| Collected {
+                subop: vec![None; len],
+                dedup: vec![None; len],
+                chunk: vec![None; len],
+                keep: vec![None; len],
+                seen: vec![false; len],
+            });
+            let f = f as usize;
+            if c.seen[f] {
+                return Err(table_error(path, format!("episode {key}: frame {f} appears twice")));
+            }
+            c.seen[f] = true;
+            let get = |a: &Option<Float64Array>| a.as_ref().filter(|a| !a.is_null(row)).map(|a| a.value(row));
+            c.subop[f] = get(&subop);
+            c.dedup[f] = get(&dedup);
+            c.chunk[f] = chunk.as_ref().filter(|a| !a.is_null(row)).map(|a| a.value(row));
+            c.keep[f] = keep.as_ref().filter(|a| !a.is_null(row)).map(|a| a.value(row));
+        }
+    }
+    let fps = source.info().fps;
+    let mut episodes = Vec::with_capacity(collected.len());
+    for (ep, c) in collected.into_iter().enumerate() {
+        let key = &source.episodes()[ep].key;
+        let Some(c) = c else {
+            episodes.push(EpisodeScoreSet::default());
+            continue;
+        };
+        if let Some(missing) = c.seen.iter().position(|s| !s) {
+            return Err(table_error(path, format!("episode {key}: no row for frame {missing}; a scored episode needs every frame")));
+        }
+        let complete = |values: &[Option<f64>], name: &str| -> Result<Option<Vec<f64>>, ScoreError> {
+            if values.iter().all(Option::is_none) {
+                return Ok(None);
+            }
+            values
+                .iter()
+                .enumerate()
+                .map(|(f, v)| v.ok_or_else(|| table_error(path, format!("episode {key}: {name} is null at frame {f}"))))
+                .collect::<Result<Vec<_>, _>>()
+                .map(Some)
+        };
+        let subop = if has_subop { complete(&c.subop, "subop_score")? } else { None };
+        let dedup_frames = if has_dedup { complete(&c.dedup.iter().map(|v| v.or(Some(f64::NAN))).collect::<Vec<_>>(), "dedup_max_sim")? } else { None };
+        let dedup_chunks = match dedup_frames {
+            None => vec![],
+            Some(values) if has_chunk && c.chunk.iter().all(Option::is_some) => {
+                let ids: Vec<i64> = c.chunk.iter().map(|v| v.unwrap()).collect();
+                chunks_from_ids(&ids, &values)
+            }
+            Some(values) => {
+                let fps = fps.ok_or_else(|| table_error(path, "dedup_max_sim without dedup_chunk needs the dataset's fps"))?;
+                let steps = timeline::steps_for_seconds(2.0, fps).map_err(|e| table_error(path, e.to_string()))?;
+                let ranges = timeline::dedup_chunks(values.len(), steps).map_err(|e| table_error(path, e.to_string()))?;
+                ranges.into_iter().map(|r| ChunkSimilarity { max_sim: chunk_value(&values[r.clone()]), start: r.start, end: r.end }).collect()
+            }
+        };
+        let keep = if has_keep && c.keep.iter().any(Option::is_some) {
+            Some(c.keep.iter().map(|k| k.unwrap_or(true)).collect())
+        } else {
+            None
+        };
+        if let Some(s) = &subop {
+            if let Some(f) = s.iter().position(|v| !v.is_finite()) {
+                return Err(table_error(path, format!("episode {key}: subop_score is not finite at frame {f}")));
+            }
+        }
+        episodes.push(EpisodeScoreSet { subop, dedup_chunks, keep });
+    }
+    Ok(DatasetScores { origin: format!("{} (sidecar)", path.display()), episodes })
+}
+
+/// A chunk's similarity from its frames: they should agree; if not, the largest counts.
+fn chunk_value(values: &[f64]) -> f64 {
+    values.iter().copied().filter(|v| !v.is_nan()).fold(f64::NAN, f64::max)
+}
+
+fn chunks_from_ids(ids: &[i64], values: &[f64]) -> Vec<ChunkSimilarity> {
+    let mut chunks = Vec::new();
+    let mut start = 0;
+    for f in 1..=ids.len() {
+        if f == ids.len() || ids[f] != ids[start] {
+            chunks.push(ChunkSimilarity { start, end: f, max_sim: chunk_value(&values[start..f]) });
+            start = f;
+        }
+    }
+    chunks
+}
+
+/// Writes the sidecar table: one row per frame of every episode, scores broadcast from
+/// chunks to frames, `keep` when a decision was made. `metadata` lands in the Parquet
+/// key-value metadata (settings, thresholds, where the scores came from).
+pub fn write_sidecar(
+    path: &Path,
+    source: &dyn Source,
+    scores: &DatasetScores,
+    keep: Option<&[Vec<bool>]>,
+    metadata: Vec<(String, String)>,
+) -> Result<(), ScoreError> {
+    let mut episode = Vec::new();
+    let mut frame = Vec::new();
+    let mut subop: Vec<Option<f64>> = Vec::new();
+    let mut dedup: Vec<Option<f64>> = Vec::new();
+    let mut chunk: Vec<Option<i64>> = Vec::new();
+    let mut keep_col: Vec<Option<bool>> = Vec::new();
+    for (i, entry) in source.episodes().iter().enumerate() {
+        let s = &scores.episodes[i];
+        let mut frame_chunk = vec![None; entry.len];
+        let mut frame_sim = vec![None; entry.len];
+        for (c, ch) in s.dedup_chunks.iter().enumerate() {
+            for f in ch.start..ch.end.min(entry.len) {
+                frame_chunk[f] = Some(c as i64);
+                frame_sim[f] = Some(ch.max_sim);
+            }
+        }
+        for f in 0..entry.len {
+            episode.push(entry.key.clone());
+            frame.push(f as i64);
+            subop.push(s.subop.as_ref().map(|v| v[f]));
+            dedup.push(frame_sim[f]);
+            chunk.push(frame_chunk[f]);
+            keep_col.push(keep.map(|k| k[i][f]));
+        }
+    }
+    let mut fields = vec![Field::new("episode", DataType::Utf8, false), Field::new("frame", DataType::Int64, false)];
+    let mut columns: Vec<ArrayRef> = vec![Arc::new(StringArray::from(episode)), Arc::new(Int64Array::from(frame))];
+    fields.push(Field::new("subop_score", DataType::Float64, true));
+    columns.push(Arc::new(Float64Array::from(subop)));
+    fields.push(Field::new("dedup_max_sim", DataType::Float64, true));
+    columns.push(Arc::new(Float64Array::from(dedup)));
+    fields.push(Field::new("dedup_chunk", DataType::Int64, true));
+    columns.push(Arc::new(Int64Array::from(chunk)));
+    if keep.is_some() {
+        fields.push(Field::new("keep", DataType::Boolean, true));
+        columns.push(Arc::new(BooleanArray::from(keep_col)));
+    }
+    let schema = Arc::new(Schema::new(fields));
+    let batch = RecordBatch::try_new(schema.clone(), columns).map_err(|e| table_error(path, e.to_string()))?;
+    let props = WriterProperties::builder()
+        .set_key_value_metadata(Some(metadata.into_iter().map(|(k, v)| KeyValue::new(k, v)).collect()))
+        .build();
+    let out = File::create(path).map_err(|e| table_error(path, format!("cannot create: {e}")))?;
+    let mut writer = ArrowWriter::try_new(out, schema, Some(props)).map_err(|e| table_error(path, e.to_string()))?;
+    writer.write(&batch).map_err(|e| table_error(path, e.to_string()))?;
+    writer.close().map_err(|e| table_error(path, e.to_string()))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chunk_ids_group_consecutive_frames() {
+        let chunks = chunks_from_ids(&[0, 0, 0, 1, 1, 2], &[0.1, 0.1, 0.1, 0.9, 0.9, f64::NAN]);
+        assert_eq!(chunks.len(), 3);
+        assert_eq!((chunks[1].start, chunks[1].end, chunks[1].max_sim), (3, 5, 0.9));
+        assert!(chunks[2].max_sim.is_nan());
+    }
+}

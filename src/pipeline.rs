@@ -1,0 +1,62 @@
+//! The shared back half of every writing command: plan in, native output out, atomically.
+
+use std::path::{Path, PathBuf};
+
+use scizor_episode::{Driver, DriverError, Segment, SinkOptions, SinkReport, Source};
+
+use crate::output::{size_on_disk, OutputError, PendingOutput};
+use crate::progress;
+
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    #[error(transparent)]
+    Driver(#[from] DriverError),
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}
+
+/// What a write produced.
+#[derive(Debug)]
+pub struct Written {
+    pub report: SinkReport,
+    /// Output episode keys, one per segment, in plan order.
+    pub keys: Vec<String>,
+    pub path: PathBuf,
+    pub bytes: u64,
+}
+
+/// Writes every segment of `plan` (one list per source episode, in source order) through
+/// `driver` to `target`. The output appears only when everything succeeded.
+pub fn write_plan(
+    source: &dyn Source,
+    driver: &dyn Driver,
+    target: &Path,
+    force: bool,
+    options: &SinkOptions,
+    plan: &[Vec<Segment>],
+    quiet: bool,
+    verb: &str,
+) -> Result<Written, PipelineError> {
+    let pending = PendingOutput::prepare(target, &[source.info().path.as_path()], force)?;
+    let shown = |mut e: DriverError| {
+        // Errors about the output name the target, not the temporary file behind it.
+        if e.location.file == pending.temp_path() {
+            e.location.file = target.to_path_buf();
+        }
+        e
+    };
+    let mut sink = driver.create(pending.temp_path(), source, options).map_err(shown)?;
+    let bar = progress::episodes_bar(plan.len(), quiet, verb);
+    let mut keys = Vec::new();
+    for segments in plan {
+        for segment in segments {
+            keys.push(sink.write_segment(source, segment).map_err(shown)?);
+        }
+        bar.inc(1);
+    }
+    let report = sink.finish().map_err(shown)?;
+    bar.finish_and_clear();
+    let path = pending.commit()?;
+    let bytes = size_on_disk(&path);
+    Ok(Written { report, keys, path, bytes })
+}
