@@ -4,8 +4,7 @@ use std::fmt;
 
 /// The numeric element types robot datasets store. Kept small and explicit so every driver
 /// maps its native types onto the same set and round trips keep the exact width.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum DType {
     Bool,
     U8,
@@ -52,6 +51,13 @@ impl DType {
 
     pub fn is_float(self) -> bool {
         matches!(self, DType::F16 | DType::F32 | DType::F64)
+    }
+}
+
+/// Serialised in numpy's spelling, the one users read everywhere else.
+impl serde::Serialize for DType {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_str(self.numpy_name())
     }
 }
 

@@ -16,6 +16,13 @@ pub const PER_EPISODE_NAMES: &[&str] = &["src_demo_inds"];
 pub const SAMPLE_MASK: &str = "scizor_sample_mask";
 /// Per-step removal reasons written by `--mode mask`.
 pub const REMOVAL_REASON: &str = "scizor_removal_reason";
+/// Datasets robomimic always reads per step; a row count other than `num_samples` there is
+/// an inconsistent file, not a per-episode array.
+pub fn must_be_per_step(path: &str) -> bool {
+    ["actions", "rewards", "dones", "states", SAMPLE_MASK, REMOVAL_REASON, "subop_score"].contains(&path)
+        || ["obs/", "next_obs/", "action_dict/"].iter().any(|p| path.starts_with(p))
+}
+
 pub const PROVENANCE_ATTRS: &[&str] = &["scizor_source_demo", "scizor_source_start", "scizor_source_end"];
 
 /// One `data/demo_<i>` group.
@@ -102,10 +109,25 @@ pub fn walk_demo(
     demo: &Demo,
     group: &Group,
 ) -> Result<(Vec<Member>, Vec<String>), DriverError> {
+    let (members, groups, mut problems) = walk_demo_reporting(file, demo, group)?;
+    match problems.is_empty() {
+        true => Ok((members, groups)),
+        false => Err(problems.remove(0)),
+    }
+}
+
+/// Like `walk_demo`, but inconsistent datasets are collected rather than fatal, so
+/// `validate` can list every one.
+pub fn walk_demo_reporting(
+    file: &Path,
+    demo: &Demo,
+    group: &Group,
+) -> Result<(Vec<Member>, Vec<String>, Vec<DriverError>), DriverError> {
     let mut members = Vec::new();
     let mut groups = Vec::new();
-    walk(file, demo, group, "", &mut members, &mut groups)?;
-    Ok((members, groups))
+    let mut problems = Vec::new();
+    walk(file, demo, group, "", &mut members, &mut groups, &mut problems)?;
+    Ok((members, groups, problems))
 }
 
 fn walk(
@@ -115,6 +137,7 @@ fn walk(
     prefix: &str,
     members: &mut Vec<Member>,
     groups: &mut Vec<String>,
+    problems: &mut Vec<DriverError>,
 ) -> Result<(), DriverError> {
     let names = group
         .member_names()
@@ -123,7 +146,7 @@ fn walk(
         let path = if prefix.is_empty() { name.clone() } else { format!("{prefix}/{name}") };
         if let Ok(sub) = group.group(&name) {
             groups.push(path.clone());
-            walk(file, demo, &sub, &path, members, groups)?;
+            walk(file, demo, &sub, &path, members, groups, problems)?;
             continue;
         }
         let dataset = group.dataset(&name).map_err(|e| {
@@ -132,6 +155,18 @@ fn walk(
                 .key(path.clone())
         })?;
         let shape = dataset.shape();
+        if must_be_per_step(&path) && shape.first() != Some(&demo.num_samples) {
+            problems.push(
+                DriverError::new(file, format!(
+                    "has {} rows but num_samples is {}",
+                    shape.first().copied().unwrap_or(0),
+                    demo.num_samples
+                ))
+                .episode(demo.name.clone())
+                .key(path),
+            );
+            continue;
+        }
         let top_level = prefix.is_empty();
         let role = if top_level && PER_CHUNK_NAMES.contains(&name.as_str()) {
             Role::PerChunk

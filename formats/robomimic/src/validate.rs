@@ -7,10 +7,8 @@ use std::path::Path;
 use scizor_episode::{DriverError, Violation};
 
 use crate::h5;
-use crate::layout::{self, Role, SAMPLE_MASK};
+use crate::layout::{self, SAMPLE_MASK};
 use crate::source::{open_file, read_masks};
-
-const PER_STEP_TOP_LEVEL: &[&str] = &["actions", "rewards", "dones", "states"];
 
 fn violation(episode: Option<&str>, key: Option<&str>, message: String) -> Violation {
     Violation { episode: episode.map(str::to_string), key: key.map(str::to_string), message }
@@ -57,8 +55,13 @@ pub fn validate(path: &Path) -> Result<Vec<Violation>, DriverError> {
 
 fn check_demo(path: &Path, demo: &layout::Demo, group: &hdf5::Group, out: &mut Vec<Violation>) {
     let name = Some(demo.name.as_str());
-    let (members, _) = match layout::walk_demo(path, demo, group) {
-        Ok(m) => m,
+    let (members, _) = match layout::walk_demo_reporting(path, demo, group) {
+        Ok((members, groups, problems)) => {
+            for p in problems {
+                out.push(violation(name, p.location.key.as_deref(), p.message));
+            }
+            (members, groups)
+        }
         Err(e) => {
             out.push(violation(name, e.location.key.as_deref(), e.message));
             return;
@@ -66,17 +69,6 @@ fn check_demo(path: &Path, demo: &layout::Demo, group: &hdf5::Group, out: &mut V
     };
     if !members.iter().any(|m| m.path == "actions") {
         out.push(violation(name, Some("actions"), "missing dataset actions".into()));
-    }
-    for m in &members {
-        let must_be_per_step = PER_STEP_TOP_LEVEL.contains(&m.path.as_str())
-            || ["obs/", "next_obs/", "action_dict/"].iter().any(|p| m.path.starts_with(p))
-            || m.path == SAMPLE_MASK
-            || m.path == "subop_score";
-        if must_be_per_step && m.role != Role::PerStep {
-            out.push(violation(name, Some(&m.path), format!(
-                "has {} rows but num_samples is {}", m.shape.first().copied().unwrap_or(0), demo.num_samples
-            )));
-        }
     }
     let obs: HashSet<&str> = members.iter().filter_map(|m| m.path.strip_prefix("obs/")).collect();
     let next: HashSet<&str> = members.iter().filter_map(|m| m.path.strip_prefix("next_obs/")).collect();

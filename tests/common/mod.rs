@@ -1,0 +1,96 @@
+//! Shared helpers of the end-to-end tests: the real binary, the real fixtures, the Python
+//! reference clients. A test that needs something missing says what and fails.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn testdata(name: &str) -> PathBuf {
+    let path = root().join("testdata").join(name);
+    assert!(path.exists(), "{} is missing: run testdata/regenerate.sh", path.display());
+    path
+}
+
+/// ../shared/fixtures beside the checkout (CI always has it), or SCIZOR_FIXTURES.
+pub fn fixture(relative: &str) -> PathBuf {
+    let base = std::env::var_os("SCIZOR_FIXTURES")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("../shared/fixtures"));
+    let path = base.join(relative);
+    assert!(
+        path.exists(),
+        "fixture {} not found: the tests read ../shared/fixtures beside the project (or set SCIZOR_FIXTURES)",
+        path.display()
+    );
+    path
+}
+
+/// The interop venv made by scripts/test.sh (h5py, numpy, pyarrow), or SCIZOR_PYTHON.
+pub fn python() -> PathBuf {
+    let path = std::env::var_os("SCIZOR_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("target/venv/bin/python"));
+    assert!(
+        path.exists(),
+        "{} not found: the interop tests need the venv that scripts/test.sh creates (or set SCIZOR_PYTHON)",
+        path.display()
+    );
+    path
+}
+
+pub struct Run {
+    pub status: i32,
+    pub stdout: String,
+    pub stderr: String,
+}
+
+impl Run {
+    pub fn json(&self) -> serde_json::Value {
+        serde_json::from_str(&self.stdout).unwrap_or_else(|e| panic!("stdout is not JSON ({e}):\n{}", self.stdout))
+    }
+
+    pub fn ok(self) -> Self {
+        assert_eq!(self.status, 0, "command failed:\nstdout:\n{}\nstderr:\n{}", self.stdout, self.stderr);
+        self
+    }
+}
+
+fn finish(output: Output) -> Run {
+    Run {
+        status: output.status.code().unwrap_or(-1),
+        stdout: String::from_utf8_lossy(&output.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&output.stderr).into_owned(),
+    }
+}
+
+/// Runs the scizor-convert binary.
+pub fn cli(args: &[&str]) -> Run {
+    finish(Command::new(env!("CARGO_BIN_EXE_scizor-convert")).args(args).output().expect("run scizor-convert"))
+}
+
+/// Runs tests/interop/check_robomimic.py with the venv's h5py.
+pub fn h5py_check(args: &[&str]) -> Run {
+    let script = root().join("tests/interop/check_robomimic.py");
+    finish(Command::new(python()).arg(script).args(args).output().expect("run python"))
+}
+
+/// Runs a Python snippet with the venv (h5py, numpy, pyarrow) and returns its stdout.
+pub fn python_snippet(code: &str, args: &[&str]) -> Run {
+    finish(Command::new(python()).arg("-c").arg(code).args(args).output().expect("run python"))
+}
+
+pub fn s(path: &Path) -> &str {
+    path.to_str().expect("utf-8 path")
+}
+
+/// Files left in a folder, to prove that a failed run wrote nothing.
+pub fn listing(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> =
+        std::fs::read_dir(dir).unwrap().flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect();
+    names.sort();
+    names
+}
