@@ -479,3 +479,93 @@ pub fn read_numeric(ds: &Dataset) -> RawResult<(scizor_episode::DType, Vec<u8>)>
     };
     Ok((dtype, bytes))
 }
+
+#[cfg(test)]
+mod tests {
+    //! On the real h5py-made files of ../shared/fixtures/hdf5/jhdf: every string kind robomimic
+    //! masks and attributes come in, and gzip / LZF chunked datasets with odd chunk shapes.
+    use super::*;
+    use std::path::PathBuf;
+
+    fn fixture(name: &str) -> PathBuf {
+        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures/hdf5/jhdf").join(name);
+        assert!(path.exists(), "fixture {} not found (../shared/fixtures beside the project)", path.display());
+        path
+    }
+
+    fn expected_strings() -> Vec<String> {
+        (0..10).map(|i| format!("string number {i}")).collect()
+    }
+
+    #[test]
+    fn reads_fixed_and_variable_length_strings_of_real_files() {
+        for name in ["test_string_datasets_earliest.hdf5", "test_string_datasets_latest.hdf5"] {
+            let file = hdf5::File::open(fixture(name)).unwrap();
+            for key in ["fixed_length_ascii", "fixed_length_ascii_1_char", "variable_length_ascii", "variable_length_utf8"] {
+                let ds = file.dataset(key).unwrap();
+                assert_eq!(read_string_array(&ds).unwrap(), expected_strings(), "{name}: {key}");
+            }
+        }
+    }
+
+    #[test]
+    fn reads_fixed_length_utf8_as_jhdf_expects() {
+        let file = hdf5::File::open(fixture("utf8-fixed-length.hdf5")).unwrap();
+        let values = read_string_array(&file.dataset("a0").unwrap()).unwrap();
+        let last: Vec<char> = values.iter().map(|v| v.chars().last().unwrap()).collect();
+        assert_eq!(last, vec!['3', '1', '0', '0', '0', '6', '2', '5', '0', '5']);
+        assert!(values.iter().all(|v| v.starts_with("att-1ä@µÜß?")), "{values:?}");
+    }
+
+    #[test]
+    fn copies_row_ranges_of_gzip_and_lzf_chunked_datasets_exactly() {
+        let dir = tempfile::tempdir().unwrap();
+        for name in ["test_compressed_chunked_datasets_earliest.hdf5", "test_compressed_chunked_datasets_latest.hdf5"] {
+            let src = hdf5::File::open(fixture(name)).unwrap();
+            let out = hdf5::File::create(dir.path().join(format!("out-{name}"))).unwrap();
+            for key in ["float/float32", "float/float64lzf", "int/int8", "int/int16lzf", "int/int32"] {
+                let ds = src.dataset(key).unwrap();
+                let leaf = key.replace('/', "_");
+                copy_rows(&ds, &out, &leaf, 2, 6).unwrap();
+                let copy = out.dataset(&leaf).unwrap();
+                assert_eq!(copy.shape(), vec![4, 5], "{name}: {key}");
+                let values: Vec<f64> = copy.read_raw().unwrap();
+                let expected: Vec<f64> = (10..30).map(|v| v as f64).collect();
+                assert_eq!(values, expected, "{name}: {key}");
+                assert_eq!(copy.filters(), ds.filters(), "{name}: {key} keeps its filters");
+                assert_eq!(copy.dtype().unwrap().to_descriptor().unwrap(), ds.dtype().unwrap().to_descriptor().unwrap());
+                let (src_chunk, out_chunk) = (ds.chunk().unwrap(), copy.chunk().unwrap());
+                assert_eq!(out_chunk[0], src_chunk[0].min(4), "{name}: {key}");
+                assert_eq!(out_chunk[1..], src_chunk[1..], "{name}: {key}");
+            }
+        }
+    }
+
+    #[test]
+    fn copies_attributes_of_every_kind_from_a_real_file() {
+        let dir = tempfile::tempdir().unwrap();
+        for name in ["test_attribute_earliest.hdf5", "test_attribute_latest.hdf5"] {
+            let src = hdf5::File::open(fixture(name)).unwrap().group("test_group").unwrap();
+            let out = hdf5::File::create(dir.path().join(format!("attrs-{name}"))).unwrap().create_group("g").unwrap();
+            copy_attributes(&src, &out, &["1D_object_references"]).unwrap();
+            let mut copied = out.attr_names().unwrap();
+            copied.sort();
+            assert_eq!(copied.len(), 13, "{name}: {copied:?}");
+            assert!(!copied.contains(&"1D_object_references".to_string()), "skip list honoured");
+            for attr in &copied {
+                let (a, b) = (src.attr(attr).unwrap(), out.attr(attr).unwrap());
+                assert_eq!(a.shape(), b.shape(), "{name}: {attr}");
+                assert_eq!(a.dtype().unwrap().to_descriptor().ok(), b.dtype().unwrap().to_descriptor().ok(), "{name}: {attr}");
+                if let (Ok(x), Ok(y)) = (a.read_raw::<f64>(), b.read_raw::<f64>()) {
+                    assert_eq!(x.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), y.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), "{name}: {attr}");
+                }
+            }
+            assert_eq!(read_string_attr(&out, "scalar_string").unwrap(), read_string_attr(&src, "scalar_string").unwrap());
+            assert_eq!(read_string_attr(&out, "scalar_string").unwrap(), "hello");
+            let grid: Vec<hdf5::types::VarLenUnicode> = out.attr("2d_string").unwrap().read_raw().unwrap();
+            let expected: Vec<hdf5::types::VarLenUnicode> = src.attr("2d_string").unwrap().read_raw().unwrap();
+            assert_eq!(grid, expected);
+            assert_eq!(out.attr("scalar_int").unwrap().read_scalar::<i64>().unwrap(), 123);
+        }
+    }
+}
