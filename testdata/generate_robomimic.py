@@ -9,19 +9,21 @@ follows /work/shared/reference/format-robomimic-hdf5.md; the in-file SCIZOR scor
 of scizor-method.md.
 
 Everything is deterministic: every random stream is a numpy Generator seeded from
-(--seed, demo number, purpose), so the same arguments give byte-identical files, and switching an
-option such as --with-scores does not change the other datasets.
+(--seed, demo number, purpose), so the same arguments give identical contents (byte-identical files
+with gzip or no compression; h5py's LZF leaves its hash table uninitialised, so an LZF chunk's bytes,
+never its decoded values, can differ between runs), and switching an option such as --with-scores
+does not change the other datasets.
 
-Sizes (measured on 2 CPU cores, h5py 3.16 / HDF5 2.0, 84x84 images, 2 cameras, next_obs on):
-  --demos 300 --min-len 200 --max-len 300 --compress gzip   -> about 2.0 GB in about 4 min
-  --demos 150 --min-len 200 --max-len 300 --compress gzip   -> about 1.0 GB (>= 1e9 bytes), about 2 min
-A gzip'd 84x84 frame takes about 13-14 KB (ratio about 1.6x against the raw 21 KB), so the file
-size is roughly 2 (obs + next_obs) x cameras x total steps x 13.5 KB.
+Sizes (measured on 2 CPU cores, h5py 3.16 / HDF5 2.0; 84x84 images, 2 cameras, next_obs on, the
+default --image-noise 2, which gzips a frame to about 10.4 KB, ratio about 2x):
+  --demos 100 --min-len 200 --max-len 300 --compress gzip   -> 1.08 GB (>= 1 GiB), 25776 steps, 76 s
+  --demos 300 --min-len 200 --max-len 300 --compress gzip   -> 3.17 GB, 75975 steps, about 4 min
+The size is roughly 2 (obs + next_obs) x cameras x total steps x 10.4 KB.  --image-noise 0 renders
+clean, flat-shaded frames (about 0.6 KB a frame); the committed fixtures use it to stay small.
 
 Examples:
-  generate_robomimic.py --out testdata/robomimic_small.hdf5 --demos 12 --min-len 60 --max-len 140 \\
-      --with-scores --shuffle-names --sidecar testdata/robomimic_small_scores.parquet
-  generate_robomimic.py --out /tmp/big.hdf5 --demos 150 --min-len 200 --max-len 300 --compress gzip
+  generate_robomimic.py --out /tmp/big.hdf5 --demos 100 --min-len 200 --max-len 300 --compress gzip
+  testdata/regenerate.sh      (the committed fixtures; see testdata/README.md)
 """
 
 from __future__ import annotations
@@ -207,8 +209,9 @@ def render_camera(rng: np.random.Generator, traj: Trajectory, size: int, camera_
     """(N, H, W, 3) uint8 frames that gzip like camera images.
 
     Smooth colour gradients and a table give long runs of similar bytes, a moving cube and gripper
-    change each frame, and +-2 grey levels of sensor noise keep gzip from collapsing them, so the
-    ratio lands near real robomimic frames instead of the 50x a noiseless synthetic image gets.
+    change each frame, and +-noise grey levels of sensor noise plus exposure flicker keep gzip from
+    collapsing them: with noise 2 the ratio is about 2x, near real robomimic frames, instead of the
+    ~35x of a noiseless synthetic image.  noise 0 is that clean render (for small fixtures).
     """
     n = len(traj.actions)
     yy, xx = np.meshgrid(np.linspace(0, 1, size, dtype=np.float32), np.linspace(0, 1, size, dtype=np.float32), indexing="ij")

@@ -97,12 +97,15 @@ fn absolute_and_fractional_thresholds_follow_numpy() {
 fn alpha_mix_changes_the_decision_as_the_reference_does() {
     let dir = tempfile::tempdir().unwrap();
     let plain = dir.path().join("alpha0.hdf5");
-    let a0 = prune(&plain, &["--alpha", "0", "--subop-threshold", "0.3"]);
-    expect_removal(&plain, &["--alpha", "0", "--subop-threshold", "0.3", "--dedup-remove", "0.003"]);
-    let mixed = dir.path().join("alpha1.hdf5");
-    let a1 = prune(&mixed, &["--alpha", "1", "--subop-threshold", "0.3"]);
-    expect_removal(&mixed, &["--alpha", "1", "--subop-threshold", "0.3", "--dedup-remove", "0.003"]);
+    let a0 = prune(&plain, &["--alpha", "0", "--subop-remove", "0.3"]);
+    expect_removal(&plain, &["--alpha", "0", "--subop-remove", "0.3", "--dedup-remove", "0.003"]);
+    // alpha = 1 scores every frame with its demo's mean: whole demos go or stay.
+    let mean_only = dir.path().join("alpha1.hdf5");
+    let a1 = prune(&mean_only, &["--alpha", "1", "--subop-remove", "0.3", "--dedup-remove", "0"]);
+    expect_removal(&mean_only, &["--alpha", "1", "--subop-remove", "0.3"]);
     assert_ne!(a0["transitions_kept"], a1["transitions_kept"]);
+    assert_eq!(n(&a1, "episodes_copied_whole"), n(&a1, "episodes_out"), "{a1}");
+    assert!(n(&a1, "episodes_out") < 12);
 }
 
 #[test]

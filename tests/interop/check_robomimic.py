@@ -46,6 +46,11 @@ PER_EPISODE = frozenset({"src_demo_inds"})
 NOT_PER_STEP = PER_CHUNK | PER_EPISODE  # names whose first dimension may coincide with num_samples
 SAMPLE_MASK = "scizor_sample_mask"
 SCIZOR_ATTRS = ("scizor_source_demo", "scizor_source_start", "scizor_source_end")
+# /data attribute where scizor-convert records the settings of the run (a JSON string).
+RUN_SETTINGS = frozenset({"scizor_settings"})
+# Per-step datasets --mode mask may add next to scizor_sample_mask: the removal reason bits,
+# and subop_score (the reference layout) when the source had none.
+MASK_MODE_EXTRAS = ("scizor_removal_reason", "subop_score")
 BLOCK_BYTES = 64 << 20  # read big datasets in row blocks so 1 GB files do not need 1 GB of RAM
 MAX_DETAIL = 5  # frames listed per violation before summarising
 
@@ -609,7 +614,7 @@ def check_overlaps(segments: list, r: Report) -> None:
 
 def check_file_attrs(sdata: h5py.Group, odata: h5py.Group, segments_total: int, n_demos: int, r: Report) -> None:
     """/data attributes: copied verbatim except total (= sum of num_samples) and LIBERO num_demos."""
-    compare_attrs("/data", sdata, odata, r, skip=frozenset({"total", "num_demos"}))
+    compare_attrs("/data", sdata, odata, r, skip=frozenset({"total", "num_demos"}), allow_extra=RUN_SETTINGS)
     for name, expected in (("total", segments_total), ("num_demos", n_demos)):
         if name not in sdata.attrs:
             if name in odata.attrs:
@@ -719,9 +724,13 @@ def cmd_check_prune(args) -> tuple:
 
 
 def is_mask_path(path: str, demo_names: set) -> bool:
-    """/data/<demo>/scizor_sample_mask of a source demo: the one object --mode mask may add."""
+    """What --mode mask may add: /data/<demo>/scizor_sample_mask (and the removal reasons, and
+    subop_score where the source had none) of a source demo, and /data@scizor_settings."""
+    if path == "/data@scizor_settings":
+        return True
     parts = path.strip("/").split("/")
-    return len(parts) == 3 and parts[0] == "data" and parts[1] in demo_names and parts[2] == SAMPLE_MASK
+    return (len(parts) == 3 and parts[0] == "data" and parts[1] in demo_names
+            and parts[2] in (SAMPLE_MASK,) + MASK_MODE_EXTRAS)
 
 
 def cmd_check_mask(args) -> tuple:
@@ -729,8 +738,9 @@ def cmd_check_mask(args) -> tuple:
     with h5py.File(args.src, "r") as src:
         demos = sorted(src["data"].keys(), key=lambda x: (demo_number(x) is None, demo_number(x) or 0, x))
         lengths = {d: int(src["data"][d].attrs["num_samples"]) for d in demos}
-    stats = compare_files(args.src, args.out, r, allow_extra=lambda p: is_mask_path(p, set(demos)),
-                          skip=lambda p: is_mask_path(p, set(demos)))
+    names = set(demos)
+    rewritten = lambda p: is_mask_path(p, names) and not p.endswith("/subop_score")
+    stats = compare_files(args.src, args.out, r, allow_extra=lambda p: is_mask_path(p, names), skip=rewritten)
     zeros = ones = 0
     per_demo = {}
     with h5py.File(args.out, "r") as out:
