@@ -175,108 +175,134 @@ pub fn storage(ds: &Dataset) -> Storage {
     Storage { chunks: ds.chunk(), filters }
 }
 
-/// Creates `dst_parent/name` as rows `[start, end)` of `src`: same datatype, the same
-/// creation properties (chunk shape, filter pipeline, fill value) and every attribute.
+/// A new dataset shaped like `src` with `rows` rows, before any data is written.
+pub(crate) struct RowSlice {
+    pub out: OwnedId,
+    pub dtype: OwnedId,
+    /// Source dimensions.
+    pub dims: Vec<hsize_t>,
+    /// Chunk shape of the source and of the output (first dimension possibly clamped).
+    pub src_chunk: Option<Vec<hsize_t>>,
+    pub out_chunk: Option<Vec<hsize_t>>,
+    /// Bytes of one row (one step).
+    pub step_bytes: usize,
+    pub variable: bool,
+}
+
+/// Creates `dst_parent/name` with the datatype, creation properties (chunk shape, filter
+/// pipeline, fill value) and trailing dimensions of `src`, and `rows` rows.
 ///
 /// The chunk's first dimension is clamped to the new length when the segment is shorter
 /// than one chunk, because HDF5 refuses a chunk larger than a fixed-size dataset; that is
 /// the only property that can differ from the source.
-pub fn copy_rows(
-    src: &Dataset,
-    dst_parent: &Location,
-    name: &str,
-    start: usize,
-    end: usize,
-) -> RawResult<()> {
+fn create_row_slice(src: &Dataset, dst_parent: &Location, name: &str, start: usize, end: usize) -> RawResult<RowSlice> {
     let cname = cstring(name)?;
     let rows = end - start;
-    let what = format!("copy rows {start}..{end} into {name}");
-    let created = hdf5::sync::sync(|| -> RawResult<OwnedId> {
-        unsafe {
-            let dtype = check_id(H5Dget_type(src.id()), &what)?;
-            let space = check_id(H5Dget_space(src.id()), &what)?;
-            let (dims, maxdims) = space_dims(space.0)?
-                .filter(|(d, _)| !d.is_empty())
-                .ok_or_else(|| RawError(format!("{name} has no rows to slice")))?;
-            if end as hsize_t > dims[0] || start > end {
-                return Err(RawError(format!(
-                    "rows {start}..{end} are outside {name}, which has {} rows",
-                    dims[0]
-                )));
-            }
-            let dcpl = check_id(H5Pcopy(check_id(H5Dget_create_plist(src.id()), &what)?.0), &what)?;
-            let mut step_bytes = H5Tget_size(dtype.0);
-            for d in &dims[1..] {
-                step_bytes *= *d as usize;
-            }
-            let mut out_dims = dims.clone();
-            out_dims[0] = rows as hsize_t;
-            let mut out_max = maxdims.clone();
-            if out_max[0] != H5S_UNLIMITED {
-                out_max[0] = rows as hsize_t;
-            }
-            let mut block_rows = (COPY_BLOCK_BYTES / step_bytes.max(1)).max(1);
-            if H5Pget_layout(dcpl.0) == H5D_layout_t::H5D_CHUNKED {
-                let mut chunk = vec![0 as hsize_t; dims.len()];
-                let n = H5Pget_chunk(dcpl.0, chunk.len() as i32, chunk.as_mut_ptr());
-                if n as usize == dims.len() {
-                    if rows > 0 && chunk[0] > rows as hsize_t && out_max[0] != H5S_UNLIMITED {
-                        chunk[0] = rows as hsize_t;
-                        check(
-                            H5Pset_chunk(dcpl.0, chunk.len() as i32, chunk.as_ptr()),
-                            &what,
-                        )?;
-                    }
-                    // Write whole destination chunks per call, so none is compressed twice.
-                    let c0 = chunk[0].max(1) as usize;
-                    block_rows = (block_rows / c0).max(1) * c0;
+    let what = format!("create {name}");
+    hdf5::sync::sync(|| unsafe {
+        let dtype = check_id(H5Dget_type(src.id()), &what)?;
+        let space = check_id(H5Dget_space(src.id()), &what)?;
+        let (dims, maxdims) = space_dims(space.0)?
+            .filter(|(d, _)| !d.is_empty())
+            .ok_or_else(|| RawError(format!("{name} has no rows to slice")))?;
+        if end as hsize_t > dims[0] || start > end {
+            return Err(RawError(format!("rows {start}..{end} are outside {name}, which has {} rows", dims[0])));
+        }
+        let dcpl = check_id(H5Pcopy(check_id(H5Dget_create_plist(src.id()), &what)?.0), &what)?;
+        let mut step_bytes = H5Tget_size(dtype.0);
+        for d in &dims[1..] {
+            step_bytes *= *d as usize;
+        }
+        let mut out_dims = dims.clone();
+        out_dims[0] = rows as hsize_t;
+        let mut out_max = maxdims.clone();
+        if out_max[0] != H5S_UNLIMITED {
+            out_max[0] = rows as hsize_t;
+        }
+        let (mut src_chunk, mut out_chunk) = (None, None);
+        if H5Pget_layout(dcpl.0) == H5D_layout_t::H5D_CHUNKED {
+            let mut chunk = vec![0 as hsize_t; dims.len()];
+            let n = H5Pget_chunk(dcpl.0, chunk.len() as i32, chunk.as_mut_ptr());
+            if n as usize == dims.len() {
+                src_chunk = Some(chunk.clone());
+                if rows > 0 && chunk[0] > rows as hsize_t && out_max[0] != H5S_UNLIMITED {
+                    chunk[0] = rows as hsize_t;
+                    check(H5Pset_chunk(dcpl.0, chunk.len() as i32, chunk.as_ptr()), &what)?;
                 }
+                out_chunk = Some(chunk);
             }
-            let out_space =
-                check_id(H5Screate_simple(out_dims.len() as i32, out_dims.as_ptr(), out_max.as_ptr()), &what)?;
-            let out = check_id(
-                H5Dcreate2(dst_parent.id(), cname.as_ptr(), dtype.0, out_space.0, H5P_DEFAULT, dcpl.0, H5P_DEFAULT),
+        }
+        let out_space =
+            check_id(H5Screate_simple(out_dims.len() as i32, out_dims.as_ptr(), out_max.as_ptr()), &what)?;
+        let out = check_id(
+            H5Dcreate2(dst_parent.id(), cname.as_ptr(), dtype.0, out_space.0, H5P_DEFAULT, dcpl.0, H5P_DEFAULT),
+            &what,
+        )?;
+        let variable = has_variable_data(dtype.0);
+        Ok(RowSlice { out, dtype, dims, src_chunk, out_chunk, step_bytes, variable })
+    })
+}
+
+/// Creates `dst_parent/name` as rows `[start, end)` of `src`: same datatype, creation
+/// properties and every attribute (see `create_row_slice`).
+///
+/// Deflate / shuffle chunked data goes through `chunks::copy_rows_direct`, which moves
+/// stored chunks itself and (de)compresses in parallel; anything else goes through
+/// libhdf5's hyperslab reads and writes in whole destination chunks.
+pub fn copy_rows(src: &Dataset, dst_parent: &Location, name: &str, start: usize, end: usize) -> RawResult<()> {
+    let slice = create_row_slice(src, dst_parent, name, start, end)?;
+    if !crate::chunks::copy_rows_direct(src, &slice, start, end)? {
+        copy_rows_through_hdf5(src, &slice, name, start, end)?;
+    }
+    // Hand the identifier to the high-level type, which closes it when dropped.
+    let out: Dataset = unsafe { hdf5::from_id(slice.out.0) }.map_err(|e| RawError(format!("{name}: {e}")))?;
+    std::mem::forget(slice.out);
+    copy_attributes(src, &out, &[])
+}
+
+fn copy_rows_through_hdf5(src: &Dataset, slice: &RowSlice, name: &str, start: usize, end: usize) -> RawResult<()> {
+    let what = format!("copy rows {start}..{end} into {name}");
+    let rows = end - start;
+    let dims = &slice.dims;
+    let mut block_rows = (COPY_BLOCK_BYTES / slice.step_bytes.max(1)).max(1);
+    if let Some(chunk) = &slice.out_chunk {
+        // Write whole destination chunks per call, so none is compressed twice.
+        let c0 = chunk[0].max(1) as usize;
+        block_rows = (block_rows / c0).max(1) * c0;
+    }
+    hdf5::sync::sync(|| unsafe {
+        let mut buf: Vec<u8> = Vec::new();
+        let mut done = 0usize;
+        while done < rows {
+            let n = block_rows.min(rows - done);
+            buf.resize(n * slice.step_bytes, 0);
+            let mut count = dims.clone();
+            count[0] = n as hsize_t;
+            let mut src_offset = vec![0 as hsize_t; dims.len()];
+            src_offset[0] = (start + done) as hsize_t;
+            let mut dst_offset = vec![0 as hsize_t; dims.len()];
+            dst_offset[0] = done as hsize_t;
+            let mem = check_id(H5Screate_simple(count.len() as i32, count.as_ptr(), std::ptr::null()), &what)?;
+            let file_sel = check_id(H5Dget_space(src.id()), &what)?;
+            check(
+                H5Sselect_hyperslab(file_sel.0, H5S_seloper_t::H5S_SELECT_SET, src_offset.as_ptr(), std::ptr::null(), count.as_ptr(), std::ptr::null()),
                 &what,
             )?;
-            let variable = has_variable_data(dtype.0);
-            let mut buf: Vec<u8> = Vec::new();
-            let mut done = 0usize;
-            while done < rows {
-                let n = block_rows.min(rows - done);
-                buf.resize(n * step_bytes, 0);
-                let mut count = dims.clone();
-                count[0] = n as hsize_t;
-                let mut src_offset = vec![0 as hsize_t; dims.len()];
-                src_offset[0] = (start + done) as hsize_t;
-                let mut dst_offset = vec![0 as hsize_t; dims.len()];
-                dst_offset[0] = done as hsize_t;
-                let mem = check_id(H5Screate_simple(count.len() as i32, count.as_ptr(), std::ptr::null()), &what)?;
-                let file_sel = check_id(H5Dget_space(src.id()), &what)?;
-                check(
-                    H5Sselect_hyperslab(file_sel.0, H5S_seloper_t::H5S_SELECT_SET, src_offset.as_ptr(), std::ptr::null(), count.as_ptr(), std::ptr::null()),
-                    &what,
-                )?;
-                let dst_sel = check_id(H5Dget_space(out.0), &what)?;
-                check(
-                    H5Sselect_hyperslab(dst_sel.0, H5S_seloper_t::H5S_SELECT_SET, dst_offset.as_ptr(), std::ptr::null(), count.as_ptr(), std::ptr::null()),
-                    &what,
-                )?;
-                check(H5Dread(src.id(), dtype.0, mem.0, file_sel.0, H5P_DEFAULT, buf.as_mut_ptr() as *mut c_void), &what)?;
-                let written = H5Dwrite(out.0, dtype.0, mem.0, dst_sel.0, H5P_DEFAULT, buf.as_ptr() as *const c_void);
-                if variable {
-                    H5Dvlen_reclaim(dtype.0, mem.0, H5P_DEFAULT, buf.as_mut_ptr() as *mut c_void);
-                }
-                check(written, &what)?;
-                done += n;
+            let dst_sel = check_id(H5Dget_space(slice.out.0), &what)?;
+            check(
+                H5Sselect_hyperslab(dst_sel.0, H5S_seloper_t::H5S_SELECT_SET, dst_offset.as_ptr(), std::ptr::null(), count.as_ptr(), std::ptr::null()),
+                &what,
+            )?;
+            check(H5Dread(src.id(), slice.dtype.0, mem.0, file_sel.0, H5P_DEFAULT, buf.as_mut_ptr() as *mut c_void), &what)?;
+            let written = H5Dwrite(slice.out.0, slice.dtype.0, mem.0, dst_sel.0, H5P_DEFAULT, buf.as_ptr() as *const c_void);
+            if slice.variable {
+                H5Dvlen_reclaim(slice.dtype.0, mem.0, H5P_DEFAULT, buf.as_mut_ptr() as *mut c_void);
             }
-            Ok(out)
+            check(written, &what)?;
+            done += n;
         }
-    })?;
-    // Hand the identifier to the high-level type, which closes it when dropped.
-    let out: Dataset =
-        unsafe { hdf5::from_id(created.0) }.map_err(|e| RawError(format!("{what}: {e}")))?;
-    std::mem::forget(created);
-    copy_attributes(src, &out, &[])
+        Ok(())
+    })
 }
 
 /// Reads a 1-D dataset of strings of any HDF5 string kind (fixed-length NULLPAD / NULLTERM /

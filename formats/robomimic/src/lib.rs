@@ -4,6 +4,7 @@
 //! Fidelity first: every dataset, group and attribute travels in its stored datatype with
 //! its chunking and filters, including ones this driver does not know.
 
+mod chunks;
 mod h5;
 mod layout;
 mod sink;

@@ -1,0 +1,383 @@
+//! Direct chunk copies: cutting rows out of deflate / shuffle chunked datasets without
+//! libhdf5's filter pipeline.
+//!
+//! Cutting a demo at frame s re-chunks every dataset from row s, so stored chunks rarely line
+//! up and must be decompressed and recompressed; that work dominates a prune (a plain h5py
+//! script spends nearly all its time in zlib). Here the stored chunks are read as bytes
+//! (H5Dread_chunk), inflated and deflated with libdeflate on every core (rayon), and written
+//! as bytes (H5Dwrite_chunk). A chunk whose rows line up exactly is copied without being
+//! decoded at all. The output has the same chunk shape and the same filter pipeline with the
+//! same parameters, so any HDF5 reader decodes the same values; only the compressed bytes
+//! differ from what zlib would have produced.
+
+use std::cell::RefCell;
+use std::collections::{HashMap, HashSet};
+use std::os::raw::c_void;
+
+use hdf5::filters::Filter;
+use hdf5::Dataset;
+use hdf5_sys::h5::{haddr_t, hsize_t};
+use hdf5_sys::h5d::{H5Dget_chunk_info_by_coord, H5Dread_chunk, H5Dwrite_chunk};
+use hdf5_sys::h5p::H5P_DEFAULT;
+use hdf5_sys::h5t::H5Tget_size;
+use libdeflater::{CompressionLvl, Compressor, Decompressor};
+use rayon::prelude::*;
+
+use crate::h5::{RawError, RawResult, RowSlice};
+
+/// Raw bytes gathered per round trip to libhdf5; bounds memory whatever the demo length.
+const BLOCK_BYTES: usize = 32 << 20;
+const HADDR_UNDEF: haddr_t = haddr_t::MAX;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Stage {
+    Shuffle,
+    Deflate(i32),
+}
+
+/// The filter pipeline, when every filter in it is one this engine implements.
+fn pipeline(ds: &Dataset) -> Option<Vec<Stage>> {
+    ds.filters()
+        .into_iter()
+        .map(|f| match f {
+            Filter::Shuffle => Some(Stage::Shuffle),
+            Filter::Deflate(level) if (1..=9).contains(&level) => Some(Stage::Deflate(level as i32)),
+            _ => None,
+        })
+        .collect()
+}
+
+thread_local! {
+    static COMPRESSORS: RefCell<HashMap<i32, Compressor>> = RefCell::new(HashMap::new());
+    static DECOMPRESSOR: RefCell<Decompressor> = RefCell::new(Decompressor::new());
+}
+
+fn shuffle(data: &[u8], elem: usize) -> Vec<u8> {
+    let n = data.len() / elem;
+    let mut out = data.to_vec();
+    for i in 0..n {
+        for b in 0..elem {
+            out[b * n + i] = data[i * elem + b];
+        }
+    }
+    out
+}
+
+fn unshuffle(data: &[u8], elem: usize) -> Vec<u8> {
+    let n = data.len() / elem;
+    let mut out = data.to_vec();
+    for i in 0..n {
+        for b in 0..elem {
+            out[i * elem + b] = data[b * n + i];
+        }
+    }
+    out
+}
+
+/// Undoes the pipeline on a stored chunk. Bit i of `mask` set means stage i was skipped
+/// when the chunk was written (HDF5 skips an optional filter that would not shrink it).
+fn decode(stored: &[u8], mask: u32, stages: &[Stage], elem: usize, chunk_bytes: usize) -> RawResult<Vec<u8>> {
+    let mut data = stored.to_vec();
+    for (i, stage) in stages.iter().enumerate().rev() {
+        if mask & (1 << i) != 0 {
+            continue;
+        }
+        data = match stage {
+            Stage::Shuffle => unshuffle(&data, elem),
+            Stage::Deflate(_) => DECOMPRESSOR.with(|d| {
+                let mut out = vec![0u8; chunk_bytes];
+                let n = d
+                    .borrow_mut()
+                    .zlib_decompress(&data, &mut out)
+                    .map_err(|e| RawError(format!("a stored chunk does not inflate: {e:?}")))?;
+                out.truncate(n);
+                Ok::<_, RawError>(out)
+            })?,
+        };
+    }
+    if data.len() != chunk_bytes {
+        return Err(RawError(format!("a stored chunk decodes to {} bytes, expected {chunk_bytes}", data.len())));
+    }
+    Ok(data)
+}
+
+/// Applies the pipeline as libhdf5 would, including skipping deflate when it does not shrink
+/// the chunk (the mask bit records that).
+fn encode(raw: Vec<u8>, stages: &[Stage], elem: usize) -> RawResult<(Vec<u8>, u32)> {
+    let mut data = raw;
+    let mut mask = 0u32;
+    for (i, stage) in stages.iter().enumerate() {
+        match stage {
+            Stage::Shuffle => data = shuffle(&data, elem),
+            Stage::Deflate(level) => {
+                let packed = COMPRESSORS.with(|cache| {
+                    let mut cache = cache.borrow_mut();
+                    let compressor = match cache.entry(*level) {
+                        std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+                        std::collections::hash_map::Entry::Vacant(v) => {
+                            let lvl = CompressionLvl::new(*level)
+                                .map_err(|e| RawError(format!("deflate level {level}: {e:?}")))?;
+                            v.insert(Compressor::new(lvl))
+                        }
+                    };
+                    let mut out = vec![0u8; compressor.zlib_compress_bound(data.len())];
+                    let n = compressor
+                        .zlib_compress(&data, &mut out)
+                        .map_err(|e| RawError(format!("deflate failed: {e:?}")))?;
+                    out.truncate(n);
+                    Ok::<_, RawError>(out)
+                })?;
+                if packed.len() < data.len() {
+                    data = packed;
+                } else {
+                    mask |= 1 << i;
+                }
+            }
+        }
+    }
+    Ok((data, mask))
+}
+
+/// Every combination of chunk offsets in the dimensions after the first.
+fn trailing_grid(dims: &[hsize_t], chunk: &[hsize_t]) -> Vec<Vec<hsize_t>> {
+    let mut grid = vec![vec![]];
+    for k in 1..dims.len() {
+        let steps = dims[k].div_ceil(chunk[k].max(1)).max(1);
+        grid = grid
+            .into_iter()
+            .flat_map(|prefix| {
+                (0..steps).map(move |s| {
+                    let mut p = prefix.clone();
+                    p.push(s * chunk[k]);
+                    p
+                })
+            })
+            .collect();
+    }
+    grid
+}
+
+fn offset(first: hsize_t, rest: &[hsize_t]) -> Vec<hsize_t> {
+    let mut o = Vec::with_capacity(rest.len() + 1);
+    o.push(first);
+    o.extend_from_slice(rest);
+    o
+}
+
+/// Copies rows `[start, end)` of `src` into the freshly created `slice.out` chunk by chunk.
+/// Returns false, having written nothing, when the dataset is not one this engine handles
+/// (other filters, variable-length data, unallocated chunks); the caller then copies
+/// through libhdf5.
+pub fn copy_rows_direct(src: &Dataset, slice: &RowSlice, start: usize, end: usize) -> RawResult<bool> {
+    let (Some(src_chunk), Some(out_chunk)) = (&slice.src_chunk, &slice.out_chunk) else { return Ok(false) };
+    if slice.variable || end <= start {
+        return Ok(false);
+    }
+    let Some(stages) = pipeline(src) else { return Ok(false) };
+    if stages.is_empty() {
+        return Ok(false);
+    }
+    let elem = unsafe { H5Tget_size(slice.dtype.0) };
+    let dims = &slice.dims;
+    let grid = trailing_grid(dims, src_chunk);
+    let row_bytes = src_chunk[1..].iter().product::<hsize_t>() as usize * elem;
+    let (c0, o0) = (src_chunk[0] as usize, out_chunk[0] as usize);
+    let (src_chunk_bytes, out_chunk_bytes) = (c0 * row_bytes, o0 * row_bytes);
+    let rows = end - start;
+    let out_rows = rows.div_ceil(o0);
+
+    // Every stored chunk the range needs, with its size; an unallocated one means the fill
+    // value, which only libhdf5 knows how to supply.
+    let first_src = start / c0;
+    let last_src = (end - 1) / c0;
+    let mut stored: HashMap<(usize, usize), (u64, u32)> = HashMap::new();
+    let all_allocated = hdf5::sync::sync(|| {
+        for r in first_src..=last_src {
+            for (g, rest) in grid.iter().enumerate() {
+                let off = offset((r * c0) as hsize_t, rest);
+                let (mut mask, mut addr, mut size) = (0u32, 0 as haddr_t, 0 as hsize_t);
+                let status = unsafe { H5Dget_chunk_info_by_coord(src.id(), off.as_ptr(), &mut mask, &mut addr, &mut size) };
+                if status < 0 || addr == HADDR_UNDEF {
+                    return false;
+                }
+                stored.insert((r, g), (size, mask));
+            }
+        }
+        true
+    });
+    if !all_allocated {
+        return Ok(false);
+    }
+
+    let per_out_row = grid.len() * out_chunk_bytes.max(1);
+    let block = (BLOCK_BYTES / per_out_row).max(1);
+    for block_start in (0..out_rows).step_by(block) {
+        let js = block_start..(block_start + block).min(out_rows);
+        // Output row-chunk j covers output rows [j*o0, ..) = source rows from start + j*o0.
+        let src_range = |j: usize| (start + j * o0, start + ((j + 1) * o0).min(rows));
+        let aligned = |j: usize| {
+            let (a, b) = src_range(j);
+            o0 == c0 && a % c0 == 0 && b - a == c0
+        };
+        let mut needed: HashSet<usize> = HashSet::new();
+        for j in js.clone() {
+            let (a, b) = src_range(j);
+            needed.extend(a / c0..=(b - 1) / c0);
+        }
+        let mut needed: Vec<usize> = needed.into_iter().collect();
+        needed.sort_unstable();
+        let raw: HashMap<(usize, usize), (Vec<u8>, u32)> = hdf5::sync::sync(|| {
+            let mut raw = HashMap::new();
+            for &r in &needed {
+                for (g, rest) in grid.iter().enumerate() {
+                    let (size, _) = stored[&(r, g)];
+                    let mut buf = vec![0u8; size as usize];
+                    let mut mask = 0u32;
+                    let off = offset((r * c0) as hsize_t, rest);
+                    let status = unsafe {
+                        H5Dread_chunk(src.id(), H5P_DEFAULT, off.as_ptr(), &mut mask, buf.as_mut_ptr() as *mut c_void)
+                    };
+                    if status < 0 {
+                        return Err(RawError(format!("HDF5 could not read the stored chunk at {off:?}")));
+                    }
+                    raw.insert((r, g), (buf, mask));
+                }
+            }
+            Ok(raw)
+        })?;
+        // Decode each source chunk once, only those an unaligned output chunk reads.
+        let to_decode: HashSet<usize> = js
+            .clone()
+            .filter(|j| !aligned(*j))
+            .flat_map(|j| {
+                let (a, b) = src_range(j);
+                a / c0..=(b - 1) / c0
+            })
+            .collect();
+        let keys: Vec<(usize, usize)> = raw.keys().filter(|(r, _)| to_decode.contains(r)).copied().collect();
+        let decoded: HashMap<(usize, usize), Vec<u8>> = keys
+            .par_iter()
+            .map(|key| {
+                let (bytes, mask) = &raw[key];
+                decode(bytes, *mask, &stages, elem, src_chunk_bytes).map(|d| (*key, d))
+            })
+            .collect::<RawResult<_>>()?;
+        let jobs: Vec<(usize, usize)> = js.clone().flat_map(|j| (0..grid.len()).map(move |g| (j, g))).collect();
+        let written: Vec<(Vec<hsize_t>, Vec<u8>, u32)> = jobs
+            .par_iter()
+            .map(|&(j, g)| {
+                let out_offset = offset((j * o0) as hsize_t, &grid[g]);
+                let (a, b) = src_range(j);
+                if aligned(j) {
+                    let (bytes, mask) = &raw[&(a / c0, g)];
+                    return Ok((out_offset, bytes.clone(), *mask));
+                }
+                let mut chunk = vec![0u8; out_chunk_bytes];
+                for (t, src_row) in (a..b).enumerate() {
+                    let from = &decoded[&(src_row / c0, g)];
+                    let within = src_row % c0;
+                    chunk[t * row_bytes..(t + 1) * row_bytes]
+                        .copy_from_slice(&from[within * row_bytes..(within + 1) * row_bytes]);
+                }
+                let (bytes, mask) = encode(chunk, &stages, elem)?;
+                Ok((out_offset, bytes, mask))
+            })
+            .collect::<RawResult<_>>()?;
+        hdf5::sync::sync(|| {
+            for (off, bytes, mask) in &written {
+                let status = unsafe {
+                    H5Dwrite_chunk(slice.out.0, H5P_DEFAULT, *mask, off.as_ptr(), bytes.len(), bytes.as_ptr() as *const c_void)
+                };
+                if status < 0 {
+                    return Err(RawError(format!("HDF5 could not write the chunk at {off:?}")));
+                }
+            }
+            Ok(())
+        })?;
+    }
+    Ok(true)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shuffle_round_trips_and_groups_bytes() {
+        let data: Vec<u8> = (0..12).collect();
+        let s = shuffle(&data, 4);
+        assert_eq!(s, vec![0, 4, 8, 1, 5, 9, 2, 6, 10, 3, 7, 11]);
+        assert_eq!(unshuffle(&s, 4), data);
+    }
+
+    #[test]
+    fn encode_then_decode_gives_the_chunk_back() {
+        let chunk: Vec<u8> = (0..4096u32).flat_map(|v| (v / 7).to_le_bytes()).collect();
+        let stages = [Stage::Shuffle, Stage::Deflate(4)];
+        let (bytes, mask) = encode(chunk.clone(), &stages, 4).unwrap();
+        assert_eq!(mask, 0);
+        assert!(bytes.len() < chunk.len() / 4);
+        assert_eq!(decode(&bytes, mask, &stages, 4, chunk.len()).unwrap(), chunk);
+        // Incompressible data is stored with deflate skipped, as libhdf5 does.
+        let noise: Vec<u8> = (0..64u32).map(|v| (v.wrapping_mul(2654435761) >> 13) as u8).collect();
+        let (stored, mask) = encode(noise.clone(), &[Stage::Deflate(9)], 1).unwrap();
+        assert_eq!((stored, mask), (noise.clone(), 1));
+        assert_eq!(decode(&noise, 1, &[Stage::Deflate(9)], 1, 64).unwrap(), noise);
+    }
+
+    #[test]
+    fn the_trailing_grid_covers_partial_edge_chunks() {
+        let grid = trailing_grid(&[10, 84, 84, 3], &[13, 21, 42, 2]);
+        assert_eq!(grid.len(), 4 * 2 * 2);
+        assert_eq!(grid[0], vec![0, 0, 0]);
+        assert_eq!(grid.last().unwrap(), &vec![63, 42, 2]);
+    }
+}
+
+#[cfg(test)]
+mod engine_tests {
+    use super::*;
+
+    fn stored_chunk(ds: &Dataset, off: &[hsize_t]) -> Vec<u8> {
+        hdf5::sync::sync(|| unsafe {
+            let (mut mask, mut addr, mut size) = (0u32, 0 as haddr_t, 0 as hsize_t);
+            assert!(H5Dget_chunk_info_by_coord(ds.id(), off.as_ptr(), &mut mask, &mut addr, &mut size) >= 0);
+            let mut buf = vec![0u8; size as usize];
+            assert!(H5Dread_chunk(ds.id(), H5P_DEFAULT, off.as_ptr(), &mut mask, buf.as_mut_ptr() as *mut c_void) >= 0);
+            buf
+        })
+    }
+
+    #[test]
+    fn cuts_shuffled_deflated_chunks_exactly_and_moves_aligned_ones_undecoded() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = hdf5::File::create(dir.path().join("src.h5")).unwrap();
+        let values: Vec<f32> = (0..30 * 5).map(|v| (v as f32).sin()).collect();
+        let src = file
+            .new_dataset::<f32>()
+            .shape((30, 5))
+            .chunk((4, 3))
+            .shuffle()
+            .deflate(6)
+            .create("x")
+            .unwrap();
+        src.write_raw(&values).unwrap();
+        for (start, end) in [(4usize, 24usize), (5, 23), (29, 30), (0, 30), (2, 3)] {
+            let name = format!("cut_{start}_{end}");
+            crate::h5::copy_rows(&src, &file, &name, start, end).unwrap();
+            let out = file.dataset(&name).unwrap();
+            let got: Vec<f32> = out.read_raw().unwrap();
+            assert_eq!(got, values[start * 5..end * 5].to_vec(), "{name}");
+            assert_eq!(out.filters(), src.filters(), "{name}");
+            assert_eq!(out.chunk().unwrap(), vec![4.min(end - start), 3], "{name}");
+        }
+        // Start 4 lines up with the chunk grid: chunks come over as the stored bytes.
+        let out = file.dataset("cut_4_24").unwrap();
+        assert_eq!(stored_chunk(&out, &[0, 0]), stored_chunk(&src, &[4, 0]));
+        assert_eq!(stored_chunk(&out, &[8, 3]), stored_chunk(&src, &[12, 3]));
+        // The engine takes this pipeline; it declines one it does not implement.
+        assert_eq!(pipeline(&src), Some(vec![Stage::Shuffle, Stage::Deflate(6)]));
+        let checked = file.new_dataset::<f32>().shape((8, 5)).chunk((4, 5)).fletcher32().create("f").unwrap();
+        assert_eq!(pipeline(&checked), None);
+    }
+}
