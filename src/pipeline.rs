@@ -49,9 +49,7 @@ pub fn write_plan(
     let bar = progress::episodes_bar(plan.len(), quiet, verb);
     let mut keys = Vec::new();
     for segments in plan {
-        for segment in segments {
-            keys.push(sink.write_segment(source, segment).map_err(shown)?);
-        }
+        keys.extend(sink.write_episode(source, segments).map_err(shown)?);
         bar.inc(1);
     }
     let report = sink.finish().map_err(shown)?;

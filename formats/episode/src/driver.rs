@@ -124,6 +124,12 @@ pub struct SinkReport {
 pub trait Sink {
     /// Writes one segment of a source episode as a new episode and returns its key.
     fn write_segment(&mut self, source: &dyn Source, segment: &Segment) -> Result<String, DriverError>;
+    /// Writes all segments of one source episode, in order, and returns their keys. A driver
+    /// overrides this when it can serve the segments together cheaper than one by one (each
+    /// stored chunk of the source read and decoded once for all of them).
+    fn write_episode(&mut self, source: &dyn Source, segments: &[Segment]) -> Result<Vec<String>, DriverError> {
+        segments.iter().map(|s| self.write_segment(source, s)).collect()
+    }
     /// Writes dataset-level data (totals, filter keys, indexes) and closes the output.
     fn finish(self: Box<Self>) -> Result<SinkReport, DriverError>;
 }

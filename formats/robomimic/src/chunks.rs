@@ -11,7 +11,7 @@
 //! differ from what zlib would have produced.
 
 use std::cell::RefCell;
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 use std::os::raw::c_void;
 
 use hdf5::filters::Filter;
@@ -164,35 +164,46 @@ fn offset(first: hsize_t, rest: &[hsize_t]) -> Vec<hsize_t> {
     o
 }
 
-/// Copies rows `[start, end)` of `src` into the freshly created `slice.out` chunk by chunk.
+/// One destination of a direct copy: rows `[start, end)` of the source into `slice.out`.
+pub struct Target<'a> {
+    pub slice: &'a RowSlice,
+    pub start: usize,
+    pub end: usize,
+}
+
+/// Copies row ranges of `src` (the segments of one demo, in order, not overlapping) into
+/// freshly created datasets, chunk by chunk. Each stored source chunk is read and decoded
+/// once for all the segments that need it: with h5py's automatic chunking a chunk often
+/// holds more frames than a segment, so decoding per segment would inflate the same chunk
+/// many times.
+///
 /// Returns false, having written nothing, when the dataset is not one this engine handles
-/// (other filters, variable-length data, unallocated chunks); the caller then copies
-/// through libhdf5.
-pub fn copy_rows_direct(src: &Dataset, slice: &RowSlice, start: usize, end: usize) -> RawResult<bool> {
-    let (Some(src_chunk), Some(out_chunk)) = (&slice.src_chunk, &slice.out_chunk) else { return Ok(false) };
-    if slice.variable || end <= start {
+/// (other filters, variable-length data, unallocated chunks); the caller then copies through
+/// libhdf5.
+pub fn copy_ranges_direct(src: &Dataset, targets: &[Target]) -> RawResult<bool> {
+    let Some(first) = targets.first() else { return Ok(true) };
+    let Some(src_chunk) = &first.slice.src_chunk else { return Ok(false) };
+    if first.slice.variable || targets.iter().any(|t| t.end <= t.start || t.slice.out_chunk.is_none()) {
         return Ok(false);
     }
     let Some(stages) = pipeline(src) else { return Ok(false) };
     if stages.is_empty() {
         return Ok(false);
     }
-    let elem = unsafe { H5Tget_size(slice.dtype.0) };
-    let dims = &slice.dims;
+    let elem = unsafe { H5Tget_size(first.slice.dtype.0) };
+    let dims = &first.slice.dims;
     let grid = trailing_grid(dims, src_chunk);
     let row_bytes = src_chunk[1..].iter().product::<hsize_t>() as usize * elem;
-    let (c0, o0) = (src_chunk[0] as usize, out_chunk[0] as usize);
-    let (src_chunk_bytes, out_chunk_bytes) = (c0 * row_bytes, o0 * row_bytes);
-    let rows = end - start;
-    let out_rows = rows.div_ceil(o0);
+    let c0 = src_chunk[0] as usize;
+    let src_chunk_bytes = c0 * row_bytes;
 
-    // Every stored chunk the range needs, with its size; an unallocated one means the fill
+    // Every stored chunk the ranges need, with its size; an unallocated one means the fill
     // value, which only libhdf5 knows how to supply.
-    let first_src = start / c0;
-    let last_src = (end - 1) / c0;
-    let mut stored: HashMap<(usize, usize), (u64, u32)> = HashMap::new();
+    let mut rows_needed: Vec<usize> = targets.iter().flat_map(|t| t.start / c0..=(t.end - 1) / c0).collect();
+    rows_needed.dedup();
+    let mut stored: HashMap<(usize, usize), u64> = HashMap::new();
     let all_allocated = hdf5::sync::sync(|| {
-        for r in first_src..=last_src {
+        for &r in &rows_needed {
             for (g, rest) in grid.iter().enumerate() {
                 let off = offset((r * c0) as hsize_t, rest);
                 let (mut mask, mut addr, mut size) = (0u32, 0 as haddr_t, 0 as hsize_t);
@@ -200,7 +211,7 @@ pub fn copy_rows_direct(src: &Dataset, slice: &RowSlice, start: usize, end: usiz
                 if status < 0 || addr == HADDR_UNDEF {
                     return false;
                 }
-                stored.insert((r, g), (size, mask));
+                stored.insert((r, g), size);
             }
         }
         true
@@ -209,29 +220,58 @@ pub fn copy_rows_direct(src: &Dataset, slice: &RowSlice, start: usize, end: usiz
         return Ok(false);
     }
 
-    let per_out_row = grid.len() * out_chunk_bytes.max(1);
-    let block = (BLOCK_BYTES / per_out_row).max(1);
-    for block_start in (0..out_rows).step_by(block) {
-        let js = block_start..(block_start + block).min(out_rows);
-        // Output row-chunk j covers output rows [j*o0, ..) = source rows from start + j*o0.
-        let src_range = |j: usize| (start + j * o0, start + ((j + 1) * o0).min(rows));
-        let aligned = |j: usize| {
-            let (a, b) = src_range(j);
-            o0 == c0 && a % c0 == 0 && b - a == c0
-        };
-        let mut needed: HashSet<usize> = HashSet::new();
-        for j in js.clone() {
-            let (a, b) = src_range(j);
-            needed.extend(a / c0..=(b - 1) / c0);
+    // Output row-chunks of every target, in source order: (target, j, first source row, end).
+    struct Job {
+        target: usize,
+        j: usize,
+        from: usize,
+        to: usize,
+        aligned: bool,
+    }
+    let mut jobs = Vec::new();
+    for (t, target) in targets.iter().enumerate() {
+        let o0 = target.slice.out_chunk.as_ref().unwrap()[0] as usize;
+        let rows = target.end - target.start;
+        for j in 0..rows.div_ceil(o0) {
+            let from = target.start + j * o0;
+            let to = target.start + ((j + 1) * o0).min(rows);
+            jobs.push(Job { target: t, j, from, to, aligned: o0 == c0 && from % c0 == 0 && to - from == c0 });
         }
-        let mut needed: Vec<usize> = needed.into_iter().collect();
-        needed.sort_unstable();
+    }
+    let job_bytes = |job: &Job| grid.len() * (job.to - job.from).max(1) * row_bytes;
+
+    let mut decoded: HashMap<(usize, usize), Vec<u8>> = HashMap::new();
+    let mut next = 0;
+    while next < jobs.len() {
+        let mut end = next;
+        let mut bytes = 0;
+        while end < jobs.len() && (end == next || bytes + job_bytes(&jobs[end]) <= BLOCK_BYTES) {
+            bytes += job_bytes(&jobs[end]);
+            end += 1;
+        }
+        let block = &jobs[next..end];
+        next = end;
+        // Source chunk rows this block reads: raw for aligned jobs, decoded for the others.
+        let mut raw_rows: Vec<usize> = Vec::new();
+        let mut decode_rows: Vec<usize> = Vec::new();
+        for job in block {
+            let rows = job.from / c0..=(job.to - 1) / c0;
+            if job.aligned {
+                raw_rows.extend(rows);
+            } else {
+                decode_rows.extend(rows.filter(|r| !decoded.contains_key(&(*r, 0))));
+            }
+        }
+        decode_rows.sort_unstable();
+        decode_rows.dedup();
+        raw_rows.extend(decode_rows.iter().copied());
+        raw_rows.sort_unstable();
+        raw_rows.dedup();
         let raw: HashMap<(usize, usize), (Vec<u8>, u32)> = hdf5::sync::sync(|| {
             let mut raw = HashMap::new();
-            for &r in &needed {
+            for &r in &raw_rows {
                 for (g, rest) in grid.iter().enumerate() {
-                    let (size, _) = stored[&(r, g)];
-                    let mut buf = vec![0u8; size as usize];
+                    let mut buf = vec![0u8; stored[&(r, g)] as usize];
                     let mut mask = 0u32;
                     let off = offset((r * c0) as hsize_t, rest);
                     let status = unsafe {
@@ -245,48 +285,41 @@ pub fn copy_rows_direct(src: &Dataset, slice: &RowSlice, start: usize, end: usiz
             }
             Ok(raw)
         })?;
-        // Decode each source chunk once, only those an unaligned output chunk reads.
-        let to_decode: HashSet<usize> = js
-            .clone()
-            .filter(|j| !aligned(*j))
-            .flat_map(|j| {
-                let (a, b) = src_range(j);
-                a / c0..=(b - 1) / c0
-            })
-            .collect();
-        let keys: Vec<(usize, usize)> = raw.keys().filter(|(r, _)| to_decode.contains(r)).copied().collect();
-        let decoded: HashMap<(usize, usize), Vec<u8>> = keys
+        let keys: Vec<(usize, usize)> =
+            decode_rows.iter().flat_map(|r| (0..grid.len()).map(move |g| (*r, g))).collect();
+        let fresh: Vec<((usize, usize), Vec<u8>)> = keys
             .par_iter()
             .map(|key| {
                 let (bytes, mask) = &raw[key];
                 decode(bytes, *mask, &stages, elem, src_chunk_bytes).map(|d| (*key, d))
             })
             .collect::<RawResult<_>>()?;
-        let jobs: Vec<(usize, usize)> = js.clone().flat_map(|j| (0..grid.len()).map(move |g| (j, g))).collect();
-        let written: Vec<(Vec<hsize_t>, Vec<u8>, u32)> = jobs
+        decoded.extend(fresh);
+        let work: Vec<(&Job, usize)> = block.iter().flat_map(|job| (0..grid.len()).map(move |g| (job, g))).collect();
+        let written: Vec<(usize, Vec<hsize_t>, Vec<u8>, u32)> = work
             .par_iter()
-            .map(|&(j, g)| {
-                let out_offset = offset((j * o0) as hsize_t, &grid[g]);
-                let (a, b) = src_range(j);
-                if aligned(j) {
-                    let (bytes, mask) = &raw[&(a / c0, g)];
-                    return Ok((out_offset, bytes.clone(), *mask));
+            .map(|&(job, g)| {
+                let o0 = targets[job.target].slice.out_chunk.as_ref().unwrap()[0] as usize;
+                let out_offset = offset((job.j * o0) as hsize_t, &grid[g]);
+                if job.aligned {
+                    let (bytes, mask) = &raw[&(job.from / c0, g)];
+                    return Ok((job.target, out_offset, bytes.clone(), *mask));
                 }
-                let mut chunk = vec![0u8; out_chunk_bytes];
-                for (t, src_row) in (a..b).enumerate() {
+                let mut chunk = vec![0u8; o0 * row_bytes];
+                for (t, src_row) in (job.from..job.to).enumerate() {
                     let from = &decoded[&(src_row / c0, g)];
                     let within = src_row % c0;
                     chunk[t * row_bytes..(t + 1) * row_bytes]
                         .copy_from_slice(&from[within * row_bytes..(within + 1) * row_bytes]);
                 }
                 let (bytes, mask) = encode(chunk, &stages, elem)?;
-                Ok((out_offset, bytes, mask))
+                Ok((job.target, out_offset, bytes, mask))
             })
             .collect::<RawResult<_>>()?;
         hdf5::sync::sync(|| {
-            for (off, bytes, mask) in &written {
+            for (t, off, bytes, mask) in &written {
                 let status = unsafe {
-                    H5Dwrite_chunk(slice.out.0, H5P_DEFAULT, *mask, off.as_ptr(), bytes.len(), bytes.as_ptr() as *const c_void)
+                    H5Dwrite_chunk(targets[*t].slice.out.0, H5P_DEFAULT, *mask, off.as_ptr(), bytes.len(), bytes.as_ptr() as *const c_void)
                 };
                 if status < 0 {
                     return Err(RawError(format!("HDF5 could not write the chunk at {off:?}")));
@@ -294,6 +327,11 @@ pub fn copy_rows_direct(src: &Dataset, slice: &RowSlice, start: usize, end: usiz
             }
             Ok(())
         })?;
+        // Later jobs only move forward through the source: keep just the last decoded row.
+        if let Some(last) = block.last() {
+            let keep_from = (last.to - 1) / c0;
+            decoded.retain(|(r, _), _| *r >= keep_from);
+        }
     }
     Ok(true)
 }

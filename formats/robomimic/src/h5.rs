@@ -245,19 +245,39 @@ fn create_row_slice(src: &Dataset, dst_parent: &Location, name: &str, start: usi
 
 /// Creates `dst_parent/name` as rows `[start, end)` of `src`: same datatype, creation
 /// properties and every attribute (see `create_row_slice`).
-///
-/// Deflate / shuffle chunked data goes through `chunks::copy_rows_direct`, which moves
-/// stored chunks itself and (de)compresses in parallel; anything else goes through
-/// libhdf5's hyperslab reads and writes in whole destination chunks.
+#[cfg(test)]
 pub fn copy_rows(src: &Dataset, dst_parent: &Location, name: &str, start: usize, end: usize) -> RawResult<()> {
-    let slice = create_row_slice(src, dst_parent, name, start, end)?;
-    if !crate::chunks::copy_rows_direct(src, &slice, start, end)? {
-        copy_rows_through_hdf5(src, &slice, name, start, end)?;
+    copy_row_ranges(src, &[(dst_parent.clone(), name.to_string(), start, end)])
+}
+
+/// Copies several row ranges of one source dataset (the segments of a demo, in order) into
+/// new datasets, each with the source's datatype, creation properties and attributes.
+///
+/// Deflate / shuffle chunked data goes through `chunks::copy_ranges_direct`, which moves
+/// stored chunks itself, decodes each once and (de)compresses on every core; anything else
+/// goes through libhdf5's hyperslab reads and writes in whole destination chunks.
+pub fn copy_row_ranges(src: &Dataset, targets: &[(Location, String, usize, usize)]) -> RawResult<()> {
+    let slices: Vec<RowSlice> = targets
+        .iter()
+        .map(|(parent, name, start, end)| create_row_slice(src, parent, name, *start, *end))
+        .collect::<RawResult<_>>()?;
+    let direct: Vec<crate::chunks::Target> = slices
+        .iter()
+        .zip(targets)
+        .map(|(slice, (_, _, start, end))| crate::chunks::Target { slice, start: *start, end: *end })
+        .collect();
+    if !crate::chunks::copy_ranges_direct(src, &direct)? {
+        for (slice, (_, name, start, end)) in slices.iter().zip(targets) {
+            copy_rows_through_hdf5(src, slice, name, *start, *end)?;
+        }
     }
-    // Hand the identifier to the high-level type, which closes it when dropped.
-    let out: Dataset = unsafe { hdf5::from_id(slice.out.0) }.map_err(|e| RawError(format!("{name}: {e}")))?;
-    std::mem::forget(slice.out);
-    copy_attributes(src, &out, &[])
+    for (slice, (_, name, _, _)) in slices.into_iter().zip(targets) {
+        // Hand the identifier to the high-level type, which closes it when dropped.
+        let out: Dataset = unsafe { hdf5::from_id(slice.out.0) }.map_err(|e| RawError(format!("{name}: {e}")))?;
+        std::mem::forget(slice.out);
+        copy_attributes(src, &out, &[])?;
+    }
+    Ok(())
 }
 
 fn copy_rows_through_hdf5(src: &Dataset, slice: &RowSlice, name: &str, start: usize, end: usize) -> RawResult<()> {

@@ -78,40 +78,52 @@ impl RobomimicSink {
         h5_error(&self.path, what, e).episode(demo.to_string())
     }
 
-    fn write_cut(&self, src: &RobomimicSource, segment: &Segment, out: &Group, name: &str) -> Result<(), DriverError> {
-        let (src_demo, src_group) = src.demo_group(segment.source_index)?;
-        let (members, groups) = src.members(segment.source_index)?;
-        let skip: Vec<&str> = PROVENANCE_ATTRS.to_vec();
-        h5::copy_attributes(&src_group, out, &skip).map_err(|e| self.error(name, "copying demo attributes", e))?;
-        for path in &groups {
-            let g = out.create_group(path).map_err(|e| self.error(name, &format!("creating group {path}"), e))?;
-            let sg = src_group.group(path).map_err(|e| self.error(name, &format!("opening group {path}"), e))?;
-            h5::copy_attributes(&sg, &g, &[]).map_err(|e| self.error(name, &format!("copying attributes of {path}"), e))?;
+    /// Writes the cut segments of one source demo as new demos. Each per-step dataset is
+    /// copied for all segments in one pass, so a stored chunk shared by several segments is
+    /// read and decoded once.
+    fn write_cuts(&self, src: &RobomimicSource, segments: &[(&Segment, Group, String)]) -> Result<(), DriverError> {
+        let Some((first, _, _)) = segments.first() else { return Ok(()) };
+        let (src_demo, src_group) = src.demo_group(first.source_index)?;
+        let (members, groups) = src.members(first.source_index)?;
+        for (_, out, name) in segments {
+            h5::copy_attributes(&src_group, out, PROVENANCE_ATTRS)
+                .map_err(|e| self.error(name, "copying demo attributes", e))?;
+            for path in &groups {
+                let g = out.create_group(path).map_err(|e| self.error(name, &format!("creating group {path}"), e))?;
+                let sg = src_group.group(path).map_err(|e| self.error(name, &format!("opening group {path}"), e))?;
+                h5::copy_attributes(&sg, &g, &[])
+                    .map_err(|e| self.error(name, &format!("copying attributes of {path}"), e))?;
+            }
         }
         for m in &members {
-            if m.path == SAMPLE_MASK || m.path == REMOVAL_REASON {
+            if m.path == SAMPLE_MASK || m.path == REMOVAL_REASON || m.role == Role::PerChunk {
                 continue;
             }
-            let (parent_path, leaf) = match m.path.rsplit_once('/') {
-                Some((p, l)) => (p, l),
-                None => ("", m.path.as_str()),
-            };
-            let parent = if parent_path.is_empty() {
-                out.clone()
-            } else {
-                out.group(parent_path).map_err(|e| self.error(name, "opening output group", e))?
-            };
+            let (parent_path, leaf) = m.path.rsplit_once('/').unwrap_or(("", m.path.as_str()));
             let located = |e: &dyn std::fmt::Display| {
                 DriverError::new(&src.path, e.to_string()).episode(src_demo.name.clone()).key(m.path.clone())
             };
-            match m.role {
-                Role::PerStep => h5::copy_rows(&m.dataset, &parent, leaf, segment.start, segment.end)
-                    .map_err(|e| located(&e))?,
-                Role::PerEpisode => m.dataset.copy_to(&parent, leaf).map_err(|e| located(&e))?,
-                Role::PerChunk => {}
+            let mut targets = Vec::with_capacity(segments.len());
+            for (segment, out, name) in segments {
+                let parent = if parent_path.is_empty() {
+                    out.clone()
+                } else {
+                    out.group(parent_path).map_err(|e| self.error(name, "opening output group", e))?
+                };
+                match m.role {
+                    Role::PerStep => targets.push((hdf5::Location::clone(&parent), leaf.to_string(), segment.start, segment.end)),
+                    _ => m.dataset.copy_to(&parent, leaf).map_err(|e| located(&e))?,
+                }
+            }
+            if !targets.is_empty() {
+                h5::copy_row_ranges(&m.dataset, &targets).map_err(|e| located(&e))?;
             }
         }
-        h5::write_int_attr(out, "num_samples", segment.len() as i64).map_err(|e| self.error(name, "writing num_samples", e))
+        for (segment, out, name) in segments {
+            h5::write_int_attr(out, "num_samples", segment.len() as i64)
+                .map_err(|e| self.error(name, "writing num_samples", e))?;
+        }
+        Ok(())
     }
 
     fn annotate(&self, out: &Group, name: &str, segment: &Segment) -> Result<(), DriverError> {
@@ -186,28 +198,42 @@ fn copy_member(from: &Group, name: &str, to: &hdf5::Location) -> hdf5::Result<()
 
 impl Sink for RobomimicSink {
     fn write_segment(&mut self, source: &dyn Source, segment: &Segment) -> Result<String, DriverError> {
+        Ok(self.write_episode(source, std::slice::from_ref(segment))?.remove(0))
+    }
+
+    fn write_episode(&mut self, source: &dyn Source, segments: &[Segment]) -> Result<Vec<String>, DriverError> {
         let src = native(&self.path, source)?;
-        let name = if self.options.keep_episode_keys {
-            segment.source_key.clone()
-        } else {
-            format!("demo_{}", self.outputs.len())
-        };
-        let out = if segment.is_whole_episode() {
-            let (_, src_group) = src.demo_group(segment.source_index)?;
-            src_group.copy_to(&self.data, &name).map_err(|e| self.error(&name, "copying the demo", e))?;
-            self.copied_whole += 1;
-            self.data.group(&name).map_err(|e| self.error(&name, "opening the copied demo", e))?
-        } else {
-            let out = self.data.create_group(&name).map_err(|e| self.error(&name, "creating the demo", e))?;
-            self.write_cut(src, segment, &out, &name)?;
-            out
-        };
-        if self.options.record_provenance || segment.scores.is_some() {
-            self.annotate(&out, &name, segment)?;
+        let mut keys = Vec::with_capacity(segments.len());
+        let mut written = Vec::with_capacity(segments.len());
+        let mut cuts = Vec::new();
+        for segment in segments {
+            let name = if self.options.keep_episode_keys {
+                segment.source_key.clone()
+            } else {
+                format!("demo_{}", self.outputs.len() + keys.len())
+            };
+            if segment.is_whole_episode() {
+                let (_, src_group) = src.demo_group(segment.source_index)?;
+                src_group.copy_to(&self.data, &name).map_err(|e| self.error(&name, "copying the demo", e))?;
+                self.copied_whole += 1;
+                let out = self.data.group(&name).map_err(|e| self.error(&name, "opening the copied demo", e))?;
+                written.push((segment, out, name.clone()));
+            } else {
+                let out = self.data.create_group(&name).map_err(|e| self.error(&name, "creating the demo", e))?;
+                cuts.push((segment, out.clone(), name.clone()));
+                written.push((segment, out, name.clone()));
+            }
+            keys.push(name);
         }
-        self.total += segment.len() as i64;
-        self.outputs.push((name.clone(), segment.source_key.clone()));
-        Ok(name)
+        self.write_cuts(src, &cuts)?;
+        for (segment, out, name) in &written {
+            if self.options.record_provenance || segment.scores.is_some() {
+                self.annotate(out, name, segment)?;
+            }
+            self.total += segment.len() as i64;
+            self.outputs.push((name.clone(), segment.source_key.clone()));
+        }
+        Ok(keys)
     }
 
     fn finish(self: Box<Self>) -> Result<SinkReport, DriverError> {
