@@ -13,6 +13,9 @@
 use std::cell::RefCell;
 use std::collections::HashMap;
 use std::os::raw::c_void;
+use std::sync::mpsc::{sync_channel, SyncSender};
+use std::sync::Arc;
+use std::thread::JoinHandle;
 
 use hdf5::filters::Filter;
 use hdf5::Dataset;
@@ -23,7 +26,7 @@ use hdf5_sys::h5t::H5Tget_size;
 use libdeflater::{CompressionLvl, Compressor, Decompressor};
 use rayon::prelude::*;
 
-use crate::h5::{RawError, RawResult, RowSlice};
+use crate::h5::{OwnedId, RawError, RawResult, RowSlice};
 
 /// Raw bytes gathered per round trip to libhdf5; bounds memory whatever the demo length.
 const BLOCK_BYTES: usize = 32 << 20;
@@ -164,6 +167,70 @@ fn offset(first: hsize_t, rest: &[hsize_t]) -> Vec<hsize_t> {
     o
 }
 
+/// Chunks ready for one output dataset.
+struct Batch {
+    dataset: Arc<OwnedId>,
+    chunks: Vec<(Vec<hsize_t>, Vec<u8>, u32)>,
+}
+
+/// Writes encoded chunks on a thread of its own, so libhdf5's (serial) chunk writes overlap
+/// the decoding and encoding of the next dataset instead of leaving cores idle. The queue is
+/// short, which keeps memory bounded.
+pub struct ChunkWriter {
+    queue: Option<SyncSender<Batch>>,
+    thread: Option<JoinHandle<RawResult<()>>>,
+}
+
+impl ChunkWriter {
+    pub fn new() -> Self {
+        let (queue, batches) = sync_channel::<Batch>(2);
+        let thread = std::thread::spawn(move || {
+            for batch in batches {
+                hdf5::sync::sync(|| {
+                    for (off, bytes, mask) in &batch.chunks {
+                        let status = unsafe {
+                            H5Dwrite_chunk(batch.dataset.0, H5P_DEFAULT, *mask, off.as_ptr(), bytes.len(), bytes.as_ptr() as *const c_void)
+                        };
+                        if status < 0 {
+                            return Err(RawError(format!("HDF5 could not write the chunk at {off:?}")));
+                        }
+                    }
+                    Ok(())
+                })?;
+            }
+            Ok(())
+        });
+        Self { queue: Some(queue), thread: Some(thread) }
+    }
+
+    fn send(&self, batch: Batch) -> RawResult<()> {
+        // A closed queue means the thread stopped on an error, which finish() reports.
+        self.queue
+            .as_ref()
+            .and_then(|q| q.send(batch).ok())
+            .ok_or_else(|| RawError("the chunk writer stopped after an error".into()))
+    }
+
+    /// Waits for every queued chunk to be written; the first write error, if any.
+    pub fn finish(mut self) -> RawResult<()> {
+        self.queue.take();
+        match self.thread.take().map(JoinHandle::join) {
+            Some(Ok(result)) => result,
+            Some(Err(_)) => Err(RawError("the chunk writer thread panicked".into())),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for ChunkWriter {
+    fn drop(&mut self) {
+        self.queue.take();
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
 /// One destination of a direct copy: rows `[start, end)` of the source into `slice.out`.
 pub struct Target<'a> {
     pub slice: &'a RowSlice,
@@ -180,7 +247,7 @@ pub struct Target<'a> {
 /// Returns false, having written nothing, when the dataset is not one this engine handles
 /// (other filters, variable-length data, unallocated chunks); the caller then copies through
 /// libhdf5.
-pub fn copy_ranges_direct(src: &Dataset, targets: &[Target]) -> RawResult<bool> {
+pub fn copy_ranges_direct(src: &Dataset, targets: &[Target], writer: &ChunkWriter) -> RawResult<bool> {
     let Some(first) = targets.first() else { return Ok(true) };
     let Some(src_chunk) = &first.slice.src_chunk else { return Ok(false) };
     if first.slice.variable || targets.iter().any(|t| t.end <= t.start || t.slice.out_chunk.is_none()) {
@@ -316,17 +383,13 @@ pub fn copy_ranges_direct(src: &Dataset, targets: &[Target]) -> RawResult<bool> 
                 Ok((job.target, out_offset, bytes, mask))
             })
             .collect::<RawResult<_>>()?;
-        hdf5::sync::sync(|| {
-            for (t, off, bytes, mask) in &written {
-                let status = unsafe {
-                    H5Dwrite_chunk(targets[*t].slice.out.0, H5P_DEFAULT, *mask, off.as_ptr(), bytes.len(), bytes.as_ptr() as *const c_void)
-                };
-                if status < 0 {
-                    return Err(RawError(format!("HDF5 could not write the chunk at {off:?}")));
-                }
-            }
-            Ok(())
-        })?;
+        let mut per_target: Vec<Vec<(Vec<hsize_t>, Vec<u8>, u32)>> = targets.iter().map(|_| Vec::new()).collect();
+        for (t, off, bytes, mask) in written {
+            per_target[t].push((off, bytes, mask));
+        }
+        for (t, chunks) in per_target.into_iter().enumerate().filter(|(_, c)| !c.is_empty()) {
+            writer.send(Batch { dataset: Arc::clone(&targets[t].slice.out), chunks })?;
+        }
         // Later jobs only move forward through the source: keep just the last decoded row.
         if let Some(last) = block.last() {
             let keep_from = (last.to - 1) / c0;

@@ -177,7 +177,8 @@ pub fn storage(ds: &Dataset) -> Storage {
 
 /// A new dataset shaped like `src` with `rows` rows, before any data is written.
 pub(crate) struct RowSlice {
-    pub out: OwnedId,
+    /// Shared with the chunk writer thread, which may still be writing after we return.
+    pub out: std::sync::Arc<OwnedId>,
     pub dtype: OwnedId,
     /// Source dimensions.
     pub dims: Vec<hsize_t>,
@@ -239,7 +240,7 @@ fn create_row_slice(src: &Dataset, dst_parent: &Location, name: &str, start: usi
             &what,
         )?;
         let variable = has_variable_data(dtype.0);
-        Ok(RowSlice { out, dtype, dims, src_chunk, out_chunk, step_bytes, variable })
+        Ok(RowSlice { out: std::sync::Arc::new(out), dtype, dims, src_chunk, out_chunk, step_bytes, variable })
     })
 }
 
@@ -247,16 +248,24 @@ fn create_row_slice(src: &Dataset, dst_parent: &Location, name: &str, start: usi
 /// properties and every attribute (see `create_row_slice`).
 #[cfg(test)]
 pub fn copy_rows(src: &Dataset, dst_parent: &Location, name: &str, start: usize, end: usize) -> RawResult<()> {
-    copy_row_ranges(src, &[(dst_parent.clone(), name.to_string(), start, end)])
+    let writer = crate::chunks::ChunkWriter::new();
+    copy_row_ranges(src, &[(dst_parent.clone(), name.to_string(), start, end)], &writer)?;
+    writer.finish()
 }
 
 /// Copies several row ranges of one source dataset (the segments of a demo, in order) into
 /// new datasets, each with the source's datatype, creation properties and attributes.
 ///
 /// Deflate / shuffle chunked data goes through `chunks::copy_ranges_direct`, which moves
-/// stored chunks itself, decodes each once and (de)compresses on every core; anything else
-/// goes through libhdf5's hyperslab reads and writes in whole destination chunks.
-pub fn copy_row_ranges(src: &Dataset, targets: &[(Location, String, usize, usize)]) -> RawResult<()> {
+/// stored chunks itself, decodes each once, (de)compresses on every core and hands the
+/// chunks to `writer`, so writing overlaps the next dataset's work; anything else goes
+/// through libhdf5's hyperslab reads and writes in whole destination chunks. Data reaches
+/// the file only once `writer.finish()` has returned.
+pub fn copy_row_ranges(
+    src: &Dataset,
+    targets: &[(Location, String, usize, usize)],
+    writer: &crate::chunks::ChunkWriter,
+) -> RawResult<()> {
     let slices: Vec<RowSlice> = targets
         .iter()
         .map(|(parent, name, start, end)| create_row_slice(src, parent, name, *start, *end))
@@ -266,15 +275,16 @@ pub fn copy_row_ranges(src: &Dataset, targets: &[(Location, String, usize, usize
         .zip(targets)
         .map(|(slice, (_, _, start, end))| crate::chunks::Target { slice, start: *start, end: *end })
         .collect();
-    if !crate::chunks::copy_ranges_direct(src, &direct)? {
+    if !crate::chunks::copy_ranges_direct(src, &direct, writer)? {
         for (slice, (_, name, start, end)) in slices.iter().zip(targets) {
             copy_rows_through_hdf5(src, slice, name, *start, *end)?;
         }
     }
-    for (slice, (_, name, _, _)) in slices.into_iter().zip(targets) {
-        // Hand the identifier to the high-level type, which closes it when dropped.
-        let out: Dataset = unsafe { hdf5::from_id(slice.out.0) }.map_err(|e| RawError(format!("{name}: {e}")))?;
-        std::mem::forget(slice.out);
+    for (slice, (_, name, _, _)) in slices.iter().zip(targets) {
+        // A second reference for the high-level type, which releases it when dropped.
+        let id = slice.out.0;
+        hdf5::sync::sync(|| unsafe { hdf5_sys::h5i::H5Iinc_ref(id) });
+        let out: Dataset = unsafe { hdf5::from_id(id) }.map_err(|e| RawError(format!("{name}: {e}")))?;
         copy_attributes(src, &out, &[])?;
     }
     Ok(())

@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use hdf5::{File, Group};
 use scizor_episode::{DriverError, Segment, Sink, SinkOptions, SinkReport, Source};
 
+use crate::chunks::ChunkWriter;
 use crate::h5;
 use crate::layout::{h5_error, Role, PROVENANCE_ATTRS, REMOVAL_REASON, SAMPLE_MASK};
 use crate::source::{read_masks, RobomimicSource};
@@ -28,6 +29,8 @@ pub struct RobomimicSink {
     source_file: File,
     source_had_total: bool,
     source_had_num_demos: bool,
+    /// Writes the chunks the direct copy engine produces, in the background.
+    writer: Option<ChunkWriter>,
 }
 
 fn native<'a>(path: &Path, source: &'a dyn Source) -> Result<&'a RobomimicSource, DriverError> {
@@ -71,6 +74,7 @@ impl RobomimicSink {
             source_file: src.file.clone(),
             source_had_total: attrs.iter().any(|a| a == "total"),
             source_had_num_demos: attrs.iter().any(|a| a == "num_demos"),
+            writer: Some(ChunkWriter::new()),
         })
     }
 
@@ -116,7 +120,8 @@ impl RobomimicSink {
                 }
             }
             if !targets.is_empty() {
-                h5::copy_row_ranges(&m.dataset, &targets).map_err(|e| located(&e))?;
+                let writer = self.writer.as_ref().expect("the writer lives until finish");
+                h5::copy_row_ranges(&m.dataset, &targets, writer).map_err(|e| located(&e))?;
             }
         }
         for (segment, out, name) in segments {
@@ -236,8 +241,11 @@ impl Sink for RobomimicSink {
         Ok(keys)
     }
 
-    fn finish(self: Box<Self>) -> Result<SinkReport, DriverError> {
+    fn finish(mut self: Box<Self>) -> Result<SinkReport, DriverError> {
         let err = |what: &str, e: &dyn std::fmt::Display| h5_error(&self.path, what, e).key("data");
+        if let Some(writer) = self.writer.take() {
+            writer.finish().map_err(|e| err("writing chunks", &e))?;
+        }
         if self.source_had_total || !self.options.keep_episode_keys {
             h5::write_int_attr(&self.data, "total", self.total).map_err(|e| err("writing total", &e))?;
         }
