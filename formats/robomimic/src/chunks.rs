@@ -14,7 +14,7 @@ use std::cell::RefCell;
 use std::collections::HashMap;
 use std::os::raw::c_void;
 use std::sync::mpsc::{sync_channel, SyncSender};
-use std::sync::Arc;
+use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
 
 use hdf5::filters::Filter;
@@ -173,46 +173,79 @@ struct Batch {
     chunks: Vec<(Vec<hsize_t>, Vec<u8>, u32)>,
 }
 
-/// Writes encoded chunks on a thread of its own, so libhdf5's (serial) chunk writes overlap
-/// the decoding and encoding of the next dataset instead of leaving cores idle. The queue is
-/// short, which keeps memory bounded.
+/// Blocks being decoded / encoded at once; bounds memory when reading runs ahead.
+const MAX_BLOCKS_IN_FLIGHT: usize = 4;
+
+/// Runs the decode / encode work of direct copies on the rayon pool in the background and
+/// writes the resulting chunks from a thread of its own. The thread that walks the demos
+/// (creating datasets, reading stored chunks: libhdf5 work, which is serial) therefore never
+/// waits for compression, and the cores stay busy. At most MAX_BLOCKS_IN_FLIGHT blocks are
+/// pending, which keeps memory bounded.
 pub struct ChunkWriter {
-    queue: Option<SyncSender<Batch>>,
+    queue: Option<SyncSender<RawResult<Batch>>>,
     thread: Option<JoinHandle<RawResult<()>>>,
+    in_flight: Arc<(Mutex<usize>, Condvar)>,
 }
 
 impl ChunkWriter {
     pub fn new() -> Self {
-        let (queue, batches) = sync_channel::<Batch>(2);
+        let (queue, batches) = sync_channel::<RawResult<Batch>>(8);
         let thread = std::thread::spawn(move || {
+            let mut first_error = None;
             for batch in batches {
-                hdf5::sync::sync(|| {
-                    for (off, bytes, mask) in &batch.chunks {
-                        let status = unsafe {
-                            H5Dwrite_chunk(batch.dataset.0, H5P_DEFAULT, *mask, off.as_ptr(), bytes.len(), bytes.as_ptr() as *const c_void)
-                        };
-                        if status < 0 {
-                            return Err(RawError(format!("HDF5 could not write the chunk at {off:?}")));
+                let result = batch.and_then(|batch| {
+                    hdf5::sync::sync(|| {
+                        for (off, bytes, mask) in &batch.chunks {
+                            let status = unsafe {
+                                H5Dwrite_chunk(batch.dataset.0, H5P_DEFAULT, *mask, off.as_ptr(), bytes.len(), bytes.as_ptr() as *const c_void)
+                            };
+                            if status < 0 {
+                                return Err(RawError(format!("HDF5 could not write the chunk at {off:?}")));
+                            }
                         }
-                    }
-                    Ok(())
-                })?;
+                        Ok(())
+                    })
+                });
+                if let (Err(e), None) = (result, &first_error) {
+                    first_error = Some(e);
+                }
             }
-            Ok(())
+            first_error.map_or(Ok(()), Err)
         });
-        Self { queue: Some(queue), thread: Some(thread) }
+        Self { queue: Some(queue), thread: Some(thread), in_flight: Arc::new((Mutex::new(0), Condvar::new())) }
     }
 
-    fn send(&self, batch: Batch) -> RawResult<()> {
-        // A closed queue means the thread stopped on an error, which finish() reports.
-        self.queue
-            .as_ref()
-            .and_then(|q| q.send(batch).ok())
-            .ok_or_else(|| RawError("the chunk writer stopped after an error".into()))
+    /// Queues the work of one block; waits while too many are pending.
+    fn spawn(&self, work: impl FnOnce() -> RawResult<Vec<Batch>> + Send + 'static) {
+        let Some(queue) = self.queue.clone() else { return };
+        let (lock, freed) = &*self.in_flight;
+        let mut pending = lock.lock().unwrap_or_else(|e| e.into_inner());
+        while *pending >= MAX_BLOCKS_IN_FLIGHT {
+            pending = freed.wait(pending).unwrap_or_else(|e| e.into_inner());
+        }
+        *pending += 1;
+        drop(pending);
+        let in_flight = Arc::clone(&self.in_flight);
+        rayon::spawn(move || {
+            match work() {
+                Ok(batches) => {
+                    for batch in batches {
+                        let _ = queue.send(Ok(batch));
+                    }
+                }
+                Err(e) => {
+                    let _ = queue.send(Err(e));
+                }
+            }
+            let (lock, freed) = &*in_flight;
+            *lock.lock().unwrap_or_else(|e| e.into_inner()) -= 1;
+            freed.notify_all();
+        });
     }
 
-    /// Waits for every queued chunk to be written; the first write error, if any.
+    /// Waits until every queued block is encoded and written; the first error, if any.
     pub fn finish(mut self) -> RawResult<()> {
+        // Pending blocks hold their own handle on the queue, so the thread ends after them.
         self.queue.take();
         match self.thread.take().map(JoinHandle::join) {
             Some(Ok(result)) => result,
@@ -238,11 +271,81 @@ pub struct Target<'a> {
     pub end: usize,
 }
 
+/// One output row-chunk: target `target`, chunk row `j`, source rows `[from, to)`.
+#[derive(Clone, Copy)]
+struct Job {
+    target: usize,
+    j: usize,
+    o0: usize,
+    from: usize,
+    to: usize,
+    aligned: bool,
+}
+
+/// Geometry and pipeline shared by the blocks of one source dataset.
+struct Layout {
+    stages: Vec<Stage>,
+    elem: usize,
+    grid: Vec<Vec<hsize_t>>,
+    c0: usize,
+    row_bytes: usize,
+}
+
+/// Decodes the stored chunks a block needs and assembles and encodes its output chunks.
+fn encode_block(
+    layout: &Layout,
+    jobs: &[Job],
+    raw: &HashMap<(usize, usize), (Vec<u8>, u32)>,
+    outputs: &[Arc<OwnedId>],
+) -> RawResult<Vec<Batch>> {
+    let (c0, row_bytes, grid) = (layout.c0, layout.row_bytes, &layout.grid);
+    let mut rows: Vec<usize> = jobs.iter().filter(|j| !j.aligned).flat_map(|j| j.from / c0..=(j.to - 1) / c0).collect();
+    rows.sort_unstable();
+    rows.dedup();
+    let keys: Vec<(usize, usize)> = rows.iter().flat_map(|r| (0..grid.len()).map(move |g| (*r, g))).collect();
+    let decoded: HashMap<(usize, usize), Vec<u8>> = keys
+        .par_iter()
+        .map(|key| {
+            let (bytes, mask) = &raw[key];
+            decode(bytes, *mask, &layout.stages, layout.elem, c0 * row_bytes).map(|d| (*key, d))
+        })
+        .collect::<RawResult<_>>()?;
+    let work: Vec<(&Job, usize)> = jobs.iter().flat_map(|job| (0..grid.len()).map(move |g| (job, g))).collect();
+    let encoded: Vec<(usize, Vec<hsize_t>, Vec<u8>, u32)> = work
+        .par_iter()
+        .map(|&(job, g)| {
+            let out_offset = offset((job.j * job.o0) as hsize_t, &grid[g]);
+            if job.aligned {
+                let (bytes, mask) = &raw[&(job.from / c0, g)];
+                return Ok((job.target, out_offset, bytes.clone(), *mask));
+            }
+            let mut chunk = vec![0u8; job.o0 * row_bytes];
+            for (t, src_row) in (job.from..job.to).enumerate() {
+                let from = &decoded[&(src_row / c0, g)];
+                let within = src_row % c0;
+                chunk[t * row_bytes..(t + 1) * row_bytes].copy_from_slice(&from[within * row_bytes..(within + 1) * row_bytes]);
+            }
+            let (bytes, mask) = encode(chunk, &layout.stages, layout.elem)?;
+            Ok((job.target, out_offset, bytes, mask))
+        })
+        .collect::<RawResult<_>>()?;
+    let mut per_target: Vec<Vec<(Vec<hsize_t>, Vec<u8>, u32)>> = outputs.iter().map(|_| Vec::new()).collect();
+    for (t, off, bytes, mask) in encoded {
+        per_target[t].push((off, bytes, mask));
+    }
+    Ok(per_target
+        .into_iter()
+        .enumerate()
+        .filter(|(_, c)| !c.is_empty())
+        .map(|(t, chunks)| Batch { dataset: Arc::clone(&outputs[t]), chunks })
+        .collect())
+}
+
 /// Copies row ranges of `src` (the segments of one demo, in order, not overlapping) into
-/// freshly created datasets, chunk by chunk. Each stored source chunk is read and decoded
-/// once for all the segments that need it: with h5py's automatic chunking a chunk often
-/// holds more frames than a segment, so decoding per segment would inflate the same chunk
-/// many times.
+/// freshly created datasets, chunk by chunk. The stored source chunks are read here, in
+/// blocks; each block is decoded once for all the segments that need it (with h5py's
+/// automatic chunking a chunk often holds more frames than a segment) and encoded and
+/// written in the background by `writer`.
 ///
 /// Returns false, having written nothing, when the dataset is not one this engine handles
 /// (other filters, variable-length data, unallocated chunks); the caller then copies through
@@ -258,11 +361,9 @@ pub fn copy_ranges_direct(src: &Dataset, targets: &[Target], writer: &ChunkWrite
         return Ok(false);
     }
     let elem = unsafe { H5Tget_size(first.slice.dtype.0) };
-    let dims = &first.slice.dims;
-    let grid = trailing_grid(dims, src_chunk);
+    let grid = trailing_grid(&first.slice.dims, src_chunk);
     let row_bytes = src_chunk[1..].iter().product::<hsize_t>() as usize * elem;
     let c0 = src_chunk[0] as usize;
-    let src_chunk_bytes = c0 * row_bytes;
 
     // Every stored chunk the ranges need, with its size; an unallocated one means the fill
     // value, which only libhdf5 knows how to supply.
@@ -287,14 +388,6 @@ pub fn copy_ranges_direct(src: &Dataset, targets: &[Target], writer: &ChunkWrite
         return Ok(false);
     }
 
-    // Output row-chunks of every target, in source order: (target, j, first source row, end).
-    struct Job {
-        target: usize,
-        j: usize,
-        from: usize,
-        to: usize,
-        aligned: bool,
-    }
     let mut jobs = Vec::new();
     for (t, target) in targets.iter().enumerate() {
         let o0 = target.slice.out_chunk.as_ref().unwrap()[0] as usize;
@@ -302,12 +395,12 @@ pub fn copy_ranges_direct(src: &Dataset, targets: &[Target], writer: &ChunkWrite
         for j in 0..rows.div_ceil(o0) {
             let from = target.start + j * o0;
             let to = target.start + ((j + 1) * o0).min(rows);
-            jobs.push(Job { target: t, j, from, to, aligned: o0 == c0 && from % c0 == 0 && to - from == c0 });
+            jobs.push(Job { target: t, j, o0, from, to, aligned: o0 == c0 && from % c0 == 0 && to - from == c0 });
         }
     }
-    let job_bytes = |job: &Job| grid.len() * (job.to - job.from).max(1) * row_bytes;
-
-    let mut decoded: HashMap<(usize, usize), Vec<u8>> = HashMap::new();
+    let outputs: Arc<Vec<Arc<OwnedId>>> = Arc::new(targets.iter().map(|t| Arc::clone(&t.slice.out)).collect());
+    let layout = Arc::new(Layout { stages, elem, grid, c0, row_bytes });
+    let job_bytes = |job: &Job| layout.grid.len() * (job.to - job.from) * row_bytes;
     let mut next = 0;
     while next < jobs.len() {
         let mut end = next;
@@ -316,28 +409,15 @@ pub fn copy_ranges_direct(src: &Dataset, targets: &[Target], writer: &ChunkWrite
             bytes += job_bytes(&jobs[end]);
             end += 1;
         }
-        let block = &jobs[next..end];
+        let block: Vec<Job> = jobs[next..end].to_vec();
         next = end;
-        // Source chunk rows this block reads: raw for aligned jobs, decoded for the others.
-        let mut raw_rows: Vec<usize> = Vec::new();
-        let mut decode_rows: Vec<usize> = Vec::new();
-        for job in block {
-            let rows = job.from / c0..=(job.to - 1) / c0;
-            if job.aligned {
-                raw_rows.extend(rows);
-            } else {
-                decode_rows.extend(rows.filter(|r| !decoded.contains_key(&(*r, 0))));
-            }
-        }
-        decode_rows.sort_unstable();
-        decode_rows.dedup();
-        raw_rows.extend(decode_rows.iter().copied());
-        raw_rows.sort_unstable();
-        raw_rows.dedup();
+        let mut rows: Vec<usize> = block.iter().flat_map(|j| j.from / c0..=(j.to - 1) / c0).collect();
+        rows.sort_unstable();
+        rows.dedup();
         let raw: HashMap<(usize, usize), (Vec<u8>, u32)> = hdf5::sync::sync(|| {
             let mut raw = HashMap::new();
-            for &r in &raw_rows {
-                for (g, rest) in grid.iter().enumerate() {
+            for &r in &rows {
+                for (g, rest) in layout.grid.iter().enumerate() {
                     let mut buf = vec![0u8; stored[&(r, g)] as usize];
                     let mut mask = 0u32;
                     let off = offset((r * c0) as hsize_t, rest);
@@ -352,49 +432,8 @@ pub fn copy_ranges_direct(src: &Dataset, targets: &[Target], writer: &ChunkWrite
             }
             Ok(raw)
         })?;
-        let keys: Vec<(usize, usize)> =
-            decode_rows.iter().flat_map(|r| (0..grid.len()).map(move |g| (*r, g))).collect();
-        let fresh: Vec<((usize, usize), Vec<u8>)> = keys
-            .par_iter()
-            .map(|key| {
-                let (bytes, mask) = &raw[key];
-                decode(bytes, *mask, &stages, elem, src_chunk_bytes).map(|d| (*key, d))
-            })
-            .collect::<RawResult<_>>()?;
-        decoded.extend(fresh);
-        let work: Vec<(&Job, usize)> = block.iter().flat_map(|job| (0..grid.len()).map(move |g| (job, g))).collect();
-        let written: Vec<(usize, Vec<hsize_t>, Vec<u8>, u32)> = work
-            .par_iter()
-            .map(|&(job, g)| {
-                let o0 = targets[job.target].slice.out_chunk.as_ref().unwrap()[0] as usize;
-                let out_offset = offset((job.j * o0) as hsize_t, &grid[g]);
-                if job.aligned {
-                    let (bytes, mask) = &raw[&(job.from / c0, g)];
-                    return Ok((job.target, out_offset, bytes.clone(), *mask));
-                }
-                let mut chunk = vec![0u8; o0 * row_bytes];
-                for (t, src_row) in (job.from..job.to).enumerate() {
-                    let from = &decoded[&(src_row / c0, g)];
-                    let within = src_row % c0;
-                    chunk[t * row_bytes..(t + 1) * row_bytes]
-                        .copy_from_slice(&from[within * row_bytes..(within + 1) * row_bytes]);
-                }
-                let (bytes, mask) = encode(chunk, &stages, elem)?;
-                Ok((job.target, out_offset, bytes, mask))
-            })
-            .collect::<RawResult<_>>()?;
-        let mut per_target: Vec<Vec<(Vec<hsize_t>, Vec<u8>, u32)>> = targets.iter().map(|_| Vec::new()).collect();
-        for (t, off, bytes, mask) in written {
-            per_target[t].push((off, bytes, mask));
-        }
-        for (t, chunks) in per_target.into_iter().enumerate().filter(|(_, c)| !c.is_empty()) {
-            writer.send(Batch { dataset: Arc::clone(&targets[t].slice.out), chunks })?;
-        }
-        // Later jobs only move forward through the source: keep just the last decoded row.
-        if let Some(last) = block.last() {
-            let keep_from = (last.to - 1) / c0;
-            decoded.retain(|(r, _), _| *r >= keep_from);
-        }
+        let (layout, outputs) = (Arc::clone(&layout), Arc::clone(&outputs));
+        writer.spawn(move || encode_block(&layout, &block, &raw, &outputs));
     }
     Ok(true)
 }
