@@ -178,3 +178,29 @@ fn a_whole_kept_demo_is_copied_and_scores_without_a_demo_keep_it() {
     assert_eq!(n(&summary, "transitions_kept"), 557);
     check_prune(&out, "1", "1");
 }
+
+#[test]
+fn score_exports_in_file_scores_that_prune_reads_back_to_the_same_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let table = dir.path().join("scores.parquet");
+    let src = testdata(SMALL);
+    let exported = cli(&["score", s(&src), "--out", s(&table), "--json"]).ok().json();
+    assert_eq!(n(&exported, "rows"), 557);
+    let code = r#"
+import sys, json, pyarrow.parquet as pq
+t = pq.read_table(sys.argv[1])
+meta = json.loads(t.schema.metadata[b'scizor.settings'])
+print(json.dumps({'columns': t.column_names, 'rows': t.num_rows, 'kept': sum(t.column('keep').to_pylist()),
+                  'subop_threshold': meta['subop_threshold']}))
+"#;
+    let table_info = python_snippet(code, &[s(&table)]).ok().json();
+    assert_eq!(table_info["columns"], serde_json::json!(["episode", "frame", "subop_score", "dedup_max_sim", "dedup_chunk", "keep"]));
+    assert_eq!(table_info["kept"], exported["kept"]);
+    let from_file = prune(&dir.path().join("a.hdf5"), &[]);
+    let from_table = prune(&dir.path().join("b.hdf5"), &["--scores", s(&table)]);
+    assert_eq!(from_file["transitions_kept"], from_table["transitions_kept"]);
+    assert_eq!(from_file["episodes_out"], from_table["episodes_out"]);
+    assert_eq!(from_file["subop_threshold"], from_table["subop_threshold"]);
+    assert_eq!(from_file["transitions_kept"], exported["kept"]);
+    assert_eq!(table_info["subop_threshold"], from_file["subop_threshold"]);
+}

@@ -15,8 +15,6 @@ use arrow::array::{Array, ArrayRef, BooleanArray, Float64Array, Int64Array, Reco
 use arrow::datatypes::{DataType, Field, Schema};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::ArrowWriter;
-use parquet::file::properties::WriterProperties;
-use parquet::file::metadata::KeyValue;
 use scizor_episode::driver::ChunkSimilarity;
 use scizor_episode::Source;
 
@@ -273,13 +271,12 @@ pub fn write_sidecar(
         fields.push(Field::new("keep", DataType::Boolean, true));
         columns.push(Arc::new(BooleanArray::from(keep_col)));
     }
-    let schema = Arc::new(Schema::new(fields));
+    // Schema metadata: pyarrow shows it as `table.schema.metadata`, and the Parquet writer
+    // also stores it in the file's key-value metadata.
+    let schema = Arc::new(Schema::new(fields).with_metadata(metadata.into_iter().collect::<HashMap<String, String>>()));
     let batch = RecordBatch::try_new(schema.clone(), columns).map_err(|e| table_error(path, e.to_string()))?;
-    let props = WriterProperties::builder()
-        .set_key_value_metadata(Some(metadata.into_iter().map(|(k, v)| KeyValue::new(k, v)).collect()))
-        .build();
     let out = File::create(path).map_err(|e| table_error(path, format!("cannot create: {e}")))?;
-    let mut writer = ArrowWriter::try_new(out, schema, Some(props)).map_err(|e| table_error(path, e.to_string()))?;
+    let mut writer = ArrowWriter::try_new(out, schema, None).map_err(|e| table_error(path, e.to_string()))?;
     writer.write(&batch).map_err(|e| table_error(path, e.to_string()))?;
     writer.close().map_err(|e| table_error(path, e.to_string()))?;
     Ok(())
