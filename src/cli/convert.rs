@@ -8,7 +8,7 @@ use std::time::Instant;
 use scizor_episode::{Segment, SinkOptions};
 use serde_json::json;
 
-use super::common::{human_bytes, open_input, print_json};
+use super::common::{human_bytes, open_input, print_json, WriteArgs};
 use super::CliResult;
 use crate::{pipeline, registry};
 
@@ -19,27 +19,14 @@ pub struct Args {
     input: PathBuf,
     /// Where to write (never the input; an existing output needs --force)
     output: PathBuf,
-    /// Format of the input when it cannot be told from the file
-    #[arg(long)]
-    from: Option<String>,
-    /// Format to write (default: from the output name, else the input's format)
-    #[arg(long)]
-    to: Option<String>,
-    /// Replace an existing output
-    #[arg(long)]
-    force: bool,
-    /// Print one JSON summary instead of text
-    #[arg(long)]
-    json: bool,
-    /// No progress bar, no summary
-    #[arg(long, short)]
-    quiet: bool,
+    #[command(flatten)]
+    write: WriteArgs,
 }
 
 pub fn run(args: Args) -> CliResult {
     let started = Instant::now();
-    let (in_driver, source) = open_input(&args.input, args.from.as_deref())?;
-    let out_driver = registry::for_output(&args.output, args.to.as_deref(), in_driver)?;
+    let (in_driver, source) = open_input(&args.input, args.write.from.as_deref())?;
+    let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
     let plan: Vec<Vec<Segment>> = source
         .episodes()
         .iter()
@@ -62,11 +49,11 @@ pub fn run(args: Args) -> CliResult {
         run_settings: None,
     };
     let written = pipeline::write_plan(
-        source.as_ref(), out_driver, &args.output, args.force, &options, &plan, args.quiet || args.json, "converting",
+        source.as_ref(), out_driver, &args.output, args.write.force, &options, &plan, args.write.quiet || args.write.json, "converting",
     )?;
     let elapsed = started.elapsed().as_secs_f64();
     let bytes_in = source.info().size_bytes;
-    if args.json {
+    if args.write.json {
         print_json(&json!({
             "input": args.input, "output": written.path,
             "from": in_driver.name(), "to": out_driver.name(),
@@ -74,7 +61,7 @@ pub fn run(args: Args) -> CliResult {
             "episodes_copied_whole": written.report.episodes_copied_whole,
             "steps": written.report.steps, "bytes_in": bytes_in, "bytes_out": written.bytes, "elapsed_s": elapsed,
         }));
-    } else if !args.quiet {
+    } else if !args.write.quiet {
         println!(
             "converted {} -> {} ({} -> {}): {} episodes, {} steps, {} -> {} in {elapsed:.2} s",
             args.input.display(), written.path.display(), in_driver.name(), out_driver.name(),

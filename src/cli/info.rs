@@ -1,25 +1,18 @@
 //! `info PATH`: what a dataset holds, for humans or (`--json`) for scripts.
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 use scizor_episode::AttrValue;
 use serde_json::json;
 
-use super::common::{human_bytes, open_input, print_json};
+use super::common::{human_bytes, open_input, print_json, ReadArgs};
 use super::CliResult;
 
 #[derive(clap::Args)]
 #[command(after_help = "Examples:\n  scizor-convert info demos.hdf5\n  scizor-convert info demos.hdf5 --json | jq .steps")]
 pub struct Args {
-    /// Dataset to describe
-    path: PathBuf,
-    /// Format of the input when it cannot be told from the file
-    #[arg(long)]
-    from: Option<String>,
-    /// Print one JSON object
-    #[arg(long)]
-    json: bool,
+    #[command(flatten)]
+    input: ReadArgs,
 }
 
 fn shorten(value: &AttrValue) -> String {
@@ -35,11 +28,11 @@ fn shorten(value: &AttrValue) -> String {
 }
 
 pub fn run(args: Args) -> CliResult {
-    let (_, source) = open_input(&args.path, args.from.as_deref())?;
+    let (_, source) = open_input(&args.input.path, args.input.from.as_deref())?;
     let info = source.info();
     let lengths: Vec<usize> = source.episodes().iter().map(|e| e.len).collect();
     let steps: usize = lengths.iter().sum();
-    if args.json {
+    if args.input.json {
         print_json(&json!({
             "path": info.path,
             "format": info.format,

@@ -9,7 +9,7 @@ use clap::ValueEnum;
 use scizor_episode::{FrameRole, Segment, SinkOptions};
 use serde_json::json;
 
-use super::common::{gather_scores, human_bytes, open_input, print_json, ChunkingArgs, ThresholdArgs};
+use super::common::{gather_scores, human_bytes, open_input, print_json, ChunkingArgs, ThresholdArgs, WriteArgs};
 use super::{CliError, CliResult};
 use crate::curation::plan::{self, REMOVED_BY_KEEP_MASK, REMOVED_DUPLICATE, REMOVED_SUBOPTIMAL};
 use crate::{pipeline, registry};
@@ -52,21 +52,8 @@ pub struct Args {
     /// Also write the plan (every output segment with its source range and sample mask) as JSON
     #[arg(long, value_name = "FILE")]
     plan_out: Option<PathBuf>,
-    /// Format of the input when it cannot be told from the file
-    #[arg(long)]
-    from: Option<String>,
-    /// Format to write (default: the input's format)
-    #[arg(long)]
-    to: Option<String>,
-    /// Replace an existing output
-    #[arg(long)]
-    force: bool,
-    /// Print one JSON summary instead of text
-    #[arg(long)]
-    json: bool,
-    /// No progress bar, no summary
-    #[arg(long, short)]
-    quiet: bool,
+    #[command(flatten)]
+    write: WriteArgs,
 }
 
 #[derive(Default, serde::Serialize)]
@@ -83,8 +70,8 @@ struct Counts {
 
 pub fn run(args: Args) -> CliResult {
     let started = Instant::now();
-    let (in_driver, source) = open_input(&args.input, args.from.as_deref())?;
-    let out_driver = registry::for_output(&args.output, args.to.as_deref(), in_driver)?;
+    let (in_driver, source) = open_input(&args.input, args.write.from.as_deref())?;
+    let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
     let scores = gather_scores(source.as_ref(), args.scores.as_ref())?;
     let thresholds = args.thresholds.resolve();
     let chunking = args.chunking.resolve();
@@ -142,7 +129,7 @@ pub fn run(args: Args) -> CliResult {
         )));
     }
     let written = pipeline::write_plan(
-        source.as_ref(), out_driver, &args.output, args.force, &options, &plan, args.quiet || args.json, "pruning",
+        source.as_ref(), out_driver, &args.output, args.write.force, &options, &plan, args.write.quiet || args.write.json, "pruning",
     )?;
     if let Some(path) = &args.plan_out {
         let segments: Vec<_> = plan
@@ -173,9 +160,9 @@ pub fn run(args: Args) -> CliResult {
         "subop_threshold": decisions.subop_threshold, "dedup_threshold": decisions.dedup_threshold,
         "scores": scores.origin, "settings": settings,
     });
-    if args.json {
+    if args.write.json {
         print_json(&summary);
-    } else if !args.quiet {
+    } else if !args.write.quiet {
         let removed = counts.transitions_in - counts.transitions_kept;
         let thr = |v: Option<f64>| v.map(|t| format!("{t:.4}")).unwrap_or_else(|| "off".into());
         println!("pruned {} -> {} in {elapsed:.2} s", args.input.display(), written.path.display());

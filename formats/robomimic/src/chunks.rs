@@ -55,26 +55,24 @@ thread_local! {
     static DECOMPRESSOR: RefCell<Decompressor> = RefCell::new(Decompressor::new());
 }
 
-fn shuffle(data: &[u8], elem: usize) -> Vec<u8> {
-    let n = data.len() / elem;
+/// Transposes a `rows` x `cols` byte matrix: HDF5's shuffle filter is the transpose of the
+/// (elements x element bytes) matrix, and unshuffling the transpose back.
+fn transpose_bytes(data: &[u8], rows: usize, cols: usize) -> Vec<u8> {
     let mut out = data.to_vec();
-    for i in 0..n {
-        for b in 0..elem {
-            out[b * n + i] = data[i * elem + b];
+    for r in 0..rows {
+        for c in 0..cols {
+            out[c * rows + r] = data[r * cols + c];
         }
     }
     out
 }
 
+fn shuffle(data: &[u8], elem: usize) -> Vec<u8> {
+    transpose_bytes(data, data.len() / elem, elem)
+}
+
 fn unshuffle(data: &[u8], elem: usize) -> Vec<u8> {
-    let n = data.len() / elem;
-    let mut out = data.to_vec();
-    for i in 0..n {
-        for b in 0..elem {
-            out[i * elem + b] = data[b * n + i];
-        }
-    }
-    out
+    transpose_bytes(data, elem, data.len() / elem)
 }
 
 /// Undoes the pipeline on a stored chunk. Bit i of `mask` set means stage i was skipped
