@@ -2,7 +2,49 @@
 //! name and renamed at the end, so an interrupted or failed run never leaves a
 //! complete-looking output, and an input is never overwritten.
 
+use std::ffi::CString;
+use std::os::unix::ffi::OsStrExt;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicPtr, Ordering};
+use std::sync::Once;
+
+/// The temporary output of the running command, for the signal handler: an interrupted run
+/// (Ctrl-C, SIGTERM) removes it before exiting, so nothing is left behind.
+static PENDING_TEMP: AtomicPtr<libc::c_char> = AtomicPtr::new(std::ptr::null_mut());
+static HANDLERS: Once = Once::new();
+
+extern "C" fn remove_pending_and_exit(signal: libc::c_int) {
+    let path = PENDING_TEMP.swap(std::ptr::null_mut(), Ordering::SeqCst);
+    // unlink and _exit are async-signal-safe; the path stays allocated for the process's life.
+    unsafe {
+        if !path.is_null() {
+            libc::unlink(path);
+        }
+        libc::_exit(128 + signal);
+    }
+}
+
+fn watch(temp: &Path) {
+    HANDLERS.call_once(|| {
+        let handler = remove_pending_and_exit as extern "C" fn(libc::c_int) as *const () as libc::sighandler_t;
+        for signal in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP] {
+            unsafe { libc::signal(signal, handler) };
+        }
+    });
+    if let Ok(c) = CString::new(temp.as_os_str().as_bytes()) {
+        let old = PENDING_TEMP.swap(c.into_raw(), Ordering::SeqCst);
+        if !old.is_null() {
+            drop(unsafe { CString::from_raw(old) });
+        }
+    }
+}
+
+fn unwatch() {
+    let old = PENDING_TEMP.swap(std::ptr::null_mut(), Ordering::SeqCst);
+    if !old.is_null() {
+        drop(unsafe { CString::from_raw(old) });
+    }
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
@@ -52,6 +94,7 @@ impl PendingOutput {
         let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "output".into());
         let temp = parent.join(format!(".{name}.scizor-tmp-{}", std::process::id()));
         remove_path(&temp);
+        watch(&temp);
         Ok(Self { target: target.to_path_buf(), temp, committed: false })
     }
 
@@ -70,6 +113,7 @@ impl PendingOutput {
             std::fs::remove_dir_all(&self.target).map_err(|e| self.io_error(e))?;
         }
         std::fs::rename(&self.temp, &self.target).map_err(|e| self.io_error(e))?;
+        unwatch();
         self.committed = true;
         Ok(self.target.clone())
     }
@@ -90,6 +134,7 @@ fn remove_path(path: &Path) {
 impl Drop for PendingOutput {
     fn drop(&mut self) {
         if !self.committed {
+            unwatch();
             remove_path(&self.temp);
         }
     }

@@ -152,3 +152,34 @@ fn a_generic_hdf5_fixture_is_not_taken_for_robomimic() {
     let run = cli(&["info", s(&not_hdf5)]);
     assert!(run.stderr.contains("not a format scizor-convert reads"), "{}", run.stderr);
 }
+
+#[test]
+fn an_interrupted_prune_leaves_nothing_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("long.hdf5");
+    let generator = root().join("testdata/generate_robomimic.py");
+    let made = std::process::Command::new(python())
+        .arg(&generator)
+        .args(["--out", s(&input), "--demos", "12", "--min-len", "250", "--max-len", "300", "--compress", "gzip", "--with-scores"])
+        .output()
+        .unwrap();
+    assert!(made.status.success(), "{}", String::from_utf8_lossy(&made.stderr));
+    let out_dir = tempfile::tempdir().unwrap();
+    let out = out_dir.path().join("out.hdf5");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_scizor-convert"))
+        .args(["prune", s(&input), s(&out), "--quiet"])
+        .spawn()
+        .unwrap();
+    // Wait until the temporary output exists, then interrupt as Ctrl-C would.
+    let started = std::time::Instant::now();
+    while listing(out_dir.path()).is_empty() && started.elapsed().as_secs() < 30 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let temp = listing(out_dir.path());
+    assert_eq!(temp.len(), 1, "the run should be writing a temporary file: {temp:?}");
+    assert!(temp[0].starts_with(".out.hdf5.scizor-tmp-"), "{temp:?}");
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let status = child.wait().unwrap();
+    assert!(!status.success(), "the run finished before the interrupt; make the input longer");
+    assert!(listing(out_dir.path()).is_empty(), "left behind: {:?}", listing(out_dir.path()));
+}
