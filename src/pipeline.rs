@@ -25,18 +25,27 @@ pub struct Written {
     pub bytes: u64,
 }
 
+/// Where and how a command writes.
+pub struct Destination<'a> {
+    pub target: &'a Path,
+    /// Replace an existing output.
+    pub force: bool,
+    /// No progress bar.
+    pub quiet: bool,
+    /// What the progress bar says is happening ("pruning").
+    pub verb: &'a str,
+}
+
 /// Writes every segment of `plan` (one list per source episode, in source order) through
-/// `driver` to `target`. The output appears only when everything succeeded.
+/// `driver`. The output appears only when everything succeeded.
 pub fn write_plan(
     source: &dyn Source,
     driver: &dyn Driver,
-    target: &Path,
-    force: bool,
     options: &SinkOptions,
     plan: &[Vec<Segment>],
-    quiet: bool,
-    verb: &str,
+    dest: &Destination,
 ) -> Result<Written, PipelineError> {
+    let (target, force, quiet, verb) = (dest.target, dest.force, dest.quiet, dest.verb);
     let pending = PendingOutput::prepare(target, &[source.info().path.as_path()], force)?;
     let shown = |mut e: DriverError| {
         // Errors about the output name the target, not the temporary file behind it.

@@ -48,9 +48,13 @@ pub fn run(args: Args) -> CliResult {
         record_provenance: false,
         run_settings: None,
     };
-    let written = pipeline::write_plan(
-        source.as_ref(), out_driver, &args.output, args.write.force, &options, &plan, args.write.quiet || args.write.json, "converting",
-    )?;
+    let dest = pipeline::Destination {
+        target: &args.output,
+        force: args.write.force,
+        quiet: args.write.quiet || args.write.json,
+        verb: "converting",
+    };
+    let written = pipeline::write_plan(source.as_ref(), out_driver, &options, &plan, &dest)?;
     let elapsed = started.elapsed().as_secs_f64();
     let bytes_in = source.info().size_bytes;
     if args.write.json {

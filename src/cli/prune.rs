@@ -128,9 +128,13 @@ pub fn run(args: Args) -> CliResult {
             args.input.display()
         )));
     }
-    let written = pipeline::write_plan(
-        source.as_ref(), out_driver, &args.output, args.write.force, &options, &plan, args.write.quiet || args.write.json, "pruning",
-    )?;
+    let dest = pipeline::Destination {
+        target: &args.output,
+        force: args.write.force,
+        quiet: args.write.quiet || args.write.json,
+        verb: "pruning",
+    };
+    let written = pipeline::write_plan(source.as_ref(), out_driver, &options, &plan, &dest)?;
     if let Some(path) = &args.plan_out {
         let segments: Vec<_> = plan
             .iter()

@@ -164,9 +164,8 @@ pub fn plan_episode(
 pub fn mask_episode(index: usize, key: &str, removed: &[u8], subop: Option<&Vec<f64>>, chunks: &[ChunkSimilarity]) -> Segment {
     let mut dedup = vec![f64::NAN; removed.len()];
     for c in chunks {
-        for f in c.start..c.end.min(removed.len()) {
-            dedup[f] = c.max_sim;
-        }
+        let end = c.end.min(removed.len());
+        dedup[c.start.min(end)..end].fill(c.max_sim);
     }
     Segment {
         source_index: index,

@@ -74,9 +74,8 @@ pub fn from_source(source: &dyn Source) -> Result<DatasetScores, ScoreError> {
     Ok(DatasetScores { origin: format!("{} (in-file SCIZOR scores)", source.info().path.display()), episodes })
 }
 
-fn column<'a>(batch: &'a RecordBatch, name: &str, file: &Path, want: &DataType) -> Result<Option<ArrayRef>, ScoreError> {
+fn column(batch: &RecordBatch, name: &str, file: &Path, want: &DataType) -> Result<Option<ArrayRef>, ScoreError> {
     let Some(col) = batch.column_by_name(name) else { return Ok(None) };
-    let _ = batch;
     arrow::compute::cast(col, want)
         .map(Some)
         .map_err(|e| table_error(file, format!("column {name} cannot be read as {want}: {e}")))

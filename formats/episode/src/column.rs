@@ -25,12 +25,7 @@ impl NumericColumn {
 
     /// Number of steps held. A zero-sized step shape holds no bytes, so it reports 0.
     pub fn len(&self) -> usize {
-        let step = self.step_bytes();
-        if step == 0 {
-            0
-        } else {
-            self.data.len() / step
-        }
+        self.data.len().checked_div(self.step_bytes()).unwrap_or(0)
     }
 
     pub fn is_empty(&self) -> bool {

@@ -165,10 +165,13 @@ fn offset(first: hsize_t, rest: &[hsize_t]) -> Vec<hsize_t> {
     o
 }
 
+/// A chunk ready to write: its offset, stored bytes and filter mask.
+type EncodedChunk = (Vec<hsize_t>, Vec<u8>, u32);
+
 /// Chunks ready for one output dataset.
 struct Batch {
     dataset: Arc<OwnedId>,
-    chunks: Vec<(Vec<hsize_t>, Vec<u8>, u32)>,
+    chunks: Vec<EncodedChunk>,
 }
 
 /// Blocks being decoded / encoded at once; bounds memory when reading runs ahead.
@@ -327,7 +330,7 @@ fn encode_block(
             Ok((job.target, out_offset, bytes, mask))
         })
         .collect::<RawResult<_>>()?;
-    let mut per_target: Vec<Vec<(Vec<hsize_t>, Vec<u8>, u32)>> = outputs.iter().map(|_| Vec::new()).collect();
+    let mut per_target: Vec<Vec<EncodedChunk>> = outputs.iter().map(|_| Vec::new()).collect();
     for (t, off, bytes, mask) in encoded {
         per_target[t].push((off, bytes, mask));
     }

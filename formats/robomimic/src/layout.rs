@@ -85,6 +85,7 @@ pub fn read_num_samples(file: &Path, demo: &str, group: &Group) -> Result<usize,
 }
 
 /// How a dataset of a demo behaves when the demo is cut.
+#[allow(clippy::enum_variant_names)] // "per step / chunk / episode" is how the format docs say it
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Role {
     PerStep,
@@ -116,13 +117,12 @@ pub fn walk_demo(
     }
 }
 
+/// A demo's datasets, its group paths, and the inconsistencies found on the way.
+pub type DemoTree = (Vec<Member>, Vec<String>, Vec<DriverError>);
+
 /// Like `walk_demo`, but inconsistent datasets are collected rather than fatal, so
 /// `validate` can list every one.
-pub fn walk_demo_reporting(
-    file: &Path,
-    demo: &Demo,
-    group: &Group,
-) -> Result<(Vec<Member>, Vec<String>, Vec<DriverError>), DriverError> {
+pub fn walk_demo_reporting(file: &Path, demo: &Demo, group: &Group) -> Result<DemoTree, DriverError> {
     let mut members = Vec::new();
     let mut groups = Vec::new();
     let mut problems = Vec::new();
