@@ -7,4 +7,5 @@
 
 pub mod plan;
 pub mod scores;
+pub mod subopt;
 pub mod thresholds;
