@@ -5,6 +5,7 @@
 //! the SCIZOR reference does, and `plan` applies chunking before removal to cut episodes
 //! into segments whose samples keep their full history and action chunk.
 
+pub mod dedup;
 pub mod plan;
 pub mod scores;
 pub mod subopt;
