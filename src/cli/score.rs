@@ -1,8 +1,10 @@
-//! `score IN --out FILE`: the dataset's scores as a sidecar Parquet table, with `keep`
+//! `score IN --out FILE`: scores for every transition as a sidecar Parquet table, with `keep`
 //! decided at the given (or default) thresholds.
 //!
-//! The built-in scorer (progress model and dedup embeddings) is not part of this version:
-//! today `score` exports the scores a dataset already carries in the SCIZOR reference layout.
+//! Suboptimality is computed from progress-model probabilities (`--probs`), redundancy from
+//! chunk embeddings and the dataset's own actions (`--embeddings`); what is not computed comes
+//! from the scores the dataset already carries in the SCIZOR reference layout. The built-in
+//! progress model and frame encoder are not part of this version.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -11,17 +13,58 @@ use serde_json::json;
 
 use super::common::{gather_scores, open_input, print_json, ThresholdArgs};
 use super::{CliError, CliResult};
+use crate::curation::scoring::{self, ScoringSettings};
+use crate::curation::subopt::{ScoreVariant, SuboptSettings, REFERENCE_BIN_EDGES};
 use crate::curation::{plan, scores};
 use crate::output::PendingOutput;
 
 #[derive(clap::Args)]
-#[command(after_help = "Examples:\n  scizor-convert score demos.hdf5 --out scores.parquet\n  scizor-convert score demos.hdf5 --out scores.parquet --preset paper --json")]
+#[command(after_help = "\
+Tables computed elsewhere:
+  --probs       episode (utf8), frame (int64), probs (list of 5 floats: the progress model's
+                bin probabilities for frame i against frame min(i + W, L - 1))
+  --embeddings  episode (utf8), start (int64, first frame of the chunk), embedding (list of floats)
+
+Examples:
+  scizor-convert score demos.hdf5 --out scores.parquet
+  scizor-convert score demos.hdf5 --out scores.parquet --probs probs.parquet --embeddings cosmos.parquet
+  scizor-convert score demos.hdf5 --out scores.parquet --probs probs.parquet --score-variant oxe-compat --json")]
 pub struct Args {
     /// Dataset to score
     input: PathBuf,
     /// The sidecar table to write (Parquet)
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
+    /// Progress-model probabilities per frame (Parquet), to compute suboptimality
+    #[arg(long, value_name = "FILE")]
+    probs: Option<PathBuf>,
+    /// Video embeddings per dedup chunk (Parquet), to compute redundancy
+    #[arg(long, value_name = "FILE")]
+    embeddings: Option<PathBuf>,
+    /// Which reference computation to reproduce
+    #[arg(long, value_enum, default_value = "reference")]
+    score_variant: ScoreVariant,
+    /// Discount per second
+    #[arg(long, default_value_t = 0.5)]
+    gamma: f64,
+    /// Goal window in seconds
+    #[arg(long, default_value_t = 2.0)]
+    window_seconds: f64,
+    /// Time-bin edges in seconds (comma separated, ascending from 0)
+    #[arg(long, value_delimiter = ',', default_value = "0,0.5,1,2,5,10000")]
+    bins: Vec<f64>,
+    /// Dedup chunk length in seconds
+    #[arg(long, default_value_t = 2.0)]
+    chunk_seconds: f64,
+    /// k of the spherical k-means (clamped to the number of chunks)
+    #[arg(long, default_value_t = 500)]
+    clusters: usize,
+    /// Seed of the k-means initialisation and of the within-cluster order
+    #[arg(long, default_value_t = 42)]
+    seed: u64,
+    /// Weight of the video embedding in the joint feature (the 7-DoF actions get the rest)
+    #[arg(long, default_value_t = 0.8)]
+    image_weight: f64,
     #[command(flatten)]
     thresholds: ThresholdArgs,
     /// Format of the input when it cannot be told from the file
@@ -37,16 +80,52 @@ pub struct Args {
 
 pub fn run(args: Args) -> CliResult {
     let (_, source) = open_input(&args.input, args.from.as_deref())?;
-    let found = gather_scores(source.as_ref(), None).map_err(|CliError(m)| {
-        CliError(format!("{m}. The built-in scorer (progress model and dedup) is not in this version yet"))
-    })?;
+    let settings = ScoringSettings {
+        probabilities: args.probs.clone(),
+        embeddings: args.embeddings.clone(),
+        subopt: SuboptSettings {
+            variant: args.score_variant,
+            gamma: args.gamma,
+            window_seconds: args.window_seconds,
+            bin_edges: if args.bins.is_empty() { REFERENCE_BIN_EDGES.to_vec() } else { args.bins.clone() },
+        },
+        chunk_seconds: args.chunk_seconds,
+        clusters: args.clusters,
+        iterations: 100,
+        seed: args.seed,
+        image_weight: args.image_weight,
+    };
+    let computing = args.probs.is_some() || args.embeddings.is_some();
+    let found = if computing {
+        let mut computed = scoring::score_dataset(source.as_ref(), &settings)?;
+        // What was not computed comes from the dataset, when it has it.
+        if let Ok(stored) = scores::from_source(source.as_ref()) {
+            for (c, s) in computed.episodes.iter_mut().zip(stored.episodes) {
+                if args.probs.is_none() {
+                    c.subop = s.subop;
+                }
+                if args.embeddings.is_none() {
+                    c.dedup_chunks = s.dedup_chunks;
+                }
+            }
+        }
+        computed
+    } else {
+        gather_scores(source.as_ref(), None).map_err(|CliError(m)| {
+            CliError(format!(
+                "{m}. Or compute them: --probs (progress-model probabilities) and --embeddings (chunk embeddings); \
+                 the built-in progress model and encoder are not in this version yet"
+            ))
+        })?
+    };
     let thresholds = args.thresholds.resolve();
     let lens: Vec<usize> = source.episodes().iter().map(|e| e.len).collect();
     let decisions = plan::decide(&found, &lens, &thresholds);
     let keep: Vec<Vec<bool>> = decisions.removed.iter().map(|r| r.iter().map(|v| *v == 0).collect()).collect();
-    let settings = json!({
+    let meta = json!({
         "tool": format!("scizor-convert {}", env!("CARGO_PKG_VERSION")),
         "scores": found.origin,
+        "scoring": if computing { json!(settings) } else { json!(null) },
         "thresholds": thresholds,
         "subop_threshold": decisions.subop_threshold,
         "dedup_threshold": decisions.dedup_threshold,
@@ -54,14 +133,15 @@ pub fn run(args: Args) -> CliResult {
     let pending = PendingOutput::prepare(&args.out, &[args.input.as_path()], args.force)?;
     scores::write_sidecar(
         pending.temp_path(), source.as_ref(), &found, Some(&keep),
-        vec![("scizor.settings".into(), settings.to_string())],
+        vec![("scizor.settings".into(), meta.to_string())],
     )?;
     let path = pending.commit()?;
     let kept: usize = keep.iter().flatten().filter(|k| **k).count();
+    let rows: usize = lens.iter().sum();
     if args.json {
-        print_json(&json!({ "output": path, "rows": lens.iter().sum::<usize>(), "kept": kept, "settings": settings }));
+        print_json(&json!({ "output": path, "rows": rows, "kept": kept, "episodes_scored": found.scored_episodes(), "settings": meta }));
     } else {
-        println!("{}: {} rows ({} kept at these thresholds) from {}", path.display(), lens.iter().sum::<usize>(), kept, found.origin);
+        println!("{}: {rows} rows ({kept} kept at these thresholds) from {}", path.display(), found.origin);
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -177,7 +177,7 @@ pub fn max_similarity_to_earlier(x: &[Vec<f32>], clustering: &Clustering, seed: 
     for (i, c) in clustering.assignment.iter().enumerate() {
         members[*c].push(i);
     }
-    let mut rng = SplitMix64::new(seed ^ 0x5EED_0F_DED0);
+    let mut rng = SplitMix64::new(seed ^ 0x005E_ED0F_DED0);
     for m in &mut members {
         for i in (1..m.len()).rev() {
             let j = rng.below(i + 1);

@@ -6,7 +6,9 @@
 //! into segments whose samples keep their full history and action chunk.
 
 pub mod dedup;
+pub mod external;
 pub mod plan;
 pub mod scores;
+pub mod scoring;
 pub mod subopt;
 pub mod thresholds;

@@ -247,9 +247,9 @@ mod tests {
                         ChunkSimilarity { start: 0, end: 2, max_sim: 0.2 },
                         ChunkSimilarity { start: 2, end: 4, max_sim: 0.995 },
                     ],
-                    keep: None,
+                    ..Default::default()
                 },
-                EpisodeScoreSet { subop: None, dedup_chunks: vec![], keep: Some(vec![true, false]) },
+                EpisodeScoreSet { keep: Some(vec![true, false]), ..Default::default() },
             ],
         };
         let th = Thresholds {

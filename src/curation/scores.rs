@@ -29,6 +29,11 @@ pub struct EpisodeScoreSet {
     pub dedup_chunks: Vec<ChunkSimilarity>,
     /// An imported removal decision: false removes the frame.
     pub keep: Option<Vec<bool>>,
+    /// Per frame, the window score the subop score was aggregated from (computed scores).
+    pub window: Option<Vec<f64>>,
+    /// Per dedup chunk, the id (`{episode}-{start}-{end}`) of the earlier chunk it is most
+    /// similar to (computed scores).
+    pub dedup_most_similar: Vec<Option<String>>,
 }
 
 /// Scores for every episode of a Source, indexed like `Source::episodes()`.
@@ -67,7 +72,7 @@ pub fn from_source(source: &dyn Source) -> Result<DatasetScores, ScoreError> {
     for index in 0..source.episodes().len() {
         let native = source.native_scores(index)?;
         episodes.push(match native {
-            Some(s) => EpisodeScoreSet { subop: s.subop, dedup_chunks: s.dedup_chunks.unwrap_or_default(), keep: None },
+            Some(s) => EpisodeScoreSet { subop: s.subop, dedup_chunks: s.dedup_chunks.unwrap_or_default(), ..Default::default() },
             None => EpisodeScoreSet::default(),
         });
     }
@@ -201,7 +206,7 @@ pub fn from_sidecar(path: &Path, source: &dyn Source) -> Result<DatasetScores, S
                 return Err(table_error(path, format!("episode {key}: subop_score is not finite at frame {f}")));
             }
         }
-        episodes.push(EpisodeScoreSet { subop, dedup_chunks, keep });
+        episodes.push(EpisodeScoreSet { subop, dedup_chunks, keep, ..Default::default() });
     }
     Ok(DatasetScores { origin: format!("{} (sidecar)", path.display()), episodes })
 }
@@ -239,22 +244,23 @@ pub fn write_sidecar(
     let mut dedup: Vec<Option<f64>> = Vec::new();
     let mut chunk: Vec<Option<i64>> = Vec::new();
     let mut keep_col: Vec<Option<bool>> = Vec::new();
+    let mut window: Vec<Option<f64>> = Vec::new();
+    let mut similar: Vec<Option<String>> = Vec::new();
     for (i, entry) in source.episodes().iter().enumerate() {
         let s = &scores.episodes[i];
         let mut frame_chunk = vec![None; entry.len];
-        let mut frame_sim = vec![None; entry.len];
         for (c, ch) in s.dedup_chunks.iter().enumerate() {
-            for f in ch.start..ch.end.min(entry.len) {
-                frame_chunk[f] = Some(c as i64);
-                frame_sim[f] = Some(ch.max_sim);
-            }
+            let end = ch.end.min(entry.len);
+            frame_chunk[ch.start.min(end)..end].fill(Some(c));
         }
-        for f in 0..entry.len {
+        for (f, c) in frame_chunk.iter().enumerate() {
             episode.push(entry.key.clone());
             frame.push(f as i64);
             subop.push(s.subop.as_ref().map(|v| v[f]));
-            dedup.push(frame_sim[f]);
-            chunk.push(frame_chunk[f]);
+            window.push(s.window.as_ref().map(|v| v[f]));
+            dedup.push(c.map(|c| s.dedup_chunks[c].max_sim));
+            chunk.push(c.map(|c| c as i64));
+            similar.push(c.and_then(|c| s.dedup_most_similar.get(c).cloned().flatten()));
             keep_col.push(keep.map(|k| k[i][f]));
         }
     }
@@ -266,6 +272,14 @@ pub fn write_sidecar(
     columns.push(Arc::new(Float64Array::from(dedup)));
     fields.push(Field::new("dedup_chunk", DataType::Int64, true));
     columns.push(Arc::new(Int64Array::from(chunk)));
+    if window.iter().any(Option::is_some) {
+        fields.push(Field::new("window_score", DataType::Float64, true));
+        columns.push(Arc::new(Float64Array::from(window)));
+    }
+    if similar.iter().any(Option::is_some) {
+        fields.push(Field::new("dedup_most_similar", DataType::Utf8, true));
+        columns.push(Arc::new(StringArray::from(similar)));
+    }
     if keep.is_some() {
         fields.push(Field::new("keep", DataType::Boolean, true));
         columns.push(Arc::new(BooleanArray::from(keep_col)));

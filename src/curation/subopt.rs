@@ -122,6 +122,18 @@ fn discount_forward(values: &mut [f64], lambda: f64) {
 /// `episodes[e][i]` is the probability vector of frame i of episode e (frame i against its
 /// goal frame). Returns one score per frame.
 pub fn subopt_scores(episodes: &[Vec<Vec<f64>>], fps: f64, settings: &SuboptSettings) -> Result<Vec<Vec<f64>>, SuboptError> {
+    Ok(subopt_detailed(episodes, fps, settings)?.scores)
+}
+
+/// Scores with the per-frame window score v_i (the lag over one goal window, after the
+/// variant's clip) they were aggregated from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SuboptResult {
+    pub window: Vec<Vec<f64>>,
+    pub scores: Vec<Vec<f64>>,
+}
+
+pub fn subopt_detailed(episodes: &[Vec<Vec<f64>>], fps: f64, settings: &SuboptSettings) -> Result<SuboptResult, SuboptError> {
     let edges = &settings.bin_edges;
     if edges.len() < 3 || edges[0] != 0.0 || edges.windows(2).any(|w| w[1] <= w[0]) {
         return Err(SuboptError::BadBins(edges.clone()));
@@ -138,6 +150,7 @@ pub fn subopt_scores(episodes: &[Vec<Vec<f64>>], fps: f64, settings: &SuboptSett
         .collect::<Result<Vec<_>, _>>()?;
     match settings.variant {
         ScoreVariant::Reference | ScoreVariant::Paper => {
+            let mut scores = Vec::with_capacity(lags.len());
             for lag in &mut lags {
                 lag.iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0));
                 let mut s = trailing_mean(lag, window);
@@ -146,23 +159,24 @@ pub fn subopt_scores(episodes: &[Vec<Vec<f64>>], fps: f64, settings: &SuboptSett
                 } else {
                     discount_forward(&mut s, lambda);
                 }
-                *lag = s;
+                scores.push(s);
             }
-            Ok(lags)
+            Ok(SuboptResult { window: lags, scores })
         }
         ScoreVariant::OxeCompat => {
             let all: Vec<f64> = lags.iter().flatten().copied().collect();
             let mut s = trailing_mean(&all, window);
             discount_backward_skipping_first(&mut s, lambda);
             let mut offset = 0;
-            Ok(lags
+            let scores = lags
                 .iter()
                 .map(|lag| {
                     let part: Vec<f64> = s[offset..offset + lag.len()].iter().map(|v| v.clamp(0.0, 1.0)).collect();
                     offset += lag.len();
                     part
                 })
-                .collect())
+                .collect();
+            Ok(SuboptResult { window: lags, scores })
         }
     }
 }
@@ -252,7 +266,7 @@ mod tests {
         let b = golden_inputs(80, fps, Some((0, 10)));
         let reference = subopt_scores(&[a.clone(), b.clone()], fps, &SuboptSettings::default()).unwrap();
         // Per trajectory: the first trajectory alone scores the same.
-        assert_eq!(reference[0], subopt_scores(&[a.clone()], fps, &SuboptSettings::default()).unwrap()[0]);
+        assert_eq!(reference[0], subopt_scores(std::slice::from_ref(&a), fps, &SuboptSettings::default()).unwrap()[0]);
         assert_eq!(reference[0][0], 0.0, "frame 0 is never discounted");
         let oxe = SuboptSettings { variant: ScoreVariant::OxeCompat, ..Default::default() };
         let leaked = subopt_scores(&[a.clone(), b.clone()], fps, &oxe).unwrap();

@@ -67,6 +67,25 @@ pub struct DatasetInfo {
     /// Named subsets (robomimic filter keys, splits) and their episode counts.
     pub subsets: Vec<(String, usize)>,
     pub size_bytes: u64,
+    /// The per-step feature holding the commanded action, and how to read it, so the
+    /// pipeline can derive the 7-DoF delta end-effector view without knowing the format.
+    pub action: Option<ActionInfo>,
+}
+
+/// How a dataset's native actions are encoded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActionConvention {
+    /// robosuite OSC_POSE: delta position and axis-angle in [-1, 1], gripper -1 open / +1 closed.
+    OscPoseDelta,
+    /// Already `[dx, dy, dz, droll, dpitch, dyaw, gripper]` with gripper 1 = open.
+    DeltaEef,
+}
+
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct ActionInfo {
+    pub key: String,
+    pub convention: ActionConvention,
 }
 
 /// Per-dedup-chunk similarity as the SCIZOR reference stores it.
@@ -93,6 +112,13 @@ pub trait Source: Send + Sync {
     fn episodes(&self) -> &[EpisodeEntry];
     /// Reads one whole episode into memory.
     fn read_episode(&self, index: usize) -> Result<Episode, DriverError>;
+    /// Reads only the named per-step columns of one episode (the actions, say, without the
+    /// images). Drivers that can read columns separately override this.
+    fn read_columns(&self, index: usize, keys: &[&str]) -> Result<Episode, DriverError> {
+        let mut episode = self.read_episode(index)?;
+        episode.steps.retain(|k, _| keys.contains(&k.as_str()));
+        Ok(episode)
+    }
     /// Scores stored inside the dataset, if any.
     fn native_scores(&self, index: usize) -> Result<Option<EpisodeScores>, DriverError>;
     /// Lets a Sink of the same format reach the stored bytes and copy them unchanged.

@@ -14,7 +14,7 @@ pub mod segment;
 
 pub use column::{Column, NumericColumn};
 pub use driver::{
-    DatasetInfo, Driver, EpisodeEntry, EpisodeScores, FeatureInfo, FeatureKind, Probe, Sink,
+    ActionConvention, ActionInfo, DatasetInfo, Driver, EpisodeEntry, EpisodeScores, FeatureInfo, FeatureKind, Probe, Sink,
     SinkOptions, SinkReport, Source, Violation,
 };
 pub use dtype::DType;

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use hdf5::{File, Group};
 use scizor_episode::driver::ChunkSimilarity;
 use scizor_episode::{
-    AttrValue, Column, DatasetInfo, DriverError, Episode, EpisodeEntry, EpisodeScores,
+    ActionConvention, ActionInfo, AttrValue, Column, DatasetInfo, DriverError, Episode, EpisodeEntry, EpisodeScores,
     FeatureInfo, FeatureKind, NumericColumn, Provenance, Source,
 };
 
@@ -61,6 +61,8 @@ impl RobomimicSource {
             attributes: read_attributes(&data),
             subsets: read_masks(path, &file)?.into_iter().map(|(k, v)| (k, v.len())).collect(),
             size_bytes: std::fs::metadata(path).map(|m| m.len()).unwrap_or(0),
+            // robomimic's actions are robosuite OSC_POSE deltas (format-robomimic-hdf5.md §5).
+            action: Some(ActionInfo { key: "actions".into(), convention: ActionConvention::OscPoseDelta }),
         };
         Ok(Self { path: path.to_path_buf(), file, demos, data_extras, entries, info })
     }
@@ -201,6 +203,26 @@ impl Source for RobomimicSource {
             fps: self.info.fps,
             timestamps: None,
         })
+    }
+
+    fn read_columns(&self, index: usize, keys: &[&str]) -> Result<Episode, DriverError> {
+        let (demo, group) = self.demo_group(index)?;
+        let mut steps = BTreeMap::new();
+        for key in keys {
+            let ds = group.dataset(key).map_err(|e| {
+                h5_error(&self.path, "no such dataset", e).episode(demo.name.clone()).key(key.to_string())
+            })?;
+            let shape = ds.shape();
+            if shape.first() != Some(&demo.num_samples) {
+                return Err(DriverError::new(&self.path, format!("has {:?} rows but num_samples is {}", shape.first(), demo.num_samples))
+                    .episode(demo.name.clone())
+                    .key(key.to_string()));
+            }
+            let (dtype, data) = h5::read_numeric(&ds)
+                .map_err(|e| DriverError::new(&self.path, e.to_string()).episode(demo.name.clone()).key(key.to_string()))?;
+            steps.insert(key.to_string(), Column::Numeric(NumericColumn::new(dtype, shape[1..].to_vec(), data)));
+        }
+        Ok(Episode { key: demo.name.clone(), len: demo.num_samples, steps, fps: self.info.fps, ..Default::default() })
     }
 
     fn native_scores(&self, index: usize) -> Result<Option<EpisodeScores>, DriverError> {
