@@ -204,3 +204,27 @@ print(json.dumps({'columns': t.column_names, 'rows': t.num_rows, 'kept': sum(t.c
     assert_eq!(from_file["transitions_kept"], exported["kept"]);
     assert_eq!(table_info["subop_threshold"], from_file["subop_threshold"]);
 }
+
+#[test]
+fn a_keep_column_alone_decides_and_beside_scores_only_on_request() {
+    let dir = tempfile::tempdir().unwrap();
+    let keep_only = dir.path().join("keep.parquet");
+    let code = "import sys, pyarrow as pa, pyarrow.parquet as pq\n\
+                frames = list(range(50))\n\
+                pq.write_table(pa.table({'episode': ['demo_0'] * 50, 'frame': frames, 'keep': [not (5 <= f < 10) for f in frames]}), sys.argv[1])";
+    python_snippet(code, &[s(&keep_only)]).ok();
+    let out = dir.path().join("k.hdf5");
+    let summary = prune(&out, &["--scores", s(&keep_only)]);
+    assert_eq!(n(&summary, "removed_by_keep_mask"), 5);
+    assert_eq!(n(&summary, "transitions_kept"), 552);
+    assert_eq!(n(&summary, "episodes_out"), 13, "demo_0 split in two, the rest whole: {summary}");
+    check_prune(&out, "1", "1");
+    // A table from `score` carries scores and keep: thresholds given here decide, unless --use-keep.
+    let table = dir.path().join("scores.parquet");
+    cli(&["score", s(&testdata(SMALL)), "--out", s(&table), "--subop-remove", "0.5"]).ok();
+    let redecided = prune(&dir.path().join("a.hdf5"), &["--scores", s(&table), "--subop-remove", "0.1"]);
+    assert_eq!(redecided["keep_column_ignored"], true);
+    assert_eq!(n(&redecided, "removed_by_keep_mask"), 0);
+    let both = prune(&dir.path().join("b.hdf5"), &["--scores", s(&table), "--subop-remove", "0.1", "--use-keep"]);
+    assert!(n(&both, "transitions_kept") < n(&redecided, "transitions_kept"), "{both}");
+}

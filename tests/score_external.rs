@@ -113,6 +113,43 @@ print(json.dumps({'flagged': hi, 'most_similar': sim, 'columns': list(t.keys())}
     assert_eq!(dedup["most_similar"], serde_json::json!([other]));
     assert!(dedup["columns"].as_array().unwrap().iter().any(|c| c == "window_score"));
 
+    // --write-native: a copy with the scores in the reference layout, which prune reads back
+    // to the same plan as the table.
+    let native = dir.path().join("native.hdf5");
+    cli(&[
+        "score", s(&data), "--out", s(&dir.path().join("again.parquet")), "--probs", s(&probs), "--embeddings", s(&emb),
+        "--clusters", "4", "--write-native", s(&native),
+    ])
+    .ok();
+    let same = python_snippet(
+        r#"
+import sys, json, h5py, numpy as np, pyarrow.parquet as pq
+f, t = h5py.File(sys.argv[1], 'r'), pq.read_table(sys.argv[2]).to_pydict()
+worst, rows = 0.0, 0
+for e, fr, v in zip(t['episode'], t['frame'], t['subop_score']):
+    worst = max(worst, abs(f['data'][e]['subop_score'][fr] - v)); rows += 1
+idx = f['data/demo_0/max_sim_idx'][()]
+print(json.dumps({'worst': worst, 'rows': rows, 'idx_dtype': str(idx.dtype), 'idx': idx.tolist(),
+                  'sim_dtype': str(f['data/demo_0/max_sim'].dtype)}))
+"#,
+        &[s(&native), s(&table)],
+    )
+    .ok()
+    .json();
+    assert_eq!(same["worst"].as_f64(), Some(0.0), "{same}");
+    assert_eq!(same["rows"].as_u64(), Some(557));
+    assert_eq!(same["idx_dtype"], "int64");
+    assert_eq!(same["idx"], serde_json::json!([[0, 40], [40, 50]]));
+    let thresholds = ["--subop-threshold", "0.2", "--dedup-threshold", "0.99", "--json"];
+    let (n_out, t_out) = (dir.path().join("n.hdf5"), dir.path().join("t.hdf5"));
+    let mut from_native = vec!["prune", s(&native), s(&n_out)];
+    from_native.extend_from_slice(&thresholds);
+    let mut from_table = vec!["prune", s(&data), s(&t_out), "--scores", s(&table)];
+    from_table.extend_from_slice(&thresholds);
+    let (a, b) = (cli(&from_native).ok().json(), cli(&from_table).ok().json());
+    assert_eq!(a["transitions_kept"], b["transitions_kept"]);
+    assert_eq!(a["episodes_out"], b["episodes_out"]);
+
     // The computed table drives prune: the stall goes, every sample keeps its window.
     let out = dir.path().join("pruned.hdf5");
     let pruned = cli(&["prune", s(&data), s(&out), "--scores", s(&table), "--subop-threshold", "0.2", "--dedup-threshold", "0.99", "--json"])

@@ -47,6 +47,7 @@ pub fn run(args: Args) -> CliResult {
         keep_episode_keys: in_driver.name() == out_driver.name(),
         record_provenance: false,
         run_settings: None,
+        reference_scores: false,
     };
     let dest = pipeline::Destination {
         target: &args.output,

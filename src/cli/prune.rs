@@ -52,6 +52,11 @@ pub struct Args {
     /// Also write the plan (every output segment with its source range and sample mask) as JSON
     #[arg(long, value_name = "FILE")]
     plan_out: Option<PathBuf>,
+    /// Also apply a score table's `keep` column when the table has scores too (by default
+    /// the decision is recomputed from the scores at these thresholds; a table with only
+    /// `keep` is always applied)
+    #[arg(long)]
+    use_keep: bool,
     #[command(flatten)]
     write: WriteArgs,
 }
@@ -72,7 +77,14 @@ pub fn run(args: Args) -> CliResult {
     let started = Instant::now();
     let (in_driver, source) = open_input(&args.input, args.write.from.as_deref())?;
     let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
-    let scores = gather_scores(source.as_ref(), args.scores.as_ref())?;
+    let mut scores = gather_scores(source.as_ref(), args.scores.as_ref())?;
+    // A table written by `score` carries the decision made at score time; with scores in
+    // hand, the thresholds given here decide instead, unless asked otherwise.
+    let has_scores = scores.episodes.iter().any(|e| e.subop.is_some() || !e.dedup_chunks.is_empty());
+    let keep_ignored = has_scores && !args.use_keep && scores.episodes.iter().any(|e| e.keep.is_some());
+    if keep_ignored {
+        scores.episodes.iter_mut().for_each(|e| e.keep = None);
+    }
     let thresholds = args.thresholds.resolve();
     let chunking = args.chunking.resolve();
     let lens: Vec<usize> = source.episodes().iter().map(|e| e.len).collect();
@@ -121,6 +133,7 @@ pub fn run(args: Args) -> CliResult {
         keep_episode_keys: args.mode == Mode::Mask,
         record_provenance: args.mode == Mode::Cut,
         run_settings: Some(settings.to_string()),
+        reference_scores: false,
     };
     if plan.iter().all(Vec::is_empty) {
         return Err(CliError(format!(
@@ -162,7 +175,7 @@ pub fn run(args: Args) -> CliResult {
         "episodes_copied_whole": written.report.episodes_copied_whole,
         "bytes_in": bytes_in, "bytes_out": written.bytes, "elapsed_s": elapsed,
         "subop_threshold": decisions.subop_threshold, "dedup_threshold": decisions.dedup_threshold,
-        "scores": scores.origin, "settings": settings,
+        "scores": scores.origin, "keep_column_ignored": keep_ignored, "settings": settings,
     });
     if args.write.json {
         print_json(&summary);
@@ -170,7 +183,8 @@ pub fn run(args: Args) -> CliResult {
         let removed = counts.transitions_in - counts.transitions_kept;
         let thr = |v: Option<f64>| v.map(|t| format!("{t:.4}")).unwrap_or_else(|| "off".into());
         println!("pruned {} -> {} in {elapsed:.2} s", args.input.display(), written.path.display());
-        println!("  scores       {}", scores.origin);
+        println!("  scores       {}{}", scores.origin,
+            if keep_ignored { " (its keep column ignored: decided here from the scores; --use-keep applies it)" } else { "" });
         println!("  thresholds   mixed subop score > {}, dedup similarity > {} (alpha {})",
             thr(decisions.subop_threshold), thr(decisions.dedup_threshold), thresholds.alpha);
         println!("  transitions  {} in, {} kept, {removed} removed (suboptimal {}, duplicate {}, both {}, keep mask {})",

@@ -65,6 +65,10 @@ pub struct Args {
     /// Weight of the video embedding in the joint feature (the 7-DoF actions get the rest)
     #[arg(long, default_value_t = 0.8)]
     image_weight: f64,
+    /// Also write a copy of the input with the scores in the format's SCIZOR reference layout
+    /// (robomimic: data/<demo>/subop_score, max_sim, max_sim_idx), for the reference trainers
+    #[arg(long, value_name = "OUT")]
+    write_native: Option<PathBuf>,
     #[command(flatten)]
     thresholds: ThresholdArgs,
     /// Format of the input when it cannot be told from the file
@@ -79,7 +83,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> CliResult {
-    let (_, source) = open_input(&args.input, args.from.as_deref())?;
+    let (driver, source) = open_input(&args.input, args.from.as_deref())?;
     let settings = ScoringSettings {
         probabilities: args.probs.clone(),
         embeddings: args.embeddings.clone(),
@@ -136,12 +140,60 @@ pub fn run(args: Args) -> CliResult {
         vec![("scizor.settings".into(), meta.to_string())],
     )?;
     let path = pending.commit()?;
+    let native = match &args.write_native {
+        Some(target) => Some(write_native(source.as_ref(), driver, &found, target, args.force)?),
+        None => None,
+    };
     let kept: usize = keep.iter().flatten().filter(|k| **k).count();
     let rows: usize = lens.iter().sum();
     if args.json {
-        print_json(&json!({ "output": path, "rows": rows, "kept": kept, "episodes_scored": found.scored_episodes(), "settings": meta }));
+        print_json(&json!({
+            "output": path, "native_output": native, "rows": rows, "kept": kept,
+            "episodes_scored": found.scored_episodes(), "settings": meta,
+        }));
     } else {
         println!("{}: {rows} rows ({kept} kept at these thresholds) from {}", path.display(), found.origin);
+        if let Some(native) = native {
+            println!("{}: the input with the scores in the reference layout", native.display());
+        }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// A copy of the input, every episode whole, with the scores written in the format's
+/// reference layout.
+fn write_native(
+    source: &dyn scizor_episode::Source,
+    driver: &'static dyn scizor_episode::Driver,
+    found: &scores::DatasetScores,
+    target: &std::path::Path,
+    force: bool,
+) -> Result<PathBuf, CliError> {
+    use scizor_episode::segment::SegmentScores;
+    use scizor_episode::{FrameRole, Segment, SinkOptions};
+    let plan: Vec<Vec<Segment>> = source
+        .episodes()
+        .iter()
+        .zip(&found.episodes)
+        .enumerate()
+        .map(|(i, (e, s))| {
+            vec![Segment {
+                source_index: i,
+                source_key: e.key.clone(),
+                start: 0,
+                end: e.len,
+                roles: vec![FrameRole::Sample; e.len],
+                source_len: e.len,
+                scores: Some(SegmentScores {
+                    subop: s.subop.clone(),
+                    dedup_max_sim: None,
+                    removal_reason: vec![],
+                    dedup_chunks: s.dedup_chunks.clone(),
+                }),
+            }]
+        })
+        .collect();
+    let options = SinkOptions { keep_episode_keys: true, reference_scores: true, ..Default::default() };
+    let dest = crate::pipeline::Destination { target, force, quiet: true, verb: "writing" };
+    Ok(crate::pipeline::write_plan(source, driver, &options, &plan, &dest)?.path)
 }

@@ -178,6 +178,7 @@ pub fn mask_episode(index: usize, key: &str, removed: &[u8], subop: Option<&Vec<
             subop: subop.cloned(),
             dedup_max_sim: if chunks.is_empty() { None } else { Some(dedup) },
             removal_reason: removed.to_vec(),
+            dedup_chunks: chunks.to_vec(),
         }),
     }
 }

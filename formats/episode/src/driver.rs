@@ -135,6 +135,10 @@ pub struct SinkOptions {
     pub record_provenance: bool,
     /// Settings of the run, stored at dataset level where the format has room (JSON).
     pub run_settings: Option<String>,
+    /// Write each segment's scores in the format's SCIZOR reference layout (robomimic:
+    /// `subop_score`, `max_sim`, `max_sim_idx` per demo), replacing any there, so the
+    /// reference trainers read them; nothing else is added.
+    pub reference_scores: bool,
 }
 
 /// What a Sink wrote.

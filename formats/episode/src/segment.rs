@@ -43,6 +43,8 @@ pub struct SegmentScores {
     /// Bit 1: removed as suboptimal; bit 2: removed as duplicate; bit 4: removed by an
     /// imported keep mask.
     pub removal_reason: Vec<u8>,
+    /// The dedup chunks of the segment's frames, for formats that store them per chunk.
+    pub dedup_chunks: Vec<crate::driver::ChunkSimilarity>,
 }
 
 impl Segment {

@@ -9,6 +9,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use hdf5::{File, Group};
+use scizor_episode::segment::SegmentScores;
 use scizor_episode::{DriverError, Segment, Sink, SinkOptions, SinkReport, Source};
 
 use crate::chunks::ChunkWriter;
@@ -131,8 +132,42 @@ impl RobomimicSink {
         Ok(())
     }
 
+    /// The SCIZOR reference layout the robomimic fork's trainer reads: per-step
+    /// `subop_score` (unmixed) and per-chunk `max_sim` with its `[start, end)` rows.
+    fn write_reference_scores(&self, out: &Group, name: &str, scores: &SegmentScores) -> Result<(), DriverError> {
+        let err = |what: &str, e: &dyn std::fmt::Display| h5_error(&self.path, what, e).episode(name.to_string());
+        let replace = |key: &str| -> Result<(), DriverError> {
+            if out.link_exists(key) {
+                out.unlink(key).map_err(|e| err(&format!("replacing {key}"), &e))?;
+            }
+            Ok(())
+        };
+        if let Some(subop) = &scores.subop {
+            replace("subop_score")?;
+            out.new_dataset::<f64>().shape(subop.len()).create("subop_score")
+                .and_then(|d| d.write_raw(subop)).map_err(|e| err("writing subop_score", &e))?;
+        }
+        if !scores.dedup_chunks.is_empty() {
+            replace("max_sim")?;
+            replace("max_sim_idx")?;
+            let sims: Vec<f64> = scores.dedup_chunks.iter().map(|c| c.max_sim).collect();
+            let rows: Vec<i64> = scores.dedup_chunks.iter().flat_map(|c| [c.start as i64, c.end as i64]).collect();
+            out.new_dataset::<f64>().shape(sims.len()).create("max_sim")
+                .and_then(|d| d.write_raw(&sims)).map_err(|e| err("writing max_sim", &e))?;
+            out.new_dataset::<i64>().shape((sims.len(), 2)).create("max_sim_idx")
+                .and_then(|d| d.write_raw(&rows)).map_err(|e| err("writing max_sim_idx", &e))?;
+        }
+        Ok(())
+    }
+
     fn annotate(&self, out: &Group, name: &str, segment: &Segment) -> Result<(), DriverError> {
         let err = |what: &str, e: &dyn std::fmt::Display| h5_error(&self.path, what, e).episode(name.to_string());
+        if self.options.reference_scores {
+            return match &segment.scores {
+                Some(scores) => self.write_reference_scores(out, name, scores),
+                None => Ok(()),
+            };
+        }
         for stale in [SAMPLE_MASK, REMOVAL_REASON] {
             if out.link_exists(stale) {
                 out.unlink(stale).map_err(|e| err("replacing an old scizor dataset", &e))?;
