@@ -8,6 +8,7 @@
 pub mod dedup;
 pub mod external;
 pub mod plan;
+pub mod progress;
 pub mod scores;
 pub mod scoring;
 pub mod subopt;

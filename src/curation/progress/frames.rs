@@ -1,0 +1,90 @@
+//! Camera frames as the model sees them: resized to a small square and kept as bytes (3 KB a
+//! frame at 32 px), so a whole dataset's frames fit in memory for training.
+
+use scizor_episode::{Column, DriverError, Source};
+
+/// One episode's frames, `size` x `size` x 3, row-major, uint8.
+#[derive(Clone, Debug)]
+pub struct EpisodeFrames {
+    pub size: usize,
+    pub frames: Vec<Vec<u8>>,
+}
+
+/// Area-average resize of an H x W x C uint8 image to size x size x 3 (the first three
+/// channels; a single channel is repeated).
+pub fn resize(image: &[u8], height: usize, width: usize, channels: usize, size: usize) -> Vec<u8> {
+    let mut out = vec![0u8; size * size * 3];
+    for oy in 0..size {
+        let (y0, y1) = (oy * height / size, ((oy + 1) * height).div_ceil(size).max(oy * height / size + 1));
+        for ox in 0..size {
+            let (x0, x1) = (ox * width / size, ((ox + 1) * width).div_ceil(size).max(ox * width / size + 1));
+            for c in 0..3 {
+                let source_channel = c.min(channels - 1);
+                let mut sum = 0u32;
+                for y in y0..y1.min(height) {
+                    for x in x0..x1.min(width) {
+                        sum += image[(y * width + x) * channels + source_channel] as u32;
+                    }
+                }
+                let n = ((y1.min(height) - y0) * (x1.min(width) - x0)).max(1) as u32;
+                out[(oy * size + ox) * 3 + c] = ((sum + n / 2) / n) as u8;
+            }
+        }
+    }
+    out
+}
+
+/// Reads one camera of one episode and resizes every frame.
+pub fn read_episode_frames(source: &dyn Source, index: usize, camera: &str, size: usize) -> Result<EpisodeFrames, DriverError> {
+    let episode = source.read_columns(index, &[camera])?;
+    let key = &source.episodes()[index].key;
+    let Some(Column::Numeric(col)) = episode.steps.get(camera) else {
+        return Err(DriverError::new(&source.info().path, "not a numeric image column").episode(key.clone()).key(camera));
+    };
+    let [h, w, c] = col.step_shape[..] else {
+        return Err(DriverError::new(&source.info().path, format!("image shape {:?} is not H x W x C", col.step_shape))
+            .episode(key.clone())
+            .key(camera));
+    };
+    if col.dtype != scizor_episode::DType::U8 || c == 0 {
+        return Err(DriverError::new(&source.info().path, format!("camera frames must be uint8 H x W x C, found {} {:?}", col.dtype, col.step_shape))
+            .episode(key.clone())
+            .key(camera));
+    }
+    let frames = (0..col.len()).map(|t| resize(col.step(t).unwrap(), h, w, c, size)).collect();
+    Ok(EpisodeFrames { size, frames })
+}
+
+/// The camera the model watches: `obs/agentview_image` when present (the reference's choice
+/// for robomimic), else the first raw-image feature under `obs/`, else the first at all.
+pub fn default_camera(source: &dyn Source) -> Option<String> {
+    use scizor_episode::FeatureKind;
+    let images: Vec<&str> = source
+        .info()
+        .features
+        .iter()
+        .filter(|f| f.kind == FeatureKind::RawImage)
+        .map(|f| f.key.as_str())
+        .collect();
+    images
+        .iter()
+        .find(|k| **k == "obs/agentview_image")
+        .or_else(|| images.iter().find(|k| k.starts_with("obs/")))
+        .or_else(|| images.first())
+        .map(|k| k.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resize_averages_areas() {
+        // 4 x 4 single-channel image of 2 x 2 blocks -> 2 x 2, each block's mean.
+        let image = [0u8, 0, 100, 100, 0, 0, 100, 100, 50, 50, 200, 200, 50, 50, 200, 200];
+        let out = resize(&image, 4, 4, 1, 2);
+        assert_eq!(out, vec![0, 0, 0, 100, 100, 100, 50, 50, 50, 200, 200, 200]);
+        let rgb: Vec<u8> = (0..84 * 84 * 3).map(|i| (i % 251) as u8).collect();
+        assert_eq!(resize(&rgb, 84, 84, 3, 32).len(), 32 * 32 * 3);
+    }
+}

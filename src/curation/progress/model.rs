@@ -1,0 +1,251 @@
+//! The progress predictor's network, after the reference `Discriminator` (scizor-method.md
+//! §3.1): the tokens of two frames, each with a frame position embedding scaled by 0.5, and two
+//! query tokens (CLS and an action bias); every block lets the queries attend over the image
+//! tokens and themselves (post-LN: attention, residual, LayerNorm, GELU FFN, residual,
+//! LayerNorm), the image tokens are not updated between blocks (as in the reference); a linear
+//! head on CLS gives one logit per time bin.
+//!
+//! Deliberate differences from the reference: the frame encoder is a built-in learned patch
+//! embedding rather than frozen DINOv2, the model is small enough for a CPU, the difference
+//! of the two frames' tokens is part of the context (the paper's input; the reference
+//! computes it and drops it), and the loss is a plain cross-entropy on logits (the reference
+//! applies it to softmaxed outputs).
+
+use std::path::Path;
+
+use candle_core::{DType, Device, Module, Tensor, D};
+use candle_nn::{layer_norm, linear, Init, LayerNorm, Linear, VarBuilder, VarMap};
+
+/// The model's shape and what it was trained on; saved as config.json beside the weights.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ProgressConfig {
+    /// Frames are resized to image_size x image_size.
+    pub image_size: usize,
+    pub patch: usize,
+    pub d_model: usize,
+    pub heads: usize,
+    pub blocks: usize,
+    pub ffn: usize,
+    /// Time-bin edges in seconds; bins = edges - 1.
+    pub bin_edges: Vec<f64>,
+    pub encoder: String,
+    /// Provenance of the weights.
+    pub trained_on: String,
+    pub camera: String,
+    pub fps: f64,
+    pub steps: usize,
+}
+
+impl ProgressConfig {
+    pub fn small(bin_edges: Vec<f64>) -> Self {
+        Self {
+            image_size: 32,
+            patch: 8,
+            d_model: 64,
+            heads: 2,
+            blocks: 2,
+            ffn: 128,
+            bin_edges,
+            encoder: "built-in patch embedding (learned with the predictor)".into(),
+            trained_on: String::new(),
+            camera: String::new(),
+            fps: 0.0,
+            steps: 0,
+        }
+    }
+
+    pub fn bins(&self) -> usize {
+        self.bin_edges.len() - 1
+    }
+
+    pub fn patches(&self) -> usize {
+        (self.image_size / self.patch).pow(2)
+    }
+
+    pub fn patch_dim(&self) -> usize {
+        self.patch * self.patch * 3
+    }
+}
+
+/// ImageNet statistics, as the reference normalises frames.
+const MEAN: [f32; 3] = [0.485, 0.456, 0.406];
+const STD: [f32; 3] = [0.229, 0.224, 0.225];
+
+/// Frames (image_size x image_size x 3 bytes each) to normalised patch rows, batch-major:
+/// [batch, patches, patch * patch * 3].
+pub fn patchify(frames: &[&[u8]], cfg: &ProgressConfig) -> Vec<f32> {
+    let (s, p) = (cfg.image_size, cfg.patch);
+    let per_side = s / p;
+    let mut out = Vec::with_capacity(frames.len() * cfg.patches() * cfg.patch_dim());
+    for frame in frames {
+        for py in 0..per_side {
+            for px in 0..per_side {
+                for y in 0..p {
+                    for x in 0..p {
+                        let at = ((py * p + y) * s + px * p + x) * 3;
+                        for c in 0..3 {
+                            out.push((frame[at + c] as f32 / 255.0 - MEAN[c]) / STD[c]);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+struct Block {
+    q: Linear,
+    k: Linear,
+    v: Linear,
+    o: Linear,
+    ln1: LayerNorm,
+    ff1: Linear,
+    ff2: Linear,
+    ln2: LayerNorm,
+    heads: usize,
+}
+
+impl Block {
+    fn new(cfg: &ProgressConfig, vb: VarBuilder) -> candle_core::Result<Self> {
+        let d = cfg.d_model;
+        Ok(Self {
+            q: linear(d, d, vb.pp("q"))?,
+            k: linear(d, d, vb.pp("k"))?,
+            v: linear(d, d, vb.pp("v"))?,
+            o: linear(d, d, vb.pp("o"))?,
+            ln1: layer_norm(d, 1e-5, vb.pp("ln1"))?,
+            ff1: linear(d, cfg.ffn, vb.pp("ff1"))?,
+            ff2: linear(cfg.ffn, d, vb.pp("ff2"))?,
+            ln2: layer_norm(d, 1e-5, vb.pp("ln2"))?,
+            heads: cfg.heads,
+        })
+    }
+
+    /// Queries [B, Q, d] attend over `context` [B, M, d].
+    fn forward(&self, queries: &Tensor, context: &Tensor) -> candle_core::Result<Tensor> {
+        let (b, nq, d) = queries.dims3()?;
+        let m = context.dim(1)?;
+        let dh = d / self.heads;
+        let split = |x: Tensor, n: usize| x.reshape((b, n, self.heads, dh))?.transpose(1, 2)?.contiguous();
+        let q = split(self.q.forward(queries)?, nq)?;
+        let k = split(self.k.forward(context)?, m)?;
+        let v = split(self.v.forward(context)?, m)?;
+        let scores = (q.matmul(&k.transpose(2, 3)?.contiguous()?)? / (dh as f64).sqrt())?;
+        let attended = candle_nn::ops::softmax_last_dim(&scores)?.matmul(&v)?;
+        let attended = attended.transpose(1, 2)?.contiguous()?.reshape((b, nq, d))?;
+        let x = self.ln1.forward(&(queries + self.o.forward(&attended)?)?)?;
+        let y = self.ff2.forward(&self.ff1.forward(&x)?.gelu_erf()?)?;
+        self.ln2.forward(&(x + y)?)
+    }
+}
+
+pub struct ProgressModel {
+    pub config: ProgressConfig,
+    pub vars: VarMap,
+    patch_embed: Linear,
+    patch_pos: Tensor,
+    frame_pos: Tensor,
+    queries: Tensor,
+    blocks: Vec<Block>,
+    head: Linear,
+    device: Device,
+}
+
+impl ProgressModel {
+    /// A freshly initialised model, its weights drawn from `seed` (candle's CPU generator
+    /// cannot be seeded, and a model must be reproducible).
+    pub fn seeded(config: ProgressConfig, seed: u64) -> candle_core::Result<Self> {
+        let model = Self::new(config)?;
+        let mut rng = crate::curation::dedup::SplitMix64::new(seed ^ 0x0005_EED5_0F5E_ED00);
+        let vars = model.vars.data().lock().unwrap_or_else(|e| e.into_inner());
+        let mut names: Vec<&String> = vars.keys().collect();
+        names.sort();
+        for name in names {
+            let var = &vars[name];
+            let dims = var.dims().to_vec();
+            let count: usize = dims.iter().product();
+            let std = match (name.rsplit('.').next(), dims.len()) {
+                // Linear weights [out, in]: normal with std 1/sqrt(fan_in).
+                (Some("weight"), 2) => 1.0 / (dims[1] as f64).sqrt(),
+                // LayerNorm scales and shifts, linear biases: keep (1, 0, 0).
+                (Some("weight" | "bias"), _) => continue,
+                // Position embeddings and query tokens.
+                _ => 0.02,
+            };
+            let values: Vec<f32> = (0..count)
+                .map(|_| {
+                    let (u1, u2) = (rng.next_f64().max(f64::MIN_POSITIVE), rng.next_f64());
+                    ((-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos() * std) as f32
+                })
+                .collect();
+            var.set(&Tensor::from_vec(values, dims, &model.device)?)?;
+        }
+        drop(vars);
+        Ok(model)
+    }
+
+    /// A model with candle's default initialisation (used before loading weights).
+    pub fn new(config: ProgressConfig) -> candle_core::Result<Self> {
+        let vars = VarMap::new();
+        let device = Device::Cpu;
+        let vb = VarBuilder::from_varmap(&vars, DType::F32, &device);
+        let d = config.d_model;
+        let small = Init::Randn { mean: 0.0, stdev: 0.02 };
+        let patch_embed = linear(config.patch_dim(), d, vb.pp("patch_embed"))?;
+        let patch_pos = vb.get_with_hints((config.patches(), d), "patch_pos", small)?;
+        let frame_pos = vb.get_with_hints((2, d), "frame_pos", small)?;
+        let queries = vb.get_with_hints((2, d), "queries", small)?;
+        let blocks = (0..config.blocks).map(|i| Block::new(&config, vb.pp(format!("block{i}")))).collect::<candle_core::Result<_>>()?;
+        let head = linear(d, config.bins(), vb.pp("head"))?;
+        Ok(Self { config, vars, patch_embed, patch_pos, frame_pos, queries, blocks, head, device })
+    }
+
+    /// Loads `dir/model.safetensors` with `dir/config.json`.
+    pub fn load(dir: &Path) -> Result<Self, String> {
+        let config_path = dir.join("config.json");
+        let text = std::fs::read_to_string(&config_path).map_err(|e| format!("{}: {e}", config_path.display()))?;
+        let config: ProgressConfig = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", config_path.display()))?;
+        let mut model = Self::new(config).map_err(|e| e.to_string())?;
+        let weights = dir.join("model.safetensors");
+        model.vars.load(&weights).map_err(|e| format!("{}: {e}", weights.display()))?;
+        Ok(model)
+    }
+
+    /// Writes `dir/model.safetensors` and `dir/config.json`.
+    pub fn save(&self, dir: &Path) -> Result<(), String> {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        self.vars.save(dir.join("model.safetensors")).map_err(|e| e.to_string())?;
+        let text = serde_json::to_string_pretty(&self.config).map_err(|e| e.to_string())?;
+        std::fs::write(dir.join("config.json"), text).map_err(|e| format!("{}: {e}", dir.display()))
+    }
+
+    fn tokens(&self, patches: &Tensor, frame: usize) -> candle_core::Result<Tensor> {
+        let position = (self.patch_pos.broadcast_add(&(self.frame_pos.narrow(0, frame, 1)? * 0.5)?))?;
+        self.patch_embed.forward(patches)?.broadcast_add(&position)
+    }
+
+    /// Logits [B, bins] for frame pairs given as patch rows (see `patchify`).
+    pub fn logits(&self, current: &[f32], goal: &[f32], batch: usize) -> candle_core::Result<Tensor> {
+        let shape = (batch, self.config.patches(), self.config.patch_dim());
+        let a = Tensor::from_slice(current, shape, &self.device)?;
+        let b = Tensor::from_slice(goal, shape, &self.device)?;
+        let (ta, tb) = (self.tokens(&a, 0)?, self.tokens(&b, 1)?);
+        // The change between the frames as tokens of its own, as the paper describes (the
+        // reference computes this difference and then drops it).
+        let delta = (self.patch_embed.forward(&b)? - self.patch_embed.forward(&a)?)?.broadcast_add(&self.patch_pos)?;
+        let image = Tensor::cat(&[ta, tb, delta], 1)?;
+        let mut queries = self.queries.unsqueeze(0)?.broadcast_as((batch, 2, self.config.d_model))?.contiguous()?;
+        for block in &self.blocks {
+            // Every block sees the original image tokens; only the queries are carried on.
+            let context = Tensor::cat(&[&image, &queries], 1)?;
+            queries = block.forward(&queries, &context)?;
+        }
+        self.head.forward(&queries.narrow(1, 0, 1)?.squeeze(1)?)
+    }
+
+    /// Bin probabilities for frame pairs.
+    pub fn probabilities(&self, current: &[f32], goal: &[f32], batch: usize) -> candle_core::Result<Vec<Vec<f32>>> {
+        candle_nn::ops::softmax(&self.logits(current, goal, batch)?, D::Minus1)?.to_vec2()
+    }
+}
