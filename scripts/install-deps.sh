@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # Installs what scizor-convert needs on Debian / Ubuntu and is missing: the system libraries
 # its crates link (libhdf5 for the robomimic driver), a C toolchain, and the Python venv
-# (target/venv) holding the reference clients the interop tests run: h5py, numpy, pyarrow.
+# (target/venv) holding the reference clients the interop tests run: h5py, numpy, pyarrow;
+# and Debian's chromium, the headless browser the `report` tests load the HTML report in.
 # Safe to run again: it installs only what is absent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-APT_PACKAGES=(libhdf5-dev pkg-config gcc g++ make python3 python3-venv)
+APT_PACKAGES=(libhdf5-dev pkg-config gcc g++ make python3 python3-venv chromium)
 PY_PACKAGES=(h5py==3.16.0 numpy==2.4.6 pyarrow==26.0.1)
 
 missing=()

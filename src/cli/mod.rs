@@ -5,6 +5,7 @@ mod common;
 mod convert;
 mod info;
 mod prune;
+mod report;
 mod score;
 mod validate;
 
@@ -50,6 +51,8 @@ enum Command {
     Prune(prune::Args),
     /// Write a dataset's scores to a sidecar Parquet table
     Score(score::Args),
+    /// Write an HTML report of a curation: histograms, timelines, removed segments
+    Report(report::Args),
 }
 
 /// An error for the user: one message, a non-zero exit.
@@ -72,6 +75,7 @@ pub fn main() -> ExitCode {
         Command::Convert(args) => convert::run(args),
         Command::Prune(args) => prune::run(args),
         Command::Score(args) => score::run(args),
+        Command::Report(args) => report::run(args),
     };
     match result {
         Ok(code) => code,

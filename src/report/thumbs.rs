@@ -1,0 +1,160 @@
+//! Thumbnails of removed runs: a few frames of one camera, downscaled, as PNG.
+//!
+//! Frames come through the Source trait only: the camera is a feature of kind `RawImage`
+//! (uint8 H x W x C), read alone with `read_columns`, one episode at a time.
+
+use image::codecs::png::PngEncoder;
+use image::imageops::FilterType;
+use image::{ExtendedColorType, ImageEncoder, RgbImage};
+use scizor_episode::driver::FeatureKind;
+use scizor_episode::{Column, DriverError, Source};
+
+use super::RemovedRun;
+
+/// Thumbnails are downscaled to this width (never upscaled).
+pub const THUMB_WIDTH: u32 = 96;
+
+/// One encoded frame.
+#[derive(Clone, Debug)]
+pub struct Thumbnail {
+    pub frame: usize,
+    pub width: u32,
+    pub height: u32,
+    pub png: Vec<u8>,
+}
+
+/// The frames shown of one removed run.
+#[derive(Clone, Debug)]
+pub struct Strip {
+    pub run: RemovedRun,
+    pub frames: Vec<Thumbnail>,
+}
+
+/// The camera to show: `wanted` if given (it must be a raw image feature), else the
+/// dataset's first raw image feature, preferring observations over next observations (the
+/// same camera one step later).
+pub fn pick_camera(source: &dyn Source, wanted: Option<&str>) -> Result<Option<String>, String> {
+    let cameras: Vec<&str> = source
+        .info()
+        .features
+        .iter()
+        .filter(|f| f.kind == FeatureKind::RawImage)
+        .map(|f| f.key.as_str())
+        .collect();
+    match wanted {
+        Some(key) if cameras.contains(&key) => Ok(Some(key.to_string())),
+        Some(key) => Err(format!(
+            "{}: {key} is not a camera of this dataset (raw image features: {})",
+            source.info().path.display(),
+            if cameras.is_empty() { "none".to_string() } else { cameras.join(", ") }
+        )),
+        None => Ok(cameras
+            .iter()
+            .find(|k| !k.starts_with("next_obs/"))
+            .or(cameras.first())
+            .map(|k| k.to_string())),
+    }
+}
+
+/// The frames to show of a run: start, middle and end (fewer when the run is shorter).
+pub fn frames_of(run: &RemovedRun) -> Vec<usize> {
+    let mut frames = vec![run.start, run.start + (run.len() - 1) / 2, run.end - 1];
+    frames.dedup();
+    frames
+}
+
+/// Reads and encodes the thumbnails of `runs`, reading each episode's camera column once.
+pub fn strips(source: &dyn Source, camera: &str, runs: &[RemovedRun]) -> Result<Vec<Strip>, DriverError> {
+    let mut out = Vec::with_capacity(runs.len());
+    let mut cached: Option<(usize, Column)> = None;
+    for run in runs {
+        if run.is_empty() {
+            continue;
+        }
+        if cached.as_ref().map(|(ep, _)| *ep) != Some(run.episode) {
+            let mut episode = source.read_columns(run.episode, &[camera])?;
+            let column = episode.steps.remove(camera).ok_or_else(|| {
+                DriverError::new(&source.info().path, "the camera column was not read")
+                    .episode(source.episodes()[run.episode].key.clone())
+                    .key(camera.to_string())
+            })?;
+            cached = Some((run.episode, column));
+        }
+        let column = &cached.as_ref().expect("read above").1;
+        let at = |message: String| {
+            DriverError::new(&source.info().path, message)
+                .episode(source.episodes()[run.episode].key.clone())
+                .key(camera.to_string())
+        };
+        let Column::Numeric(images) = column else {
+            return Err(at("the camera is not a numeric image column".into()));
+        };
+        if images.dtype != scizor_episode::DType::U8 {
+            return Err(at(format!("camera frames are {:?}, not uint8", images.dtype)));
+        }
+        let frames = frames_of(run)
+            .into_iter()
+            .map(|f| {
+                let pixels = images.step(f).ok_or_else(|| at(format!("frame {f} is missing")))?;
+                let (width, height, png) = encode(pixels, &images.step_shape).map_err(at)?;
+                Ok(Thumbnail { frame: f, width, height, png })
+            })
+            .collect::<Result<Vec<_>, DriverError>>()?;
+        out.push(Strip { run: run.clone(), frames });
+    }
+    Ok(out)
+}
+
+/// One H x W x C (C = 1, 3 or 4; or H x W) uint8 frame, downscaled to at most
+/// [`THUMB_WIDTH`] wide and encoded as RGB PNG.
+pub fn encode(pixels: &[u8], shape: &[usize]) -> Result<(u32, u32, Vec<u8>), String> {
+    let (h, w, c) = match shape {
+        [h, w] => (*h, *w, 1),
+        [h, w, c] if matches!(c, 1 | 3 | 4) => (*h, *w, *c),
+        other => return Err(format!("camera frames have shape {other:?}, not H x W x C")),
+    };
+    if h == 0 || w == 0 || pixels.len() != h * w * c {
+        return Err(format!("a camera frame of shape {shape:?} has {} bytes", pixels.len()));
+    }
+    let rgb: Vec<u8> = match c {
+        3 => pixels.to_vec(),
+        1 => pixels.iter().flat_map(|v| [*v, *v, *v]).collect(),
+        _ => pixels.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect(),
+    };
+    let image = RgbImage::from_raw(w as u32, h as u32, rgb).ok_or("cannot build the image")?;
+    let image = if w as u32 > THUMB_WIDTH {
+        let nh = ((h as f64 * THUMB_WIDTH as f64 / w as f64).round() as u32).max(1);
+        image::imageops::resize(&image, THUMB_WIDTH, nh, FilterType::Triangle)
+    } else {
+        image
+    };
+    let mut png = Vec::new();
+    PngEncoder::new(&mut png)
+        .write_image(image.as_raw(), image.width(), image.height(), ExtendedColorType::Rgb8)
+        .map_err(|e| format!("cannot encode a thumbnail: {e}"))?;
+    Ok((image.width(), image.height(), png))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn runs_show_start_middle_and_end() {
+        let run = |start, end| RemovedRun { episode: 0, start, end, reasons: 1, context: 0 };
+        assert_eq!(frames_of(&run(10, 20)), vec![10, 14, 19]);
+        assert_eq!(frames_of(&run(3, 5)), vec![3, 4]);
+        assert_eq!(frames_of(&run(7, 8)), vec![7]);
+    }
+
+    #[test]
+    fn frames_are_downscaled_to_thumbnails() {
+        let frame: Vec<u8> = (0..120 * 200 * 3).map(|i| (i % 251) as u8).collect();
+        let (w, h, png) = encode(&frame, &[120, 200, 3]).unwrap();
+        assert_eq!((w, h), (96, 58));
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+        let small = encode(&[7u8; 84 * 84], &[84, 84, 1]).unwrap();
+        assert_eq!((small.0, small.1), (84, 84), "never upscaled");
+        assert!(encode(&[0u8; 10], &[2, 5, 2]).is_err());
+    }
+}
