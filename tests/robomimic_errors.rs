@@ -108,14 +108,29 @@ fn bad_chunk_rows_and_sidecars_name_what_is_wrong() {
 }
 
 #[test]
-fn no_scores_anywhere_says_how_to_get_them() {
+fn unscored_files_are_scored_by_the_built_in_model_or_say_why_not() {
     let dir = tempfile::tempdir().unwrap();
     let path = broken(
         dir.path(),
         "unscored.hdf5",
         "for d in f['data']:\n    for k in ('subop_score', 'max_sim', 'max_sim_idx'):\n        del f['data'][d][k]",
     );
-    prune_fails(&path, &["no scores found", "--scores", "subop_score"]);
+    let out = dir.path().join("out.hdf5");
+    let run = cli(&["prune", s(&path), s(&out), "--train-steps", "300", "--json"]).ok();
+    let summary = run.json();
+    let origin = summary["scores"].as_str().unwrap();
+    assert!(origin.contains("built-in progress model trained here") && origin.contains("built-in thumbnails"), "{origin}");
+    assert!(summary["transitions_kept"].as_u64().unwrap() < 557);
+    h5py_check(&["check-prune", s(&path), s(&out), "--history", "1", "--horizon", "1"]).ok();
+    // Without scores and without a camera there is nothing to score from.
+    let blind = broken(
+        dir.path(),
+        "blind.hdf5",
+        "for d in f['data']:\n    for k in ('subop_score', 'max_sim', 'max_sim_idx'):\n        del f['data'][d][k]\n    \
+         for g in ('obs', 'next_obs'):\n        for k in list(f['data'][d][g]):\n            \
+         if k.endswith('_image'): del f['data'][d][g][k]",
+    );
+    prune_fails(&blind, &["blind.hdf5", "no camera images to score"]);
 }
 
 #[test]

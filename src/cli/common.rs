@@ -8,7 +8,11 @@ use scizor_episode::{Driver, Source};
 
 use super::CliError;
 use crate::curation::plan::Chunking;
+use crate::curation::progress::TrainSettings;
 use crate::curation::scores::{self, DatasetScores};
+use crate::curation::scoring::{self, EmbeddingSource, ProgressSource, ScoringSettings};
+use crate::curation::subopt::{ScoreVariant, SuboptSettings, REFERENCE_BIN_EDGES};
+use crate::progress;
 use crate::curation::thresholds::{Preset, Rule, Thresholds};
 use crate::registry;
 
@@ -150,6 +154,125 @@ impl ChunkingArgs {
             horizon: self.horizon.map(|v| v as usize).unwrap_or(k),
             merge_gap: self.merge_gap,
         }
+    }
+}
+
+/// Where scores are computed from, shared by `score` and `prune`.
+#[derive(Args, Clone, Debug)]
+pub struct ScoringArgs {
+    /// Progress-model probabilities per frame computed elsewhere (Parquet)
+    #[arg(long, value_name = "FILE")]
+    pub probs: Option<PathBuf>,
+    /// Video embeddings per dedup chunk computed elsewhere (Parquet)
+    #[arg(long, value_name = "FILE")]
+    pub embeddings: Option<PathBuf>,
+    /// A progress model trained before (a folder with model.safetensors and config.json)
+    #[arg(long, value_name = "DIR", conflicts_with = "probs")]
+    pub model: Option<PathBuf>,
+    /// Train the built-in progress model on this dataset even if it carries subop scores
+    #[arg(long, conflicts_with_all = ["probs", "model"])]
+    pub train: bool,
+    /// Save the model trained here (a folder), to score other datasets with --model
+    #[arg(long, value_name = "DIR")]
+    pub save_model: Option<PathBuf>,
+    /// Training steps of the built-in model
+    #[arg(long, default_value_t = 3000)]
+    pub train_steps: usize,
+    /// Use the built-in chunk embedding (8 x 8 thumbnails of the chunk's 8 frames) even if
+    /// the dataset carries dedup scores
+    #[arg(long, conflicts_with = "embeddings")]
+    pub builtin_embeddings: bool,
+    /// The camera the built-in model and embedding watch (default: obs/agentview_image or the
+    /// first camera)
+    #[arg(long, value_name = "KEY")]
+    pub camera: Option<String>,
+    /// Which reference computation of the subop score to reproduce
+    #[arg(long, value_enum, default_value = "reference")]
+    pub score_variant: ScoreVariant,
+    /// Discount per second
+    #[arg(long, default_value_t = 0.5)]
+    pub gamma: f64,
+    /// Goal window in seconds
+    #[arg(long, default_value_t = 2.0)]
+    pub window_seconds: f64,
+    /// Time-bin edges in seconds (comma separated, ascending from 0)
+    #[arg(long, value_delimiter = ',', default_value = "0,0.5,1,2,5,10000")]
+    pub bins: Vec<f64>,
+    /// Dedup chunk length in seconds
+    #[arg(long, default_value_t = 2.0)]
+    pub chunk_seconds: f64,
+    /// k of the spherical k-means (default: the square root of the number of chunks; the
+    /// reference used 500 and 5000, clamped to the number of chunks)
+    #[arg(long)]
+    pub clusters: Option<usize>,
+    /// Seed of training, k-means and the within-cluster order
+    #[arg(long, default_value_t = 42)]
+    pub seed: u64,
+    /// Weight of the video embedding in the joint feature (the 7-DoF actions get the rest)
+    #[arg(long, default_value_t = 0.8)]
+    pub image_weight: f64,
+}
+
+impl ScoringArgs {
+    /// Computes what the options and the dataset call for, and takes the rest from the
+    /// dataset's stored scores. Returns the scores and the settings used.
+    pub fn scores(&self, source: &dyn Source, quiet: bool) -> Result<(DatasetScores, ScoringSettings), CliError> {
+        let stored = scores::from_source(source)?;
+        let stored_subop = stored.episodes.iter().any(|e| e.subop.is_some());
+        let stored_dedup = stored.episodes.iter().any(|e| !e.dedup_chunks.is_empty());
+        let progress = match (&self.probs, &self.model) {
+            (Some(p), _) => Some(ProgressSource::Table(p.clone())),
+            (None, Some(m)) => Some(ProgressSource::Model(m.clone())),
+            _ if self.train || !stored_subop => Some(ProgressSource::Train { save: self.save_model.clone() }),
+            _ => None,
+        };
+        let embeddings = match &self.embeddings {
+            Some(e) => Some(EmbeddingSource::Table(e.clone())),
+            None if self.builtin_embeddings || !stored_dedup => Some(EmbeddingSource::Thumbnails),
+            None => None,
+        };
+        let settings = ScoringSettings {
+            progress,
+            embeddings,
+            camera: self.camera.clone(),
+            training: TrainSettings { steps: self.train_steps, seed: self.seed, ..Default::default() },
+            subopt: SuboptSettings {
+                variant: self.score_variant,
+                gamma: self.gamma,
+                window_seconds: self.window_seconds,
+                bin_edges: if self.bins.is_empty() { REFERENCE_BIN_EDGES.to_vec() } else { self.bins.clone() },
+            },
+            chunk_seconds: self.chunk_seconds,
+            clusters: self.clusters.unwrap_or(0),
+            iterations: 100,
+            seed: self.seed,
+            image_weight: self.image_weight,
+        };
+        if settings.progress.is_none() && settings.embeddings.is_none() {
+            return Ok((stored, settings));
+        }
+        let training = matches!(settings.progress, Some(ProgressSource::Train { .. }));
+        let bar = progress::steps_bar(settings.training.steps, quiet || !training, "training the progress model");
+        let mut computed = scoring::score_dataset(source, &settings, |step, loss| {
+            bar.set_position(step as u64 + 1);
+            bar.set_message(format!("loss {loss:.3}"));
+        })?;
+        bar.finish_and_clear();
+        for (c, s) in computed.episodes.iter_mut().zip(stored.episodes) {
+            if settings.progress.is_none() {
+                c.subop = s.subop;
+            }
+            if settings.embeddings.is_none() {
+                c.dedup_chunks = s.dedup_chunks;
+            }
+        }
+        if settings.progress.is_none() {
+            computed.origin = format!("{}; subop from the dataset", computed.origin);
+        }
+        if settings.embeddings.is_none() {
+            computed.origin = format!("{}; dedup from the dataset", computed.origin);
+        }
+        Ok((computed, settings))
     }
 }
 

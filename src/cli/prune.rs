@@ -9,7 +9,7 @@ use clap::ValueEnum;
 use scizor_episode::{FrameRole, Segment, SinkOptions};
 use serde_json::json;
 
-use super::common::{gather_scores, human_bytes, open_input, print_json, ChunkingArgs, ThresholdArgs, WriteArgs};
+use super::common::{gather_scores, human_bytes, open_input, print_json, ChunkingArgs, ScoringArgs, ThresholdArgs, WriteArgs};
 use super::{CliError, CliResult};
 use crate::curation::plan::{self, REMOVED_BY_KEEP_MASK, REMOVED_DUPLICATE, REMOVED_SUBOPTIMAL};
 use crate::{pipeline, registry};
@@ -25,8 +25,10 @@ pub enum Mode {
 
 #[derive(clap::Args)]
 #[command(after_help = "\
-Scores come from --scores (a Parquet table: episode, frame, any of subop_score, dedup_max_sim, keep)
-or from the input itself (robomimic: data/<demo>/subop_score, max_sim, max_sim_idx).
+Scores come from --scores (a Parquet table: episode, frame, any of subop_score, dedup_max_sim, keep),
+or from the input itself (robomimic: data/<demo>/subop_score, max_sim, max_sim_idx); what the input
+lacks is computed first, as `score` does (the built-in progress model trained on the input, the
+built-in chunk embedding, or --probs / --embeddings / --model).
 
 Examples:
   scizor-convert prune demos.hdf5 curated.hdf5
@@ -42,6 +44,8 @@ pub struct Args {
     /// Sidecar score table (Parquet); default: the scores stored in the input
     #[arg(long, value_name = "FILE")]
     scores: Option<PathBuf>,
+    #[command(flatten)]
+    scoring: ScoringArgs,
     #[command(flatten)]
     thresholds: ThresholdArgs,
     #[command(flatten)]
@@ -77,7 +81,12 @@ pub fn run(args: Args) -> CliResult {
     let started = Instant::now();
     let (in_driver, source) = open_input(&args.input, args.write.from.as_deref())?;
     let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
-    let mut scores = gather_scores(source.as_ref(), args.scores.as_ref())?;
+    // A sidecar if given; else the dataset's own scores, with what it lacks computed (the
+    // built-in progress model and embedding, unless tables or a saved model are named).
+    let mut scores = match &args.scores {
+        Some(table) => gather_scores(source.as_ref(), Some(table))?,
+        None => args.scoring.scores(source.as_ref(), args.write.quiet || args.write.json)?.0,
+    };
     // A table written by `score` carries the decision made at score time; with scores in
     // hand, the thresholds given here decide instead, unless asked otherwise.
     let has_scores = scores.episodes.iter().any(|e| e.subop.is_some() || !e.dedup_chunks.is_empty());

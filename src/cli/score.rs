@@ -1,25 +1,28 @@
 //! `score IN --out FILE`: scores for every transition as a sidecar Parquet table, with `keep`
 //! decided at the given (or default) thresholds.
 //!
-//! Suboptimality is computed from progress-model probabilities (`--probs`), redundancy from
-//! chunk embeddings and the dataset's own actions (`--embeddings`); what is not computed comes
-//! from the scores the dataset already carries in the SCIZOR reference layout. The built-in
-//! progress model and frame encoder are not part of this version.
+//! Suboptimality comes from progress-model probabilities (a table, a saved model, or the
+//! built-in model trained on the dataset), redundancy from chunk embeddings (a table or the
+//! built-in thumbnails) plus the dataset's own 7-DoF actions; what is not computed comes from
+//! the scores the dataset already carries in the SCIZOR reference layout.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use serde_json::json;
 
-use super::common::{gather_scores, open_input, print_json, ThresholdArgs};
+use super::common::{open_input, print_json, ScoringArgs, ThresholdArgs};
 use super::{CliError, CliResult};
-use crate::curation::scoring::{self, ScoringSettings};
-use crate::curation::subopt::{ScoreVariant, SuboptSettings, REFERENCE_BIN_EDGES};
 use crate::curation::{plan, scores};
 use crate::output::PendingOutput;
 
 #[derive(clap::Args)]
 #[command(after_help = "\
+Where the scores come from, in order: --probs / --embeddings tables; --model (a model trained
+before); the built-in progress model trained on this dataset (--train, or when the dataset
+carries no subop_score) and built-in chunk thumbnails (--builtin-embeddings, or when it carries
+no max_sim); else the scores stored in the dataset.
+
 Tables computed elsewhere:
   --probs       episode (utf8), frame (int64), probs (list of 5 floats: the progress model's
                 bin probabilities for frame i against frame min(i + W, L - 1))
@@ -27,44 +30,17 @@ Tables computed elsewhere:
 
 Examples:
   scizor-convert score demos.hdf5 --out scores.parquet
-  scizor-convert score demos.hdf5 --out scores.parquet --probs probs.parquet --embeddings cosmos.parquet
-  scizor-convert score demos.hdf5 --out scores.parquet --probs probs.parquet --score-variant oxe-compat --json")]
+  scizor-convert score demos.hdf5 --out scores.parquet --train --save-model model/
+  scizor-convert score other.hdf5 --out other.parquet --model model/
+  scizor-convert score demos.hdf5 --out scores.parquet --probs probs.parquet --embeddings cosmos.parquet")]
 pub struct Args {
     /// Dataset to score
     input: PathBuf,
     /// The sidecar table to write (Parquet)
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
-    /// Progress-model probabilities per frame (Parquet), to compute suboptimality
-    #[arg(long, value_name = "FILE")]
-    probs: Option<PathBuf>,
-    /// Video embeddings per dedup chunk (Parquet), to compute redundancy
-    #[arg(long, value_name = "FILE")]
-    embeddings: Option<PathBuf>,
-    /// Which reference computation to reproduce
-    #[arg(long, value_enum, default_value = "reference")]
-    score_variant: ScoreVariant,
-    /// Discount per second
-    #[arg(long, default_value_t = 0.5)]
-    gamma: f64,
-    /// Goal window in seconds
-    #[arg(long, default_value_t = 2.0)]
-    window_seconds: f64,
-    /// Time-bin edges in seconds (comma separated, ascending from 0)
-    #[arg(long, value_delimiter = ',', default_value = "0,0.5,1,2,5,10000")]
-    bins: Vec<f64>,
-    /// Dedup chunk length in seconds
-    #[arg(long, default_value_t = 2.0)]
-    chunk_seconds: f64,
-    /// k of the spherical k-means (clamped to the number of chunks)
-    #[arg(long, default_value_t = 500)]
-    clusters: usize,
-    /// Seed of the k-means initialisation and of the within-cluster order
-    #[arg(long, default_value_t = 42)]
-    seed: u64,
-    /// Weight of the video embedding in the joint feature (the 7-DoF actions get the rest)
-    #[arg(long, default_value_t = 0.8)]
-    image_weight: f64,
+    #[command(flatten)]
+    scoring: ScoringArgs,
     /// Also write a copy of the input with the scores in the format's SCIZOR reference layout
     /// (robomimic: data/<demo>/subop_score, max_sim, max_sim_idx), for the reference trainers
     #[arg(long, value_name = "OUT")]
@@ -80,48 +56,14 @@ pub struct Args {
     /// Print one JSON summary
     #[arg(long)]
     json: bool,
+    /// No progress bar
+    #[arg(long, short)]
+    quiet: bool,
 }
 
 pub fn run(args: Args) -> CliResult {
     let (driver, source) = open_input(&args.input, args.from.as_deref())?;
-    let settings = ScoringSettings {
-        probabilities: args.probs.clone(),
-        embeddings: args.embeddings.clone(),
-        subopt: SuboptSettings {
-            variant: args.score_variant,
-            gamma: args.gamma,
-            window_seconds: args.window_seconds,
-            bin_edges: if args.bins.is_empty() { REFERENCE_BIN_EDGES.to_vec() } else { args.bins.clone() },
-        },
-        chunk_seconds: args.chunk_seconds,
-        clusters: args.clusters,
-        iterations: 100,
-        seed: args.seed,
-        image_weight: args.image_weight,
-    };
-    let computing = args.probs.is_some() || args.embeddings.is_some();
-    let found = if computing {
-        let mut computed = scoring::score_dataset(source.as_ref(), &settings)?;
-        // What was not computed comes from the dataset, when it has it.
-        if let Ok(stored) = scores::from_source(source.as_ref()) {
-            for (c, s) in computed.episodes.iter_mut().zip(stored.episodes) {
-                if args.probs.is_none() {
-                    c.subop = s.subop;
-                }
-                if args.embeddings.is_none() {
-                    c.dedup_chunks = s.dedup_chunks;
-                }
-            }
-        }
-        computed
-    } else {
-        gather_scores(source.as_ref(), None).map_err(|CliError(m)| {
-            CliError(format!(
-                "{m}. Or compute them: --probs (progress-model probabilities) and --embeddings (chunk embeddings); \
-                 the built-in progress model and encoder are not in this version yet"
-            ))
-        })?
-    };
+    let (found, settings) = args.scoring.scores(source.as_ref(), args.quiet || args.json)?;
     let thresholds = args.thresholds.resolve();
     let lens: Vec<usize> = source.episodes().iter().map(|e| e.len).collect();
     let decisions = plan::decide(&found, &lens, &thresholds);
@@ -129,7 +71,7 @@ pub fn run(args: Args) -> CliResult {
     let meta = json!({
         "tool": format!("scizor-convert {}", env!("CARGO_PKG_VERSION")),
         "scores": found.origin,
-        "scoring": if computing { json!(settings) } else { json!(null) },
+        "scoring": settings,
         "thresholds": thresholds,
         "subop_threshold": decisions.subop_threshold,
         "dedup_threshold": decisions.dedup_threshold,

@@ -9,18 +9,46 @@ use scizor_episode::{ActionConvention, Column, Source};
 
 use super::dedup;
 use super::external;
+use super::progress::frames::{self, resize};
+use super::progress::{self as progress_model, FrameStore, ProgressConfig, ProgressModel, TrainSettings};
 use super::scores::{DatasetScores, EpisodeScoreSet, ScoreError};
 use super::subopt::{self, SuboptSettings};
 use crate::normalize::{actions, timeline};
 
+/// Where suboptimality comes from.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProgressSource {
+    /// Probabilities computed elsewhere (a Parquet table).
+    Table(PathBuf),
+    /// A progress model trained before (safetensors + config.json in a folder).
+    Model(PathBuf),
+    /// Train the built-in model on this dataset (optionally saving it).
+    Train { save: Option<PathBuf> },
+}
+
+/// Where chunk embeddings come from.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EmbeddingSource {
+    /// Embeddings computed elsewhere (a Parquet table).
+    Table(PathBuf),
+    /// The built-in embedding: the chunk's 8 frames as 8 x 8 colour thumbnails.
+    Thumbnails,
+}
+
 /// Everything `score` needs besides the dataset.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct ScoringSettings {
-    pub probabilities: Option<PathBuf>,
-    pub embeddings: Option<PathBuf>,
+    pub progress: Option<ProgressSource>,
+    pub embeddings: Option<EmbeddingSource>,
+    /// The camera the built-in model and embedding watch (default: `frames::default_camera`).
+    pub camera: Option<String>,
+    pub training: TrainSettings,
     pub subopt: SuboptSettings,
     /// Dedup chunk length in seconds (2 s for robomimic files, the reference OXE run used 3).
     pub chunk_seconds: f64,
+    /// 0 chooses the square root of the number of chunks.
     pub clusters: usize,
     pub iterations: usize,
     pub seed: u64,
@@ -60,13 +88,70 @@ fn delta_eef_actions(source: &dyn Source, index: usize) -> Result<Vec<[f64; 7]>,
     converted.map_err(|e| error(source, format!("episode {key}: key {}: {e}", info.key)))
 }
 
-/// Scores the dataset from the external inputs named in `settings`.
-pub fn score_dataset(source: &dyn Source, settings: &ScoringSettings) -> Result<DatasetScores, ScoreError> {
+/// Frames of the scoring camera, read once for training, prediction and thumbnails.
+fn frame_store(source: &dyn Source, settings: &ScoringSettings, size: usize) -> Result<(FrameStore, String), ScoreError> {
+    let camera = match &settings.camera {
+        Some(c) => c.clone(),
+        None => frames::default_camera(source).ok_or_else(|| error(source, "the dataset has no camera images to score".into()))?,
+    };
+    Ok((FrameStore::read(source, &camera, size)?, camera))
+}
+
+/// Scores the dataset from the inputs named in `settings`; `report(step, loss)` follows
+/// training of the built-in model.
+pub fn score_dataset(
+    source: &dyn Source,
+    settings: &ScoringSettings,
+    mut report: impl FnMut(usize, f32),
+) -> Result<DatasetScores, ScoreError> {
     let n = source.episodes().len();
     let mut episodes = vec![EpisodeScoreSet::default(); n];
     let fps = source.info().fps.ok_or_else(|| error(source, "the dataset has no control frequency".into()))?;
     let mut origin = Vec::new();
-    if let Some(path) = &settings.probabilities {
+    let mut store: Option<(FrameStore, String)> = None;
+    let model_probs = match &settings.progress {
+        Some(ProgressSource::Model(dir)) => {
+            let model = ProgressModel::load(dir).map_err(|e| error(source, e))?;
+            let (frames, _) = frame_store(source, settings, model.config.image_size)?;
+            let window = timeline::steps_for_seconds(settings.subopt.window_seconds, fps).map_err(|e| error(source, e.to_string()))?;
+            let probs = progress_model::predict_probabilities(&model, &frames, window).map_err(|e| error(source, e))?;
+            origin.push(format!("progress model {} ({})", dir.display(), model.config.encoder));
+            store = Some((frames, model.config.camera.clone()));
+            Some(probs.into_iter().map(Some).collect::<Vec<_>>())
+        }
+        Some(ProgressSource::Train { save }) => {
+            let config = ProgressConfig::small(settings.subopt.bin_edges.clone());
+            let (frames, camera) = frame_store(source, settings, config.image_size)?;
+            let config = ProgressConfig {
+                trained_on: source.info().path.display().to_string(),
+                camera: camera.clone(),
+                ..config
+            };
+            let model = progress_model::train(&frames, config, &settings.training, &mut report).map_err(|e| error(source, e))?;
+            if let Some(dir) = save {
+                model.save(dir).map_err(|e| error(source, e))?;
+            }
+            let window = timeline::steps_for_seconds(settings.subopt.window_seconds, fps).map_err(|e| error(source, e.to_string()))?;
+            let probs = progress_model::predict_probabilities(&model, &frames, window).map_err(|e| error(source, e))?;
+            origin.push(format!(
+                "built-in progress model trained here ({} steps, {}, camera {camera})",
+                settings.training.steps, model.config.encoder
+            ));
+            store = Some((frames, camera));
+            Some(probs.into_iter().map(Some).collect::<Vec<_>>())
+        }
+        _ => None,
+    };
+    if let Some(probs) = model_probs {
+        let scored: Vec<usize> = (0..n).filter(|i| probs[*i].is_some()).collect();
+        let inputs: Vec<Vec<Vec<f64>>> = scored.iter().map(|i| probs[*i].clone().unwrap()).collect();
+        let result = subopt::subopt_detailed(&inputs, fps, &settings.subopt).map_err(|e| error(source, e.to_string()))?;
+        for ((i, window), s) in scored.iter().zip(result.window).zip(result.scores) {
+            episodes[*i].subop = Some(s);
+            episodes[*i].window = Some(window);
+        }
+    }
+    if let Some(ProgressSource::Table(path)) = &settings.progress {
         let probs = external::read_probabilities(path, source)?;
         let scored: Vec<usize> = (0..n).filter(|i| probs[*i].is_some()).collect();
         let inputs: Vec<Vec<Vec<f64>>> = scored.iter().map(|i| probs[*i].clone().unwrap()).collect();
@@ -77,8 +162,19 @@ pub fn score_dataset(source: &dyn Source, settings: &ScoringSettings) -> Result<
         }
         origin.push(format!("subop from {} ({:?} variant)", path.display(), settings.subopt.variant));
     }
-    if let Some(path) = &settings.embeddings {
-        let embeddings = external::read_embeddings(path, source)?;
+    let thumbnails = matches!(settings.embeddings, Some(EmbeddingSource::Thumbnails));
+    if thumbnails && store.is_none() {
+        store = Some(frame_store(source, settings, 32)?);
+    }
+    if let Some(embedding_source) = &settings.embeddings {
+        let (path, embeddings) = match embedding_source {
+            EmbeddingSource::Table(path) => (path.display().to_string(), external::read_embeddings(path, source)?),
+            EmbeddingSource::Thumbnails => {
+                let steps = timeline::steps_for_seconds(settings.chunk_seconds, fps).map_err(|e| error(source, e.to_string()))?;
+                let (frames, camera) = store.as_ref().expect("frames read above");
+                (format!("built-in thumbnails of {camera}"), thumbnail_embeddings(frames, steps).map_err(|e| error(source, e))?)
+            }
+        };
         let steps = timeline::steps_for_seconds(settings.chunk_seconds, fps).map_err(|e| error(source, e.to_string()))?;
         // (episode, start, end) of every chunk with an embedding, in dataset order.
         let mut chunks = Vec::new();
@@ -91,19 +187,23 @@ pub fn score_dataset(source: &dyn Source, settings: &ScoringSettings) -> Result<
             let moves = delta_eef_actions(source, i)?;
             for range in timeline::dedup_chunks(entry.len, steps).map_err(|e| error(source, e.to_string()))? {
                 let image = table.remove(&range.start).ok_or_else(|| {
-                    error(source, format!("{}: episode {}: no embedding for the chunk starting at frame {} ({} steps per chunk)", path.display(), entry.key, range.start, steps))
+                    error(source, format!("{path}: episode {}: no embedding for the chunk starting at frame {} ({} steps per chunk)", entry.key, range.start, steps))
                 })?;
                 images.push(image.iter().map(|v| *v as f32).collect::<Vec<f32>>());
                 acts.push(chunk_actions(&moves, range.start, range.end).map_err(|e| error(source, e))?);
                 chunks.push((i, range.start, range.end));
             }
             if let Some(extra) = table.keys().min() {
-                return Err(error(source, format!("{}: episode {}: frame {extra} is not the start of a {steps}-step chunk", path.display(), entry.key)));
+                return Err(error(source, format!("{path}: episode {}: frame {extra} is not the start of a {steps}-step chunk", entry.key)));
             }
         }
         let w = settings.image_weight;
         let features = dedup::joint_features(&[(&images, w), (&acts, 1.0 - w)]).map_err(|e| error(source, e.to_string()))?;
-        let clusters = dedup::spherical_kmeans(&features, settings.clusters, settings.iterations, settings.seed);
+        let k = match settings.clusters {
+            0 => ((features.len() as f64).sqrt().round() as usize).max(1),
+            k => k,
+        };
+        let clusters = dedup::spherical_kmeans(&features, k, settings.iterations, settings.seed);
         let sims = dedup::max_similarity_to_earlier(&features, &clusters, settings.seed);
         let id = |c: usize| {
             let (ep, s, e) = chunks[c];
@@ -114,12 +214,33 @@ pub fn score_dataset(source: &dyn Source, settings: &ScoringSettings) -> Result<
             episodes[*ep].dedup_most_similar.push(sims[c].most_similar.map(id));
         }
         origin.push(format!(
-            "dedup from {} ({} chunks of {} steps, {} clusters)",
-            path.display(),
+            "dedup from {path} ({} chunks of {} steps, {} clusters)",
             chunks.len(),
             steps,
             clusters.centroids.len()
         ));
     }
     Ok(DatasetScores { origin: origin.join("; "), episodes })
+}
+
+/// The built-in chunk embedding: the 8 frames the reference samples from each chunk, as
+/// 8 x 8 colour thumbnails scaled to [0, 1], concatenated (1536 values).
+fn thumbnail_embeddings(store: &FrameStore, steps: usize) -> Result<Vec<std::collections::HashMap<usize, Vec<f64>>>, String> {
+    store
+        .episodes
+        .iter()
+        .map(|episode| {
+            let mut out = std::collections::HashMap::new();
+            for range in timeline::dedup_chunks(episode.frames.len(), steps).map_err(|e| e.to_string())? {
+                let picks = timeline::chunk_frame_indices(range.len()).map_err(|e| e.to_string())?;
+                let vector: Vec<f64> = picks
+                    .iter()
+                    .flat_map(|i| resize(&episode.frames[range.start + i], episode.size, episode.size, 3, 8))
+                    .map(|v| v as f64 / 255.0)
+                    .collect();
+                out.insert(range.start, vector);
+            }
+            Ok(out)
+        })
+        .collect()
 }

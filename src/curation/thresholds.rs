@@ -131,7 +131,9 @@ pub fn flag_duplicate_chunks(
             order.sort_by(|a, b| sims[*a].total_cmp(&sims[*b]).then(a.cmp(b)));
             let keep = ((1.0 - f.min(1.0)) * sims.len() as f64 + 1e-9).floor() as usize;
             let mut flags = vec![false; sims.len()];
-            for &i in &order[keep..] {
+            // A chunk with no similar earlier chunk (similarity 0, or a singleton) is never
+            // redundant, however the ranking falls.
+            for &i in order[keep..].iter().filter(|i| sims[**i] > 0.0) {
                 flags[i] = true;
             }
             let thr = order.get(keep).map(|&i| sims[i]);
