@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Does the default curation pipeline remove injected defects? Generates the labelled defect
+# benchmark (bench/generate_defects.py), scores it with the default pipeline (the built-in
+# progress model trained on it, built-in chunk embeddings, robomimic preset), and with a
+# perfect progress model (bench/oracle_probs.py) as the upper bound, then evaluates both
+# (bench/eval_defects.py). Results: bench/out/defects_results.md.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/install-deps.sh
+cargo build --release --quiet
+BIN=target/release/scizor-convert
+PY=target/venv/bin/python
+OUT=bench/out
+mkdir -p "$OUT"
+[ -f "$OUT/defects.hdf5" ] || "$PY" bench/generate_defects.py --out "$OUT/defects.hdf5" --labels "$OUT/defects_labels.parquet"
+rm -rf "$OUT/defects_scores.parquet" "$OUT/oracle_scores.parquet" "$OUT/defects_model"
+/usr/bin/time -f "%e" -o "$OUT/defects_time.txt" "$BIN" score "$OUT/defects.hdf5" --out "$OUT/defects_scores.parquet" \
+    --save-model "$OUT/defects_model" --quiet > /dev/null
+"$PY" bench/oracle_probs.py "$OUT/defects_labels.parquet" "$OUT/oracle_probs.parquet"
+"$BIN" score "$OUT/defects.hdf5" --out "$OUT/oracle_scores.parquet" --probs "$OUT/oracle_probs.parquet" --quiet > /dev/null
+row() {   # name, scores table
+    "$PY" bench/eval_defects.py "$OUT/defects_labels.parquet" "$2" 2>/dev/null | "$PY" -c "
+import json, sys
+k = json.load(sys.stdin)['keep']; b = k['by_label']
+print('| $1 | ' + ' | '.join(f\"{b[l]['recall']:.2f}\" for l in ('pause', 'back_and_forth', 'retry', 'slow')) +
+      f\" | {k['defect_recall']:.2f} | {k['precision']:.2f} | {k['removed_fraction']:.3f} |\")"
+}
+{
+    echo "Command: bench/run_defect_bench.sh; machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); $(date -u +%F)"
+    echo "Default pipeline scoring time (train 3000 steps + predict + dedup): $(cat "$OUT/defects_time.txt") s"
+    echo
+    echo "| scores | recall pause | recall back-and-forth | recall retry | recall slow | recall all defects | precision | removed |"
+    echo "|---|---|---|---|---|---|---|---|"
+    row "default pipeline (built-in model trained on the data)" "$OUT/defects_scores.parquet"
+    row "perfect progress model (upper bound)" "$OUT/oracle_scores.parquet"
+} | tee "$OUT/defects_results.md"
