@@ -276,6 +276,35 @@ impl ScoringArgs {
     }
 }
 
+/// A table written by `score` carries the decision made at score time; with scores in hand,
+/// the thresholds of this run decide instead, unless `use_keep`. A table with only `keep` is
+/// always applied. Returns whether a keep column was set aside.
+pub fn reconcile_keep(scores: &mut DatasetScores, use_keep: bool) -> bool {
+    let has_scores = scores.episodes.iter().any(|e| e.subop.is_some() || !e.dedup_chunks.is_empty());
+    let ignored = has_scores && !use_keep && scores.episodes.iter().any(|e| e.keep.is_some());
+    if ignored {
+        scores.episodes.iter_mut().for_each(|e| e.keep = None);
+    }
+    ignored
+}
+
+/// How a command that writes one file reads its input format and reports.
+#[derive(Args, Clone, Debug)]
+pub struct FileOutputArgs {
+    /// Format of the input when it cannot be told from the file
+    #[arg(long)]
+    pub from: Option<String>,
+    /// Replace an existing output
+    #[arg(long)]
+    pub force: bool,
+    /// Print one JSON summary instead of text
+    #[arg(long)]
+    pub json: bool,
+    /// No progress bar, no summary
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
 /// Scores from `--scores` if given, else from inside the dataset; a clear message when
 /// there are none anywhere.
 pub fn gather_scores(source: &dyn Source, sidecar: Option<&PathBuf>) -> Result<DatasetScores, CliError> {

@@ -9,9 +9,11 @@ use clap::ValueEnum;
 use scizor_episode::{FrameRole, Segment, SinkOptions};
 use serde_json::json;
 
-use super::common::{gather_scores, human_bytes, open_input, print_json, ChunkingArgs, ScoringArgs, ThresholdArgs, WriteArgs};
+use super::common::{
+    gather_scores, human_bytes, open_input, print_json, reconcile_keep, ChunkingArgs, ScoringArgs, ThresholdArgs, WriteArgs,
+};
 use super::{CliError, CliResult};
-use crate::curation::plan::{self, REMOVED_BY_KEEP_MASK, REMOVED_DUPLICATE, REMOVED_SUBOPTIMAL};
+use crate::curation::plan::{self, RemovalTally};
 use crate::{pipeline, registry};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, serde::Serialize)]
@@ -87,13 +89,7 @@ pub fn run(args: Args) -> CliResult {
         Some(table) => gather_scores(source.as_ref(), Some(table))?,
         None => args.scoring.scores(source.as_ref(), args.write.quiet || args.write.json)?.0,
     };
-    // A table written by `score` carries the decision made at score time; with scores in
-    // hand, the thresholds given here decide instead, unless asked otherwise.
-    let has_scores = scores.episodes.iter().any(|e| e.subop.is_some() || !e.dedup_chunks.is_empty());
-    let keep_ignored = has_scores && !args.use_keep && scores.episodes.iter().any(|e| e.keep.is_some());
-    if keep_ignored {
-        scores.episodes.iter_mut().for_each(|e| e.keep = None);
-    }
+    let keep_ignored = reconcile_keep(&mut scores, args.use_keep);
     let thresholds = args.thresholds.resolve();
     let chunking = args.chunking.resolve();
     let lens: Vec<usize> = source.episodes().iter().map(|e| e.len).collect();
@@ -111,18 +107,16 @@ pub fn run(args: Args) -> CliResult {
         })
         .collect();
 
-    let mut counts = Counts { transitions_in: lens.iter().sum(), ..Default::default() };
-    for removed in &decisions.removed {
-        for r in removed {
-            match (*r & REMOVED_SUBOPTIMAL != 0, *r & REMOVED_DUPLICATE != 0, *r & REMOVED_BY_KEEP_MASK != 0) {
-                (false, false, false) => counts.transitions_kept += 1,
-                (true, true, _) => counts.removed_both += 1,
-                (true, false, _) => counts.removed_suboptimal += 1,
-                (false, true, _) => counts.removed_duplicate += 1,
-                (false, false, true) => counts.removed_by_keep_mask += 1,
-            }
-        }
-    }
+    let tally = RemovalTally::of(&decisions.removed);
+    let mut counts = Counts {
+        transitions_in: lens.iter().sum(),
+        transitions_kept: tally.kept,
+        removed_suboptimal: tally.suboptimal,
+        removed_duplicate: tally.duplicate,
+        removed_both: tally.both,
+        removed_by_keep_mask: tally.keep_mask,
+        ..Default::default()
+    };
     for seg in plan.iter().flatten() {
         counts.frames_written += seg.len();
         counts.context_frames += seg.roles.iter().filter(|r| **r == FrameRole::Context).count();

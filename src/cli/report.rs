@@ -7,7 +7,9 @@ use std::process::ExitCode;
 
 use serde_json::json;
 
-use super::common::{gather_scores, human_bytes, open_input, print_json, ChunkingArgs, ThresholdArgs};
+use super::common::{
+    gather_scores, human_bytes, open_input, print_json, reconcile_keep, ChunkingArgs, FileOutputArgs, ThresholdArgs,
+};
 use super::{CliError, CliResult};
 use crate::output::PendingOutput;
 use crate::report::{self, page, thumbs};
@@ -45,31 +47,17 @@ pub struct Args {
     /// Camera (raw image feature) of the thumbnails; default: the dataset's first camera
     #[arg(long, value_name = "KEY")]
     camera: Option<String>,
-    /// Format of the input when it cannot be told from the file
-    #[arg(long)]
-    from: Option<String>,
-    /// Replace an existing report
-    #[arg(long)]
-    force: bool,
-    /// Print one JSON summary instead of text
-    #[arg(long)]
-    json: bool,
-    /// No summary
-    #[arg(long, short)]
-    quiet: bool,
+    #[command(flatten)]
+    output: FileOutputArgs,
 }
 
 pub fn run(args: Args) -> CliResult {
-    let (_, source) = open_input(&args.input, args.from.as_deref())?;
+    let (_, source) = open_input(&args.input, args.output.from.as_deref())?;
     // Check the target before any work, as the other writing commands do.
-    let pending = PendingOutput::prepare(&args.out, &[args.input.as_path()], args.force)?;
+    let pending = PendingOutput::prepare(&args.out, &[args.input.as_path()], args.output.force)?;
     let mut scores = gather_scores(source.as_ref(), args.scores.as_ref())?;
     // The same keep-column rule as prune, so the report shows prune's decision.
-    let has_scores = scores.episodes.iter().any(|e| e.subop.is_some() || !e.dedup_chunks.is_empty());
-    let keep_ignored = has_scores && !args.use_keep && scores.episodes.iter().any(|e| e.keep.is_some());
-    if keep_ignored {
-        scores.episodes.iter_mut().for_each(|e| e.keep = None);
-    }
+    let keep_ignored = reconcile_keep(&mut scores, args.use_keep);
     let thresholds = args.thresholds.resolve();
     let chunking = args.chunking.resolve();
     let curation = report::curate(&scores, source.episodes(), &thresholds, chunking);
@@ -109,7 +97,7 @@ pub fn run(args: Args) -> CliResult {
     let k = &curation.counts;
     let timelines = curation.timeline_episodes(report::MAX_TIMELINES).len();
     let thumbnails: usize = strips.iter().map(|s| s.frames.len()).sum();
-    if args.json {
+    if args.output.json {
         print_json(&json!({
             "input": args.input, "output": path, "bytes": html.len(),
             "transitions_in": k.transitions_in, "transitions_kept": k.transitions_kept,
@@ -124,7 +112,7 @@ pub fn run(args: Args) -> CliResult {
             "scores": scores.origin, "keep_column_ignored": keep_ignored,
             "settings": { "tool": tool, "thresholds": thresholds, "chunking": chunking },
         }));
-    } else if !args.quiet {
+    } else if !args.output.quiet {
         let thr = |name: &str, v: Option<f64>| v.map(|t| format!("{name} > {t:.4}")).unwrap_or_else(|| format!("{name} off"));
         println!(
             "report {} ({}): {} transitions, {} kept, {} removed, {} context; episodes {} -> {}; \

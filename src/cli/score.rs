@@ -11,7 +11,7 @@ use std::process::ExitCode;
 
 use serde_json::json;
 
-use super::common::{open_input, print_json, ScoringArgs, ThresholdArgs};
+use super::common::{open_input, print_json, FileOutputArgs, ScoringArgs, ThresholdArgs};
 use super::{CliError, CliResult};
 use crate::curation::{plan, scores};
 use crate::output::PendingOutput;
@@ -47,23 +47,13 @@ pub struct Args {
     write_native: Option<PathBuf>,
     #[command(flatten)]
     thresholds: ThresholdArgs,
-    /// Format of the input when it cannot be told from the file
-    #[arg(long)]
-    from: Option<String>,
-    /// Replace an existing output
-    #[arg(long)]
-    force: bool,
-    /// Print one JSON summary
-    #[arg(long)]
-    json: bool,
-    /// No progress bar
-    #[arg(long, short)]
-    quiet: bool,
+    #[command(flatten)]
+    output: FileOutputArgs,
 }
 
 pub fn run(args: Args) -> CliResult {
-    let (driver, source) = open_input(&args.input, args.from.as_deref())?;
-    let (found, settings) = args.scoring.scores(source.as_ref(), args.quiet || args.json)?;
+    let (driver, source) = open_input(&args.input, args.output.from.as_deref())?;
+    let (found, settings) = args.scoring.scores(source.as_ref(), args.output.quiet || args.output.json)?;
     let thresholds = args.thresholds.resolve();
     let lens: Vec<usize> = source.episodes().iter().map(|e| e.len).collect();
     let decisions = plan::decide(&found, &lens, &thresholds);
@@ -76,19 +66,19 @@ pub fn run(args: Args) -> CliResult {
         "subop_threshold": decisions.subop_threshold,
         "dedup_threshold": decisions.dedup_threshold,
     });
-    let pending = PendingOutput::prepare(&args.out, &[args.input.as_path()], args.force)?;
+    let pending = PendingOutput::prepare(&args.out, &[args.input.as_path()], args.output.force)?;
     scores::write_sidecar(
         pending.temp_path(), source.as_ref(), &found, Some(&keep),
         vec![("scizor.settings".into(), meta.to_string())],
     )?;
     let path = pending.commit()?;
     let native = match &args.write_native {
-        Some(target) => Some(write_native(source.as_ref(), driver, &found, target, args.force)?),
+        Some(target) => Some(write_native(source.as_ref(), driver, &found, target, args.output.force)?),
         None => None,
     };
     let kept: usize = keep.iter().flatten().filter(|k| **k).count();
     let rows: usize = lens.iter().sum();
-    if args.json {
+    if args.output.json {
         print_json(&json!({
             "output": path, "native_output": native, "rows": rows, "kept": kept,
             "episodes_scored": found.scored_episodes(), "settings": meta,

@@ -18,6 +18,33 @@ pub const REMOVED_SUBOPTIMAL: u8 = 1;
 pub const REMOVED_DUPLICATE: u8 = 2;
 pub const REMOVED_BY_KEEP_MASK: u8 = 4;
 
+/// Removed transitions by reason: each counted once, under suboptimal only, duplicate only,
+/// both, or the imported keep mask alone.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct RemovalTally {
+    pub kept: usize,
+    pub suboptimal: usize,
+    pub duplicate: usize,
+    pub both: usize,
+    pub keep_mask: usize,
+}
+
+impl RemovalTally {
+    pub fn of(removed: &[Vec<u8>]) -> Self {
+        let mut t = Self::default();
+        for r in removed.iter().flatten() {
+            match (r & REMOVED_SUBOPTIMAL != 0, r & REMOVED_DUPLICATE != 0, r & REMOVED_BY_KEEP_MASK != 0) {
+                (false, false, false) => t.kept += 1,
+                (true, true, _) => t.both += 1,
+                (true, false, _) => t.suboptimal += 1,
+                (false, true, _) => t.duplicate += 1,
+                (false, false, true) => t.keep_mask += 1,
+            }
+        }
+        t
+    }
+}
+
 /// The consumer's window: history H, action chunk K (both >= 1), and the longest run of
 /// dropped frames that is written as context anyway to avoid splitting an episode.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]

@@ -140,7 +140,11 @@ pub fn score_dataset(
             store = Some((frames, camera));
             Some(probs.into_iter().map(Some).collect::<Vec<_>>())
         }
-        _ => None,
+        Some(ProgressSource::Table(path)) => {
+            origin.push(format!("subop from {} ({:?} variant)", path.display(), settings.subopt.variant));
+            Some(external::read_probabilities(path, source)?)
+        }
+        None => None,
     };
     if let Some(probs) = model_probs {
         let scored: Vec<usize> = (0..n).filter(|i| probs[*i].is_some()).collect();
@@ -150,17 +154,6 @@ pub fn score_dataset(
             episodes[*i].subop = Some(s);
             episodes[*i].window = Some(window);
         }
-    }
-    if let Some(ProgressSource::Table(path)) = &settings.progress {
-        let probs = external::read_probabilities(path, source)?;
-        let scored: Vec<usize> = (0..n).filter(|i| probs[*i].is_some()).collect();
-        let inputs: Vec<Vec<Vec<f64>>> = scored.iter().map(|i| probs[*i].clone().unwrap()).collect();
-        let result = subopt::subopt_detailed(&inputs, fps, &settings.subopt).map_err(|e| error(source, e.to_string()))?;
-        for ((i, window), s) in scored.iter().zip(result.window).zip(result.scores) {
-            episodes[*i].subop = Some(s);
-            episodes[*i].window = Some(window);
-        }
-        origin.push(format!("subop from {} ({:?} variant)", path.display(), settings.subopt.variant));
     }
     let thumbnails = matches!(settings.embeddings, Some(EmbeddingSource::Thumbnails));
     if thumbnails && store.is_none() {

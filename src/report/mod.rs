@@ -116,22 +116,19 @@ pub fn curate(scores: &DatasetScores, episodes: &[EpisodeEntry], th: &Thresholds
     };
     let dedup = chunks.iter().zip(flags).map(|(c, f)| (c.max_sim, f)).collect();
 
+    let tally = plan::RemovalTally::of(&decisions.removed);
     let mut counts = Counts {
         transitions_in: lens.iter().sum(),
+        transitions_kept: tally.kept,
+        removed_suboptimal: tally.suboptimal,
+        removed_duplicate: tally.duplicate,
+        removed_both: tally.both,
+        removed_by_keep_mask: tally.keep_mask,
         episodes_in: episodes.len(),
         episodes_scored: scores.scored_episodes(),
         ..Default::default()
     };
     for removed in &decisions.removed {
-        for r in removed {
-            match (*r & REMOVED_SUBOPTIMAL != 0, *r & REMOVED_DUPLICATE != 0, *r & REMOVED_BY_KEEP_MASK != 0) {
-                (false, false, false) => counts.transitions_kept += 1,
-                (true, true, _) => counts.removed_both += 1,
-                (true, false, _) => counts.removed_suboptimal += 1,
-                (false, true, _) => counts.removed_duplicate += 1,
-                (false, false, true) => counts.removed_by_keep_mask += 1,
-            }
-        }
         if removed.iter().all(|r| *r == 0) {
             counts.episodes_untouched += 1;
         }

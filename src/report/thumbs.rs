@@ -30,9 +30,8 @@ pub struct Strip {
     pub frames: Vec<Thumbnail>,
 }
 
-/// The camera to show: `wanted` if given (it must be a raw image feature), else the
-/// dataset's first raw image feature, preferring observations over next observations (the
-/// same camera one step later).
+/// The camera to show: `wanted` if given (it must be a raw image feature), else the camera
+/// the progress model watches by default.
 pub fn pick_camera(source: &dyn Source, wanted: Option<&str>) -> Result<Option<String>, String> {
     let cameras: Vec<&str> = source
         .info()
@@ -48,11 +47,7 @@ pub fn pick_camera(source: &dyn Source, wanted: Option<&str>) -> Result<Option<S
             source.info().path.display(),
             if cameras.is_empty() { "none".to_string() } else { cameras.join(", ") }
         )),
-        None => Ok(cameras
-            .iter()
-            .find(|k| !k.starts_with("next_obs/"))
-            .or(cameras.first())
-            .map(|k| k.to_string())),
+        None => Ok(crate::curation::progress::frames::default_camera(source)),
     }
 }
 
