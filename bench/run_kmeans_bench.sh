@@ -14,6 +14,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=target/venv/bin/python
 OUT=bench/out
+CMDLINE=""
+for v in N D CENTRES K ITERATIONS SEED REPEAT; do [ -n "${!v:-}" ] && CMDLINE+="$v=${!v} "; done
+CMDLINE+="bench/run_kmeans_bench.sh"
 N="${N:-200000}" D="${D:-1024}" CENTRES="${CENTRES:-3000}" K="${K:-1000}"
 ITERATIONS="${ITERATIONS:-20}" SEED="${SEED:-1234}" REPEAT="${REPEAT:-3}"
 command -v /usr/bin/time >/dev/null || { apt-get install -y -qq time >/dev/null; }
@@ -46,9 +49,9 @@ for r in $(seq "$REPEAT"); do
     measure faiss "$PY" bench/kmeans_faiss.py "$DATA" --k "$K" --iterations "$ITERATIONS" --seed "$SEED"
 done
 
-"$PY" - "$OUT" "$N" "$D" "$K" "$ITERATIONS" "$SEED" "$REPEAT" "$CENTRES" "$(date -u +%F)" <<'EOF' | tee "$OUT/kmeans_results.md"
+"$PY" - "$OUT" "$N" "$D" "$K" "$ITERATIONS" "$SEED" "$REPEAT" "$CENTRES" "$(date -u +%F)" "$CMDLINE" <<'EOF' | tee "$OUT/kmeans_results.md"
 import json, os, sys
-out, n, d, k, iterations, seed, repeat, centres, date = sys.argv[1:]
+out, n, d, k, iterations, seed, repeat, centres, date, cmdline = sys.argv[1:]
 def runs(id):
     p = os.path.join(out, f"kmeans_run_{id}.json")
     return [json.loads(l) for l in open(p)] if os.path.exists(p) else []
@@ -57,7 +60,7 @@ mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
 print(f"Input: {n} x {d} float32 unit vectors around {centres} centres (noise 0.8, 5% near-copies), bench/kmeans_gen.py")
 print(f"k = {k}, iteration cap {iterations}, seed {seed}; fastest of {repeat} alternating runs per row")
 print(f"Machine: {os.cpu_count()} cores, {cpu}, {mem:.0f} GB; {date}")
-print("Command: bench/run_kmeans_bench.sh")
+print(f"Command: {cmdline}")
 print()
 print("| run | Lloyd iterations | wall s | CPU s | k-means s | s / iteration | max-sim s | peak RSS MB | mean cos to centroid | max_sim > 0.99 |")
 print("|---|---|---|---|---|---|---|---|---|---|")
