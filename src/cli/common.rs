@@ -22,24 +22,14 @@ pub fn open_input(path: &Path, from: Option<&str>) -> Result<(&'static dyn Drive
     Ok((driver, source))
 }
 
-/// How a writing command reads its input format, writes and reports.
+/// How a command that writes a dataset reads its input format, writes and reports.
 #[derive(Args, Clone, Debug)]
 pub struct WriteArgs {
-    /// Format of the input when it cannot be told from the file
-    #[arg(long)]
-    pub from: Option<String>,
     /// Format to write (default: from the output name, else the input's format)
     #[arg(long)]
     pub to: Option<String>,
-    /// Replace an existing output
-    #[arg(long)]
-    pub force: bool,
-    /// Print one JSON summary instead of text
-    #[arg(long)]
-    pub json: bool,
-    /// No progress bar, no summary
-    #[arg(long, short)]
-    pub quiet: bool,
+    #[command(flatten)]
+    pub file: FileOutputArgs,
 }
 
 /// A dataset to look at (`info`, `validate`).

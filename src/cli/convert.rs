@@ -25,7 +25,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> CliResult {
     let started = Instant::now();
-    let (in_driver, source) = open_input(&args.input, args.write.from.as_deref())?;
+    let (in_driver, source) = open_input(&args.input, args.write.file.from.as_deref())?;
     let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
     let plan: Vec<Vec<Segment>> = source
         .episodes()
@@ -51,14 +51,14 @@ pub fn run(args: Args) -> CliResult {
     };
     let dest = pipeline::Destination {
         target: &args.output,
-        force: args.write.force,
-        quiet: args.write.quiet || args.write.json,
+        force: args.write.file.force,
+        quiet: args.write.file.quiet || args.write.file.json,
         verb: "converting",
     };
     let written = pipeline::write_plan(source.as_ref(), out_driver, &options, &plan, &dest)?;
     let elapsed = started.elapsed().as_secs_f64();
     let bytes_in = source.info().size_bytes;
-    if args.write.json {
+    if args.write.file.json {
         print_json(&json!({
             "input": args.input, "output": written.path,
             "from": in_driver.name(), "to": out_driver.name(),
@@ -66,7 +66,7 @@ pub fn run(args: Args) -> CliResult {
             "episodes_copied_whole": written.report.episodes_copied_whole,
             "steps": written.report.steps, "bytes_in": bytes_in, "bytes_out": written.bytes, "elapsed_s": elapsed,
         }));
-    } else if !args.write.quiet {
+    } else if !args.write.file.quiet {
         println!(
             "converted {} -> {} ({} -> {}): {} episodes, {} steps, {} -> {} in {elapsed:.2} s",
             args.input.display(), written.path.display(), in_driver.name(), out_driver.name(),

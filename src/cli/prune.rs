@@ -81,13 +81,13 @@ struct Counts {
 
 pub fn run(args: Args) -> CliResult {
     let started = Instant::now();
-    let (in_driver, source) = open_input(&args.input, args.write.from.as_deref())?;
+    let (in_driver, source) = open_input(&args.input, args.write.file.from.as_deref())?;
     let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
     // A sidecar if given; else the dataset's own scores, with what it lacks computed (the
     // built-in progress model and embedding, unless tables or a saved model are named).
     let mut scores = match &args.scores {
         Some(table) => gather_scores(source.as_ref(), Some(table))?,
-        None => args.scoring.scores(source.as_ref(), args.write.quiet || args.write.json)?.0,
+        None => args.scoring.scores(source.as_ref(), args.write.file.quiet || args.write.file.json)?.0,
     };
     let keep_ignored = reconcile_keep(&mut scores, args.use_keep);
     let thresholds = args.thresholds.resolve();
@@ -146,8 +146,8 @@ pub fn run(args: Args) -> CliResult {
     }
     let dest = pipeline::Destination {
         target: &args.output,
-        force: args.write.force,
-        quiet: args.write.quiet || args.write.json,
+        force: args.write.file.force,
+        quiet: args.write.file.quiet || args.write.file.json,
         verb: "pruning",
     };
     let written = pipeline::write_plan(source.as_ref(), out_driver, &options, &plan, &dest)?;
@@ -180,9 +180,9 @@ pub fn run(args: Args) -> CliResult {
         "subop_threshold": decisions.subop_threshold, "dedup_threshold": decisions.dedup_threshold,
         "scores": scores.origin, "keep_column_ignored": keep_ignored, "settings": settings,
     });
-    if args.write.json {
+    if args.write.file.json {
         print_json(&summary);
-    } else if !args.write.quiet {
+    } else if !args.write.file.quiet {
         let removed = counts.transitions_in - counts.transitions_kept;
         let thr = |v: Option<f64>| v.map(|t| format!("{t:.4}")).unwrap_or_else(|| "off".into());
         println!("pruned {} -> {} in {elapsed:.2} s", args.input.display(), written.path.display());
