@@ -6,7 +6,6 @@
 use image::codecs::png::PngEncoder;
 use image::imageops::FilterType;
 use image::{ExtendedColorType, ImageEncoder, RgbImage};
-use scizor_episode::driver::FeatureKind;
 use scizor_episode::{Column, DriverError, Source};
 
 use super::RemovedRun;
@@ -33,13 +32,7 @@ pub struct Strip {
 /// The camera to show: `wanted` if given (it must be a raw image feature), else the camera
 /// the progress model watches by default.
 pub fn pick_camera(source: &dyn Source, wanted: Option<&str>) -> Result<Option<String>, String> {
-    let cameras: Vec<&str> = source
-        .info()
-        .features
-        .iter()
-        .filter(|f| f.kind == FeatureKind::RawImage)
-        .map(|f| f.key.as_str())
-        .collect();
+    let cameras = crate::curation::progress::frames::cameras(source);
     match wanted {
         Some(key) if cameras.contains(&key) => Ok(Some(key.to_string())),
         Some(key) => Err(format!(

@@ -55,17 +55,16 @@ pub fn read_episode_frames(source: &dyn Source, index: usize, camera: &str, size
     Ok(EpisodeFrames { size, frames })
 }
 
+/// Every raw-image feature of the dataset, in `info` order.
+pub fn cameras(source: &dyn Source) -> Vec<&str> {
+    use scizor_episode::FeatureKind;
+    source.info().features.iter().filter(|f| f.kind == FeatureKind::RawImage).map(|f| f.key.as_str()).collect()
+}
+
 /// The camera the model watches: `obs/agentview_image` when present (the reference's choice
 /// for robomimic), else the first raw-image feature under `obs/`, else the first at all.
 pub fn default_camera(source: &dyn Source) -> Option<String> {
-    use scizor_episode::FeatureKind;
-    let images: Vec<&str> = source
-        .info()
-        .features
-        .iter()
-        .filter(|f| f.kind == FeatureKind::RawImage)
-        .map(|f| f.key.as_str())
-        .collect();
+    let images = cameras(source);
     images
         .iter()
         .find(|k| **k == "obs/agentview_image")
