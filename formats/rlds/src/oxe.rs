@@ -1,0 +1,1 @@
+//! Open-X-Embodiment dataset profiles and mixtures (placeholder, being written).
