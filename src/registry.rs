@@ -4,9 +4,10 @@
 use std::path::Path;
 
 use scizor_episode::{Driver, Probe};
+use scizor_rlds::RldsDriver;
 use scizor_robomimic::RobomimicDriver;
 
-static DRIVERS: &[&dyn Driver] = &[&RobomimicDriver];
+static DRIVERS: &[&dyn Driver] = &[&RobomimicDriver, &RldsDriver];
 
 pub fn drivers() -> &'static [&'static dyn Driver] {
     DRIVERS

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use clap::{Args, ValueEnum};
-use scizor_episode::{Driver, Source};
+use scizor_episode::{Driver, OpenOptions, SinkOptions, Source};
 
 use super::CliError;
 use crate::curation::plan::Chunking;
@@ -17,8 +17,20 @@ use crate::curation::thresholds::{Preset, Rule, Thresholds};
 use crate::registry;
 
 pub fn open_input(path: &Path, from: Option<&str>) -> Result<(&'static dyn Driver, Box<dyn Source>), CliError> {
+    open_input_with(path, from, &OpenOptions::default())
+}
+
+/// Opens an input with reading options; episodes a driver skipped are reported on stderr.
+pub fn open_input_with(
+    path: &Path,
+    from: Option<&str>,
+    options: &OpenOptions,
+) -> Result<(&'static dyn Driver, Box<dyn Source>), CliError> {
     let driver = registry::for_input(path, from)?;
-    let source = driver.open(path)?;
+    let source = driver.open_with(path, options)?;
+    for skipped in source.skipped() {
+        eprintln!("warning: skipped corrupt episode {}: {}", skipped.key, skipped.reason);
+    }
     Ok((driver, source))
 }
 
@@ -30,6 +42,68 @@ pub struct WriteArgs {
     pub to: Option<String>,
     #[command(flatten)]
     pub file: FileOutputArgs,
+    #[command(flatten)]
+    pub layout: OutputLayoutArgs,
+}
+
+/// How the output dataset is named, split into files and filled where the source has gaps.
+#[derive(Args, Clone, Debug, Default)]
+pub struct OutputLayoutArgs {
+    /// Output dataset name (RLDS: the TFDS name the folder and shards are named after;
+    /// default: the source's, so Octo and OpenVLA configs find it unchanged)
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Target size of one output file, e.g. 256MiB, 1GB (RLDS shards)
+    #[arg(long, value_parser = parse_size)]
+    pub shard_size: Option<u64>,
+    /// Language instruction to store with every episode (for sources without one)
+    #[arg(long)]
+    pub language: Option<String>,
+    /// How raw camera images are encoded where the output stores encoded images
+    #[arg(long, value_parser = ["png", "jpeg"])]
+    pub image_format: Option<String>,
+    /// Write `action` as the 7-DoF delta end-effector vector [dx, dy, dz, droll, dpitch,
+    /// dyaw, gripper (1 = open)] formed by the dataset's OXE profile; the native action is
+    /// kept as `action_native`
+    #[arg(long)]
+    pub unify_actions: bool,
+}
+
+impl OutputLayoutArgs {
+    /// These settings over `base`.
+    pub fn apply(&self, base: SinkOptions) -> SinkOptions {
+        SinkOptions {
+            dataset_name: self.name.clone(),
+            shard_bytes: self.shard_size,
+            language_instruction: self.language.clone(),
+            image_encoding: self.image_format.clone(),
+            unify_actions: self.unify_actions,
+            ..base
+        }
+    }
+}
+
+/// `256MiB`, `1GB`, `500k`, `1048576`: binary and decimal units.
+pub fn parse_size(text: &str) -> Result<u64, String> {
+    let text = text.trim();
+    let split = text.find(|c: char| !c.is_ascii_digit() && c != '.').unwrap_or(text.len());
+    let (number, unit) = text.split_at(split);
+    let value: f64 = number.parse().map_err(|_| format!("{text:?} is not a size like 256MiB"))?;
+    let scale = match unit.trim().to_ascii_lowercase().as_str() {
+        "" | "b" => 1.0,
+        "k" | "kb" => 1e3,
+        "m" | "mb" => 1e6,
+        "g" | "gb" => 1e9,
+        "kib" => 1024.0,
+        "mib" => 1024.0 * 1024.0,
+        "gib" => 1024.0 * 1024.0 * 1024.0,
+        other => return Err(format!("unknown size unit {other:?} (use B, kB, MB, GB, KiB, MiB, GiB)")),
+    };
+    let bytes = value * scale;
+    if bytes < 1.0 {
+        return Err(format!("{text:?}: a size must be at least one byte"));
+    }
+    Ok(bytes as u64)
 }
 
 /// A dataset to look at (`info`, `validate`).
@@ -293,6 +367,16 @@ pub struct FileOutputArgs {
     /// No progress bar, no summary
     #[arg(long, short)]
     pub quiet: bool,
+    /// Skip episodes whose stored bytes are corrupt (bad CRC, malformed record) and count
+    /// them, instead of stopping at the first
+    #[arg(long)]
+    pub skip_corrupt: bool,
+}
+
+impl FileOutputArgs {
+    pub fn open_options(&self) -> OpenOptions {
+        OpenOptions { skip_corrupt: self.skip_corrupt }
+    }
 }
 
 /// Scores from `--scores` if given, else from inside the dataset; a clear message when

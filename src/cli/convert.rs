@@ -8,7 +8,7 @@ use std::time::Instant;
 use scizor_episode::{Segment, SinkOptions};
 use serde_json::json;
 
-use super::common::{human_bytes, open_input, print_json, WriteArgs};
+use super::common::{human_bytes, open_input_with, print_json, WriteArgs};
 use super::CliResult;
 use crate::{pipeline, registry};
 
@@ -25,7 +25,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> CliResult {
     let started = Instant::now();
-    let (in_driver, source) = open_input(&args.input, args.write.file.from.as_deref())?;
+    let (in_driver, source) = open_input_with(&args.input, args.write.file.from.as_deref(), &args.write.file.open_options())?;
     let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
     let plan: Vec<Vec<Segment>> = source
         .episodes()
@@ -43,12 +43,13 @@ pub fn run(args: Args) -> CliResult {
             }]
         })
         .collect();
-    let options = SinkOptions {
+    let options = args.write.layout.apply(SinkOptions {
         keep_episode_keys: in_driver.name() == out_driver.name(),
         record_provenance: false,
         run_settings: None,
         reference_scores: false,
-    };
+        ..Default::default()
+    });
     let dest = pipeline::Destination {
         target: &args.output,
         force: args.write.file.force,

@@ -10,7 +10,7 @@ use scizor_episode::{FrameRole, Segment, SinkOptions};
 use serde_json::json;
 
 use super::common::{
-    gather_scores, human_bytes, open_input, print_json, reconcile_keep, ChunkingArgs, ScoringArgs, ThresholdArgs, WriteArgs,
+    gather_scores, human_bytes, open_input_with, print_json, reconcile_keep, ChunkingArgs, ScoringArgs, ThresholdArgs, WriteArgs,
 };
 use super::{CliError, CliResult};
 use crate::curation::plan::{self, RemovalTally};
@@ -81,7 +81,7 @@ struct Counts {
 
 pub fn run(args: Args) -> CliResult {
     let started = Instant::now();
-    let (in_driver, source) = open_input(&args.input, args.write.file.from.as_deref())?;
+    let (in_driver, source) = open_input_with(&args.input, args.write.file.from.as_deref(), &args.write.file.open_options())?;
     let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
     // A sidecar if given; else the dataset's own scores, with what it lacks computed (the
     // built-in progress model and embedding, unless tables or a saved model are named).
@@ -132,12 +132,13 @@ pub fn run(args: Args) -> CliResult {
         "dedup_threshold": decisions.dedup_threshold,
         "chunking": chunking,
     });
-    let options = SinkOptions {
+    let options = args.write.layout.apply(SinkOptions {
         keep_episode_keys: args.mode == Mode::Mask,
         record_provenance: args.mode == Mode::Cut,
         run_settings: Some(settings.to_string()),
         reference_scores: false,
-    };
+        ..Default::default()
+    });
     if plan.iter().all(Vec::is_empty) {
         return Err(CliError(format!(
             "{}: these thresholds remove every transition; nothing to write",

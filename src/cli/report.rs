@@ -8,7 +8,7 @@ use std::process::ExitCode;
 use serde_json::json;
 
 use super::common::{
-    gather_scores, human_bytes, open_input, print_json, reconcile_keep, ChunkingArgs, FileOutputArgs, ThresholdArgs,
+    gather_scores, human_bytes, open_input_with, print_json, reconcile_keep, ChunkingArgs, FileOutputArgs, ThresholdArgs,
 };
 use super::{CliError, CliResult};
 use crate::output::PendingOutput;
@@ -52,7 +52,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> CliResult {
-    let (_, source) = open_input(&args.input, args.output.from.as_deref())?;
+    let (_, source) = open_input_with(&args.input, args.output.from.as_deref(), &args.output.open_options())?;
     // Check the target before any work, as the other writing commands do.
     let pending = PendingOutput::prepare(&args.out, &[args.input.as_path()], args.output.force)?;
     let mut scores = gather_scores(source.as_ref(), args.scores.as_ref())?;

@@ -11,7 +11,7 @@ use std::process::ExitCode;
 
 use serde_json::json;
 
-use super::common::{open_input, print_json, FileOutputArgs, ScoringArgs, ThresholdArgs};
+use super::common::{open_input_with, print_json, FileOutputArgs, ScoringArgs, ThresholdArgs};
 use super::{CliError, CliResult};
 use crate::curation::{plan, scores};
 use crate::output::PendingOutput;
@@ -52,7 +52,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> CliResult {
-    let (driver, source) = open_input(&args.input, args.output.from.as_deref())?;
+    let (driver, source) = open_input_with(&args.input, args.output.from.as_deref(), &args.output.open_options())?;
     let (found, settings) = args.scoring.scores(source.as_ref(), args.output.quiet || args.output.json)?;
     let thresholds = args.thresholds.resolve();
     let lens: Vec<usize> = source.episodes().iter().map(|e| e.len).collect();

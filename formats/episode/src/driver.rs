@@ -123,6 +123,26 @@ pub trait Source: Send + Sync {
     fn native_scores(&self, index: usize) -> Result<Option<EpisodeScores>, DriverError>;
     /// Lets a Sink of the same format reach the stored bytes and copy them unchanged.
     fn as_any(&self) -> &dyn Any;
+    /// Episodes left out of `episodes()` because they were corrupt and the source was opened
+    /// with `skip_corrupt`: each key (or position) and why.
+    fn skipped(&self) -> &[SkippedEpisode] {
+        &[]
+    }
+}
+
+/// How to open a Source.
+#[derive(Clone, Debug, Default)]
+pub struct OpenOptions {
+    /// Leave corrupt episodes out (counted in `Source::skipped`) instead of failing. Drivers
+    /// whose format can tell one episode's corruption from the file's honour it.
+    pub skip_corrupt: bool,
+}
+
+/// An episode a Source left out, and why.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct SkippedEpisode {
+    pub key: String,
+    pub reason: String,
 }
 
 /// How a Sink should write.
@@ -135,6 +155,19 @@ pub struct SinkOptions {
     pub record_provenance: bool,
     /// Settings of the run, stored at dataset level where the format has room (JSON).
     pub run_settings: Option<String>,
+    /// Output dataset name where the format stores one (RLDS: the TFDS name, which the
+    /// output's folder and shard files are named after); None keeps the source's.
+    pub dataset_name: Option<String>,
+    /// Target size of one output file where a format splits datasets into files (RLDS
+    /// shards); None takes the driver's default.
+    pub shard_bytes: Option<u64>,
+    /// A language instruction for every episode, for sources that carry none.
+    pub language_instruction: Option<String>,
+    /// How raw images are encoded where the format stores encoded images (`png`, `jpeg`).
+    pub image_encoding: Option<String>,
+    /// Write the action as the 7-DoF delta end-effector vector where the driver knows how
+    /// to form it (RLDS: the OXE profile), keeping the native one under another name.
+    pub unify_actions: bool,
     /// Write each segment's scores in the format's SCIZOR reference layout (robomimic:
     /// `subop_score`, `max_sim`, `max_sim_idx` per demo), replacing any there, so the
     /// reference trainers read them; nothing else is added.
@@ -191,6 +224,10 @@ pub trait Driver: Sync {
     fn description(&self) -> &'static str;
     fn probe(&self, path: &Path) -> Probe;
     fn open(&self, path: &Path) -> Result<Box<dyn Source>, DriverError>;
+    fn open_with(&self, path: &Path, options: &OpenOptions) -> Result<Box<dyn Source>, DriverError> {
+        let _ = options;
+        self.open(path)
+    }
     /// Creates an output at `path` (a temporary name chosen by the caller, renamed on
     /// success) shaped after `source`.
     fn create(

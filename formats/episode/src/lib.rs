@@ -14,8 +14,8 @@ pub mod segment;
 
 pub use column::{Column, NumericColumn};
 pub use driver::{
-    ActionConvention, ActionInfo, DatasetInfo, Driver, EpisodeEntry, EpisodeScores, FeatureInfo, FeatureKind, Probe, Sink,
-    SinkOptions, SinkReport, Source, Violation,
+    ActionConvention, ActionInfo, DatasetInfo, Driver, EpisodeEntry, EpisodeScores, FeatureInfo, FeatureKind, OpenOptions, Probe,
+    Sink, SinkOptions, SinkReport, SkippedEpisode, Source, Violation,
 };
 pub use dtype::DType;
 pub use episode::{AttrValue, Episode, Provenance};

@@ -3,4 +3,58 @@
 //! TFDS and read by Octo and OpenVLA. No TensorFlow: the record framing, the Example messages
 //! and the feature specs are implemented here from their definitions.
 
+pub mod dataset_info;
+pub mod example;
+pub mod features;
 pub mod oxe;
+mod sink;
+mod source;
+pub mod tfrecord;
+mod validate;
+
+use std::path::Path;
+
+use scizor_episode::{Driver, DriverError, OpenOptions, Probe, Sink, SinkOptions, Source, Violation};
+
+pub use sink::{rlds_step_name, RldsSink, DEFAULT_SHARD_BYTES, IS_SAMPLE, RUN_SETTINGS_FILE, SOURCE_END, SOURCE_ID, SOURCE_START};
+pub use source::{resolve_version_dir, EpisodeLocation, RldsSource, DATASET_INFO_FILE, FEATURES_FILE};
+
+pub struct RldsDriver;
+
+impl Driver for RldsDriver {
+    fn name(&self) -> &'static str {
+        "rlds"
+    }
+
+    fn description(&self) -> &'static str {
+        "RLDS / TFDS dataset folder (<name>/<version>/ with features.json and TFRecord shards; Open-X-Embodiment)"
+    }
+
+    fn probe(&self, path: &Path) -> Probe {
+        if !path.is_dir() {
+            return Probe::No;
+        }
+        let looks_like_version = |dir: &Path| dir.join(FEATURES_FILE).is_file() || dir.join(DATASET_INFO_FILE).is_file();
+        if looks_like_version(path) || source::version_dirs(path).iter().any(|d| looks_like_version(d)) {
+            Probe::Yes
+        } else {
+            Probe::No
+        }
+    }
+
+    fn open(&self, path: &Path) -> Result<Box<dyn Source>, DriverError> {
+        self.open_with(path, &OpenOptions::default())
+    }
+
+    fn open_with(&self, path: &Path, options: &OpenOptions) -> Result<Box<dyn Source>, DriverError> {
+        Ok(Box::new(RldsSource::open(path, options)?))
+    }
+
+    fn create(&self, path: &Path, source: &dyn Source, options: &SinkOptions) -> Result<Box<dyn Sink>, DriverError> {
+        Ok(Box::new(RldsSink::create(path, source, options)?))
+    }
+
+    fn validate(&self, path: &Path) -> Result<Vec<Violation>, DriverError> {
+        validate::validate(path)
+    }
+}

@@ -1,0 +1,575 @@
+//! Writing a TFDS dataset directory under a data_dir root: `<root>/<name>/<version>/`.
+//!
+//! From an RLDS source every episode stays an Example: an unchanged episode is copied as
+//! its stored payload, a segment is the same Example with each step feature sliced, so
+//! unknown, ragged and encoded features survive and image bytes are never re-encoded. Any
+//! other source goes through the neutral model with a features.json generated for it.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use image::ImageEncoder;
+
+use bytes::Bytes;
+use prost::Message;
+use rayon::prelude::*;
+use scizor_episode::{
+    Column, DType, DriverError, FeatureKind, FrameRole, NumericColumn, Segment, Sink, SinkOptions, SinkReport, Source,
+};
+use serde_json::{Map, Value};
+
+use crate::dataset_info::{shard_file_name, DatasetInfoFile, SplitInfo, DEFAULT_TEMPLATE};
+use crate::example::{BytesList, Example, FeatureEntry, FloatList, Int64List, Kind};
+use crate::features::{
+    features_dict, image_feature, steps_dataset, tensor_feature, text_feature, FeatureTree, EPISODE_METADATA, STEPS,
+};
+use crate::source::{RldsSource, DATASET_INFO_FILE, FEATURES_FILE};
+use crate::tfrecord::RecordWriter;
+
+/// TFDS aims at shards of 64 MiB to 1 GiB; 256 MiB keeps a shard quick to copy and seek.
+pub const DEFAULT_SHARD_BYTES: u64 = 256 << 20;
+
+/// Provenance features a pruned episode declares (the contract).
+pub const SOURCE_ID: &str = "scizor_source_id";
+pub const SOURCE_START: &str = "scizor_source_start";
+pub const SOURCE_END: &str = "scizor_source_end";
+pub const IS_SAMPLE: &str = "scizor_is_sample";
+/// Settings of the curation run, beside the data (TFDS ignores extra files).
+pub const RUN_SETTINGS_FILE: &str = "scizor_run.json";
+
+const SPLIT_FOR_FOREIGN_SOURCES: &str = "train";
+
+/// One output shard being written.
+struct ShardOut {
+    temp: PathBuf,
+    writer: Option<RecordWriter<BufWriter<File>>>,
+    records: u64,
+    payload_bytes: u64,
+}
+
+struct SplitOut {
+    name: String,
+    template: String,
+    shards: Vec<ShardOut>,
+}
+
+/// How episodes are dealt to shards.
+enum Layout {
+    /// The source's shards, one for one: the episode set is unchanged, so every tfds_id
+    /// (and any sidecar keyed by it) stays valid.
+    Mirror,
+    /// A new shard whenever the current one reaches the size.
+    BySize(u64),
+}
+
+/// A step feature of a non-RLDS source and how it is written.
+struct ForeignFeature {
+    source_key: String,
+    /// Path below `steps/`.
+    name: String,
+    kind: FeatureKind,
+}
+
+pub struct RldsSink {
+    dir: PathBuf,
+    info: DatasetInfoFile,
+    features: FeatureTree,
+    /// features.json bytes to write unchanged, when nothing was declared.
+    features_verbatim: Option<String>,
+    options: SinkOptions,
+    curation: bool,
+    layout: Layout,
+    splits: Vec<SplitOut>,
+    foreign: Vec<ForeignFeature>,
+    report: SinkReport,
+}
+
+fn io_error(path: &Path, what: &str, e: std::io::Error) -> DriverError {
+    DriverError::new(path, format!("{what}: {e}"))
+}
+
+impl RldsSink {
+    pub fn create(path: &Path, source: &dyn Source, options: &SinkOptions) -> Result<Self, DriverError> {
+        let rlds = source.as_any().downcast_ref::<RldsSource>();
+        let curation = options.run_settings.is_some() || options.record_provenance;
+        let (mut info, mut features, mut verbatim, foreign) = match rlds {
+            Some(src) => (src.dataset_info.clone(), src.features.clone(), Some(src.features_text.clone()), Vec::new()),
+            None => {
+                let (tree, foreign) = foreign_features(source, options)?;
+                let name = options.dataset_name.clone().unwrap_or_else(|| tfds_name(&source.info().name));
+                let description = format!("Converted by scizor-convert from {} ({}).", source.info().path.display(), source.info().format);
+                (DatasetInfoFile::fresh(&name, "1.0.0", &description), tree, None, foreign)
+            }
+        };
+        if let Some(name) = &options.dataset_name {
+            if !valid_name(name) {
+                return Err(DriverError::new(path, format!("--name {name:?}: TFDS names are lower-case letters, digits and _")));
+            }
+            info.name = name.clone();
+        }
+        if curation {
+            declare_provenance(&mut features, options.record_provenance).map_err(|e| DriverError::new(path, e.to_string()))?;
+            verbatim = None;
+        }
+        let dir = path.join(&info.name).join(&info.version);
+        std::fs::create_dir_all(&dir).map_err(|e| io_error(&dir, "cannot create", e))?;
+        let templates: Vec<(String, String)> = match rlds {
+            Some(src) => src
+                .dataset_info
+                .splits
+                .iter()
+                .map(|s| (s.name.clone(), s.template.clone()))
+                .collect(),
+            None => vec![(SPLIT_FOR_FOREIGN_SOURCES.into(), DEFAULT_TEMPLATE.into())],
+        };
+        let unchanged_set = rlds.is_some_and(|s| s.skipped().is_empty()) && options.keep_episode_keys && options.dataset_name.is_none();
+        let layout = if unchanged_set { Layout::Mirror } else { Layout::BySize(options.shard_bytes.unwrap_or(DEFAULT_SHARD_BYTES)) };
+        let mut splits: Vec<SplitOut> =
+            templates.into_iter().map(|(name, template)| SplitOut { name, template, shards: Vec::new() }).collect();
+        if let (Layout::Mirror, Some(src)) = (&layout, rlds) {
+            for (out, split) in splits.iter_mut().zip(&src.splits) {
+                let count = split.shards.len();
+                out.shards = (0..count)
+                    .map(|i| ShardOut {
+                        temp: dir.join(shard_file_name(&out.template, &info.name, &out.name, "tfrecord", i, count)),
+                        writer: None,
+                        records: 0,
+                        payload_bytes: 0,
+                    })
+                    .collect();
+            }
+        }
+        Ok(RldsSink {
+            dir,
+            info,
+            features,
+            features_verbatim: verbatim,
+            options: options.clone(),
+            curation,
+            layout,
+            splits,
+            foreign,
+            report: SinkReport::default(),
+        })
+    }
+
+    /// Appends one record to its split and returns the output episode key: the final
+    /// tfds_id when shards mirror the source, else `split/position` (shard names depend on
+    /// the shard count, known only at the end; the provenance table maps them).
+    fn append(&mut self, split: usize, source_shard: usize, payload: &[u8]) -> Result<String, DriverError> {
+        let dir = self.dir.clone();
+        let out = &mut self.splits[split];
+        let position: u64 = out.shards.iter().map(|s| s.records).sum();
+        let shard_index = match self.layout {
+            Layout::Mirror => source_shard,
+            Layout::BySize(limit) => {
+                let full = out.shards.last().is_none_or(|s| s.writer.as_ref().is_some_and(|w| w.file_bytes() >= limit));
+                if full {
+                    if let Some(last) = out.shards.last_mut() {
+                        close(last)?;
+                    }
+                    let temp = dir.join(format!(".{}-{}.shard-{}.tmp", self.info.name, out.name, out.shards.len()));
+                    out.shards.push(ShardOut { temp, writer: None, records: 0, payload_bytes: 0 });
+                }
+                out.shards.len() - 1
+            }
+        };
+        let shard = &mut out.shards[shard_index];
+        if shard.writer.is_none() {
+            let file = File::create(&shard.temp).map_err(|e| io_error(&shard.temp, "cannot create", e))?;
+            shard.writer = Some(RecordWriter::new(BufWriter::with_capacity(1 << 20, file)));
+        }
+        let writer = shard.writer.as_mut().expect("opened above");
+        writer.write(payload).map_err(|e| io_error(&shard.temp, "cannot write", e))?;
+        shard.records += 1;
+        shard.payload_bytes += payload.len() as u64;
+        Ok(match self.layout {
+            Layout::Mirror => format!(
+                "{}__{}",
+                shard.temp.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+                shard.records - 1
+            ),
+            Layout::BySize(_) => format!("{}/{position}", out.name),
+        })
+    }
+
+    fn write_rlds_segment(&mut self, source: &RldsSource, segment: &Segment) -> Result<String, DriverError> {
+        let index = segment.source_index;
+        let location = source.locations[index];
+        let untouched = segment.is_whole_episode() && !self.curation;
+        let payload: Bytes = if untouched {
+            self.report.episodes_copied_whole += 1;
+            source.payload(index)?
+        } else {
+            let example = source.example(index)?;
+            let sliced = slice_example(&example, segment, self.options.record_provenance).map_err(|(key, message)| {
+                DriverError::new(&source.root, message).episode(segment.source_key.clone()).key(key)
+            })?;
+            Bytes::from(sliced.encode_to_vec())
+        };
+        self.append(location.split, location.shard, &payload)
+    }
+
+    fn write_foreign_segment(&mut self, source: &dyn Source, segment: &Segment) -> Result<String, DriverError> {
+        let episode = source.read_episode(segment.source_index)?;
+        let fail = |key: &str, message: String| {
+            DriverError::new(&source.info().path, message).episode(segment.source_key.clone()).key(key.to_string())
+        };
+        let (start, end) = (segment.start, segment.end);
+        let mut entries = Vec::new();
+        for feature in &self.foreign {
+            let column = episode
+                .steps
+                .get(&feature.source_key)
+                .ok_or_else(|| fail(&feature.source_key, "missing from this episode".into()))?;
+            let kind = foreign_kind(column, feature, start, end, self.options.image_encoding.as_deref())
+                .map_err(|m| fail(&feature.source_key, m))?;
+            entries.push(FeatureEntry::new(format!("{STEPS}/{}", feature.name), kind));
+        }
+        let n = end - start;
+        let terminal = episode.steps.get("dones").and_then(|c| match c {
+            Column::Numeric(c) if end == segment.source_len && n > 0 => Some(c.slice(end - 1, end).to_f64()[0] != 0.0),
+            _ => None,
+        });
+        entries.extend(flag_entries(n, terminal.unwrap_or(false)));
+        if let Some(text) = &self.options.language_instruction {
+            let value = Bytes::from(text.clone().into_bytes());
+            entries.push(FeatureEntry::new(
+                format!("{STEPS}/language_instruction"),
+                Kind::BytesList(BytesList { value: vec![value; n] }),
+            ));
+        }
+        entries.sort_by(|a, b| a.key.cmp(&b.key));
+        let mut example = Example::from_entries(entries);
+        if self.curation {
+            add_curation_entries(&mut example, segment, self.options.record_provenance);
+        }
+        self.append(0, 0, &example.encode_to_vec())
+    }
+}
+
+fn close(shard: &mut ShardOut) -> Result<(), DriverError> {
+    if let Some(writer) = shard.writer.take() {
+        let mut inner = writer.into_inner();
+        std::io::Write::flush(&mut inner).map_err(|e| io_error(&shard.temp, "cannot write", e))?;
+        inner.into_inner().map_err(|e| io_error(&shard.temp, "cannot write", e.into_error()))?.sync_data().ok();
+    }
+    Ok(())
+}
+
+/// TFDS dataset names: lower-case snake case.
+fn valid_name(name: &str) -> bool {
+    !name.is_empty()
+        && name.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_')
+        && name.as_bytes()[0].is_ascii_lowercase()
+}
+
+/// A TFDS-style name from a file stem (`lift_ph.hdf5` → `lift_ph`).
+fn tfds_name(stem: &str) -> String {
+    let mut name: String = stem
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '_' })
+        .collect();
+    if !name.starts_with(|c: char| c.is_ascii_lowercase()) {
+        name.insert_str(0, "d_");
+    }
+    name
+}
+
+/// RLDS step names for the common native names of other formats (robomimic `obs/*`,
+/// `actions`, `rewards`; LeRobot `observation.*`), so Octo finds `observation` and `action`.
+pub fn rlds_step_name(key: &str) -> String {
+    match key {
+        "actions" => "action".into(),
+        "rewards" => "reward".into(),
+        _ => {
+            if let Some(rest) = key.strip_prefix("obs/") {
+                format!("observation/{rest}")
+            } else if let Some(rest) = key.strip_prefix("observation.images.") {
+                format!("observation/{}", rest.replace('.', "_"))
+            } else if let Some(rest) = key.strip_prefix("observation.") {
+                format!("observation/{}", rest.replace('.', "_"))
+            } else {
+                key.to_string()
+            }
+        }
+    }
+}
+
+const FLAGS: [&str; 3] = ["is_first", "is_last", "is_terminal"];
+
+/// The step features a foreign source's episodes are written with, and features.json.
+fn foreign_features(source: &dyn Source, options: &SinkOptions) -> Result<(FeatureTree, Vec<ForeignFeature>), DriverError> {
+    let info = source.info();
+    let mut foreign = Vec::new();
+    let mut steps = Map::new();
+    for feature in &info.features {
+        let name = rlds_step_name(&feature.key);
+        if FLAGS.contains(&name.as_str()) {
+            continue; // Written from the segment bounds.
+        }
+        let node = match feature.kind {
+            FeatureKind::RawImage => {
+                image_feature(&feature.step_shape, options.image_encoding.as_deref().unwrap_or("png"), None)
+            }
+            FeatureKind::EncodedImage => {
+                let format = feature.storage.as_deref().filter(|s| s.contains("png")).map(|_| "png").unwrap_or("jpeg");
+                image_feature(&feature.step_shape, format, None)
+            }
+            FeatureKind::Text => text_feature(None),
+            FeatureKind::Numeric => tensor_feature(feature.dtype.unwrap_or(DType::F32), &feature.step_shape, None),
+            FeatureKind::Video => {
+                return Err(DriverError::new(&info.path, "video features need decoding, not supported for RLDS output yet")
+                    .key(feature.key.clone()))
+            }
+        };
+        insert_nested(&mut steps, &name, node);
+        foreign.push(ForeignFeature { source_key: feature.key.clone(), name, kind: feature.kind });
+    }
+    let boolean = |d: &str| tensor_feature(DType::Bool, &[], Some(d));
+    steps.insert("is_first".into(), boolean("True on first step of the episode."));
+    steps.insert("is_last".into(), boolean("True on last step of the episode."));
+    steps.insert("is_terminal".into(), boolean("True on last step of the episode if it is a terminal step."));
+    if options.language_instruction.is_some() {
+        steps.insert("language_instruction".into(), text_feature(Some("Language instruction.")));
+    }
+    let mut top = Map::new();
+    top.insert(STEPS.into(), steps_dataset(steps));
+    let tree = FeatureTree::parse(&features_dict(top).to_string()).map_err(|e| DriverError::new(&info.path, e.to_string()))?;
+    Ok((tree, foreign))
+}
+
+/// Places a feature at a `/`-separated path, making FeaturesDicts on the way.
+fn insert_nested(features: &mut Map<String, Value>, path: &str, node: Value) {
+    match path.split_once('/') {
+        None => {
+            features.insert(path.to_string(), node);
+        }
+        Some((head, rest)) => {
+            let child = features.entry(head.to_string()).or_insert_with(|| features_dict(Map::new()));
+            if let Some(inner) = child.get_mut("featuresDict").and_then(|d| d.get_mut("features")).and_then(Value::as_object_mut) {
+                insert_nested(inner, rest, node);
+            } else {
+                features.insert(path.to_string(), node);
+            }
+        }
+    }
+}
+
+fn declare_provenance(features: &mut FeatureTree, with_source: bool) -> Result<(), crate::features::SpecError> {
+    features.declare(true, IS_SAMPLE, tensor_feature(DType::Bool, &[], Some("scizor-convert: true for a training sample, false for a frame kept only as history or action-chunk context.")))?;
+    if with_source {
+        features.declare(false, SOURCE_ID, text_feature(Some("scizor-convert: tfds_id (or episode key) of the source episode.")))?;
+        features.declare(false, SOURCE_START, tensor_feature(DType::I64, &[], Some("scizor-convert: first source step of this episode.")))?;
+        features.declare(false, SOURCE_END, tensor_feature(DType::I64, &[], Some("scizor-convert: source step after the last one of this episode.")))?;
+    }
+    Ok(())
+}
+
+fn flag_entries(n: usize, terminal_at_end: bool) -> Vec<FeatureEntry> {
+    let flag = |at: Option<usize>| (0..n).map(|i| i64::from(Some(i) == at)).collect::<Vec<_>>();
+    let last = n.checked_sub(1);
+    vec![
+        FeatureEntry::new("steps/is_first", Kind::Int64List(Int64List { value: flag(if n > 0 { Some(0) } else { None }) })),
+        FeatureEntry::new("steps/is_last", Kind::Int64List(Int64List { value: flag(last) })),
+        FeatureEntry::new(
+            "steps/is_terminal",
+            Kind::Int64List(Int64List { value: flag(if terminal_at_end { last } else { None }) }),
+        ),
+    ]
+}
+
+/// Replaces (or adds) entries by key, keeping the position of replaced ones.
+fn upsert(entries: &mut Vec<FeatureEntry>, entry: FeatureEntry) {
+    match entries.iter_mut().find(|e| e.key == entry.key) {
+        Some(existing) => *existing = entry,
+        None => entries.push(entry),
+    }
+}
+
+fn add_curation_entries(example: &mut Example, segment: &Segment, with_source: bool) {
+    let entries = &mut example.features.get_or_insert_with(Default::default).feature;
+    let mask = segment.roles.iter().map(|r| i64::from(*r == FrameRole::Sample)).collect();
+    upsert(entries, FeatureEntry::new(format!("{STEPS}/{IS_SAMPLE}"), Kind::Int64List(Int64List { value: mask })));
+    if with_source {
+        let id = Bytes::from(segment.source_key.clone().into_bytes());
+        upsert(entries, FeatureEntry::new(format!("{EPISODE_METADATA}/{SOURCE_ID}"), Kind::BytesList(BytesList { value: vec![id] })));
+        for (name, value) in [(SOURCE_START, segment.start), (SOURCE_END, segment.end)] {
+            upsert(
+                entries,
+                FeatureEntry::new(format!("{EPISODE_METADATA}/{name}"), Kind::Int64List(Int64List { value: vec![value as i64] })),
+            );
+        }
+    }
+}
+
+/// A segment of a stored episode: every step feature sliced to `[start, end)` (ragged ones
+/// through their row lengths), episode features copied, and, for a cut (`with_source`), the
+/// RLDS flags set for the new bounds and the provenance added.
+fn slice_example(example: &Example, segment: &Segment, with_source: bool) -> Result<Example, (String, String)> {
+    let steps = segment.source_len;
+    let (start, end) = (segment.start, segment.end);
+    let prefix = format!("{STEPS}/");
+    let row_lengths = |key: &str| -> Option<Vec<i64>> {
+        let base = key.strip_suffix("/ragged_flat_values")?;
+        let rows_key = format!("{base}/ragged_row_lengths_0");
+        example.entries().iter().find(|e| e.key == rows_key).and_then(|e| match e.kind() {
+            Some(Kind::Int64List(l)) => Some(l.value.clone()),
+            _ => None,
+        })
+    };
+    let mut entries = Vec::with_capacity(example.entries().len() + 4);
+    for entry in example.entries() {
+        let Some(kind) = entry.kind() else {
+            entries.push(entry.clone());
+            continue;
+        };
+        if !entry.key.starts_with(&prefix) {
+            entries.push(entry.clone());
+            continue;
+        }
+        let sliced = if let Some(rows) = row_lengths(&entry.key) {
+            let offsets: Vec<usize> = std::iter::once(0)
+                .chain(rows.iter().scan(0usize, |acc, &r| {
+                    *acc += r.max(0) as usize;
+                    Some(*acc)
+                }))
+                .collect();
+            if rows.len() != steps || offsets[steps] != kind.len() {
+                return Err((entry.key.clone(), "ragged row lengths do not match the flat values".into()));
+            }
+            kind.slice(offsets[start], offsets[end])
+        } else {
+            if steps == 0 || kind.len() % steps != 0 {
+                return Err((entry.key.clone(), format!("{} values do not split into {steps} steps", kind.len())));
+            }
+            let per = kind.len() / steps;
+            kind.slice(start * per, end * per)
+        };
+        entries.push(FeatureEntry::new(entry.key.clone(), sliced));
+    }
+    let mut out = Example::from_entries(entries);
+    if with_source {
+        let terminal_at_end = end == steps
+            && example.entries().iter().any(|e| {
+                e.key == "steps/is_terminal" && matches!(e.kind(), Some(Kind::Int64List(l)) if l.value.get(steps - 1) == Some(&1))
+            });
+        let present: Vec<bool> =
+            FLAGS.iter().map(|f| example.entries().iter().any(|e| e.key == format!("{STEPS}/{f}"))).collect();
+        let entries = &mut out.features.get_or_insert_with(Default::default).feature;
+        for (flag, present) in flag_entries(end - start, terminal_at_end).into_iter().zip(present) {
+            if present {
+                upsert(entries, flag);
+            }
+        }
+    }
+    add_curation_entries(&mut out, segment, with_source);
+    Ok(out)
+}
+
+/// One foreign column's steps `[start, end)` as an Example list.
+fn foreign_kind(column: &Column, feature: &ForeignFeature, start: usize, end: usize, encoding: Option<&str>) -> Result<Kind, String> {
+    Ok(match column {
+        Column::Numeric(c) if feature.kind == FeatureKind::RawImage => {
+            let frames = (start..end).into_par_iter().map(|i| encode_image(c, i, encoding.unwrap_or("png"))).collect::<Result<Vec<_>, _>>()?;
+            Kind::BytesList(BytesList { value: frames })
+        }
+        Column::Numeric(c) => numeric_kind(&c.slice(start, end)),
+        Column::EncodedImages { frames, .. } => {
+            Kind::BytesList(BytesList { value: frames[start..end].iter().map(|f| Bytes::from(f.clone())).collect() })
+        }
+        Column::Text(t) => Kind::BytesList(BytesList { value: t[start..end].iter().map(|s| Bytes::from(s.clone().into_bytes())).collect() }),
+        Column::VideoFrames { .. } => return Err("video frames need decoding, not supported for RLDS output yet".into()),
+    })
+}
+
+/// TFDS's wire kinds: every float as float32, every integer and bool as int64.
+fn numeric_kind(column: &NumericColumn) -> Kind {
+    if column.dtype.is_float() {
+        return Kind::FloatList(FloatList { value: column.to_f64().into_iter().map(|v| v as f32).collect() });
+    }
+    let value = match column.dtype {
+        DType::U64 => column.data.chunks_exact(8).map(|b| i64::from_le_bytes(b.try_into().expect("8 bytes"))).collect(),
+        _ => column.to_f64().into_iter().map(|v| v as i64).collect(),
+    };
+    Kind::Int64List(Int64List { value })
+}
+
+fn encode_image(column: &NumericColumn, index: usize, format: &str) -> Result<Bytes, String> {
+    let shape = &column.step_shape;
+    let (h, w, c) = match shape.as_slice() {
+        [h, w, c] => (*h as u32, *w as u32, *c),
+        [h, w] => (*h as u32, *w as u32, 1),
+        _ => return Err(format!("an image needs H x W x C, this one is {shape:?}")),
+    };
+    let color = match c {
+        1 => image::ExtendedColorType::L8,
+        3 => image::ExtendedColorType::Rgb8,
+        4 => image::ExtendedColorType::Rgba8,
+        _ => return Err(format!("{c} channels: only 1, 3 or 4 encode as images")),
+    };
+    let pixels = column.step(index).ok_or("step out of range")?;
+    let mut out = Vec::new();
+    let result = match format {
+        "png" => image::codecs::png::PngEncoder::new(&mut out).write_image(pixels, w, h, color),
+        "jpeg" | "jpg" => image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 95).write_image(pixels, w, h, color),
+        other => return Err(format!("image encoding {other:?}: use png or jpeg")),
+    };
+    result.map_err(|e| format!("cannot encode image: {e}"))?;
+    Ok(Bytes::from(out))
+}
+
+impl Sink for RldsSink {
+    fn write_segment(&mut self, source: &dyn Source, segment: &Segment) -> Result<String, DriverError> {
+        let key = match source.as_any().downcast_ref::<RldsSource>() {
+            Some(rlds) => self.write_rlds_segment(rlds, segment)?,
+            None => self.write_foreign_segment(source, segment)?,
+        };
+        self.report.episodes += 1;
+        self.report.steps += segment.len();
+        Ok(key)
+    }
+
+    fn finish(mut self: Box<Self>) -> Result<SinkReport, DriverError> {
+        let mut splits = Vec::new();
+        for split in &mut self.splits {
+            if split.shards.is_empty() {
+                continue; // No episode left in this split.
+            }
+            let count = split.shards.len();
+            let mut lengths = Vec::new();
+            let mut payload = 0;
+            for (i, shard) in split.shards.iter_mut().enumerate() {
+                close(shard)?;
+                let name = shard_file_name(&split.template, &self.info.name, &split.name, "tfrecord", i, count);
+                let target = self.dir.join(&name);
+                if shard.records == 0 && !shard.temp.exists() {
+                    File::create(&target).map_err(|e| io_error(&target, "cannot create", e))?;
+                } else if shard.temp != target {
+                    std::fs::rename(&shard.temp, &target).map_err(|e| io_error(&target, "cannot rename", e))?;
+                }
+                lengths.push(shard.records);
+                payload += shard.payload_bytes;
+            }
+            splits.push(SplitInfo {
+                name: split.name.clone(),
+                shard_lengths: lengths,
+                num_bytes: Some(payload),
+                template: split.template.clone(),
+            });
+        }
+        self.info.splits = splits;
+        let write = |name: &str, text: &str| -> Result<(), DriverError> {
+            let path = self.dir.join(name);
+            std::fs::write(&path, text).map_err(|e| io_error(&path, "cannot write", e))
+        };
+        write(DATASET_INFO_FILE, &self.info.to_json_text())?;
+        let features_text = self.features_verbatim.clone().unwrap_or_else(|| self.features.to_json_text());
+        write(FEATURES_FILE, &features_text)?;
+        if let Some(settings) = &self.options.run_settings {
+            write(RUN_SETTINGS_FILE, settings)?;
+        }
+        Ok(self.report.clone())
+    }
+}
