@@ -8,17 +8,21 @@ use std::path::{Path, PathBuf};
 use bytes::Bytes;
 use prost::Message;
 use scizor_episode::{
-    AttrValue, Column, DType, DatasetInfo, DriverError, Episode, EpisodeEntry, EpisodeScores, FeatureInfo, FeatureKind,
+    ActionConvention, ActionInfo, AttrValue, Column, DType, DatasetInfo, DriverError, Episode, EpisodeEntry, EpisodeScores, FeatureInfo, FeatureKind,
     NumericColumn, OpenOptions, Provenance, SkippedEpisode, Source,
 };
 
 use crate::dataset_info::{is_valid_version, shard_file_name, DatasetInfoFile};
 use crate::example::{count_elements, Example, Kind};
-use crate::features::{Encoding, FeatureTree, Leaf, LeafKind, TfType};
+use crate::features::{Encoding, FeatureTree, Leaf, LeafKind, TfType, STEPS};
+use crate::oxe::{self, OxeProfile};
 use crate::tfrecord::{self, RecordSpan};
 
 pub const FEATURES_FILE: &str = "features.json";
 pub const DATASET_INFO_FILE: &str = "dataset_info.json";
+/// The 7-DoF delta end-effector action formed by the dataset's OXE profile: a column
+/// `read_columns` can compute, never stored.
+pub const UNIFIED_ACTION: &str = "scizor/eef_action_7dof";
 
 /// One shard file, mapped, with its records listed.
 pub struct Shard {
@@ -43,6 +47,8 @@ pub struct EpisodeLocation {
 
 pub struct RldsSource {
     pub root: PathBuf,
+    /// The OXE profile of this dataset's name, when there is one.
+    pub profile: Option<&'static OxeProfile>,
     pub features: FeatureTree,
     /// features.json as stored, copied byte for byte by an unchanged rewrite.
     pub features_text: String,
@@ -167,12 +173,24 @@ impl RldsSource {
             splits.push(Split { name: split.name.clone(), shards });
         }
 
+        let profile = oxe::profile(&dataset_info.name);
+        let (fps, fps_source) = match profile.and_then(|p| p.control_hz) {
+            Some(hz) => (Some(hz), format!("OXE profile {} (SCIZOR's control-frequency table)", dataset_info.name)),
+            None => (None, "unknown: RLDS stores no control frequency and no OXE profile names this dataset".into()),
+        };
+        let action = match profile {
+            Some(p) if p.can_unify() => Some(ActionInfo { key: UNIFIED_ACTION.into(), convention: ActionConvention::DeltaEef }),
+            _ => features
+                .leaf("steps/action")
+                .filter(|l| matches!(&l.kind, LeafKind::Tensor { shape, .. } if shape == &[Some(7)]))
+                .map(|_| ActionInfo { key: "action".into(), convention: ActionConvention::DeltaEef }),
+        };
         let info = DatasetInfo {
             format: "rlds".into(),
             path: root.clone(),
             name: dataset_info.name.clone(),
-            fps: None,
-            fps_source: "unknown: RLDS stores no control frequency".into(),
+            fps,
+            fps_source,
             features: describe(&features),
             attributes: vec![
                 ("version".into(), AttrValue::Text(dataset_info.version.clone())),
@@ -184,9 +202,10 @@ impl RldsSource {
                 .map(|(i, s)| (s.name.clone(), locations.iter().filter(|l| l.split == i).count()))
                 .collect(),
             size_bytes: splits.iter().flat_map(|s| &s.shards).map(|s| s.bytes.len() as u64).sum(),
-            action: None,
+            action,
         };
-        Ok(RldsSource { root, features, features_text, dataset_info, splits, locations, entries, skipped, info })
+        Ok(RldsSource {
+            profile, root, features, features_text, dataset_info, splits, locations, entries, skipped, info })
     }
 
     fn location(&self, index: usize) -> Result<(EpisodeLocation, &Shard), DriverError> {
@@ -269,7 +288,37 @@ impl RldsSource {
                 }
             }
         }
+        if keep(UNIFIED_ACTION) {
+            let unified = self.unified_action(index, &by_key, len)?;
+            episode.steps.insert(UNIFIED_ACTION.into(), Column::Numeric(unified));
+        }
         Ok(episode)
+    }
+
+    /// The profile's 7-DoF action for a whole episode (binarising and relabelling look at
+    /// neighbouring steps, so it is formed before any slicing).
+    pub(crate) fn unified_action(&self, index: usize, by_key: &HashMap<&str, &Kind>, len: usize) -> Result<NumericColumn, DriverError> {
+        let profile = self
+            .profile
+            .filter(|p| p.can_unify())
+            .ok_or_else(|| self.episode_error(index, "no OXE profile forms a 7-DoF action for this dataset"))?;
+        let column = |key: &str| -> Option<oxe::Column> {
+            let full = format!("{STEPS}/{key}");
+            let leaf = self.features.leaf(&full)?;
+            match decode_leaf(leaf, by_key.get(full.as_str())?, len).ok()? {
+                Column::Numeric(c) => Some((c.to_f64(), c.step_shape.iter().product::<usize>().max(1))),
+                _ => None,
+            }
+        };
+        let values = profile.eef_action(len, &column).map_err(|e| self.episode_error(index, e.to_string()))?;
+        Ok(NumericColumn::from_f64(vec![oxe::EEF_WIDTH], &values))
+    }
+
+    /// [`Self::unified_action`] from an already decoded Example.
+    pub(crate) fn unified_action_of(&self, index: usize, example: &Example) -> Result<NumericColumn, DriverError> {
+        let by_key: HashMap<&str, &Kind> =
+            example.entries().iter().filter_map(|e| e.kind().map(|k| (e.key.as_str(), k))).collect();
+        self.unified_action(index, &by_key, self.entries[index].len)
     }
 }
 
