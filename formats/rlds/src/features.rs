@@ -166,12 +166,33 @@ impl FeatureTree {
     /// The key an episode's length is counted from: a fixed-shape step feature, scalars first.
     pub fn length_key(&self) -> Option<&Leaf> {
         let counting = || self.step_leaves().filter(|l| l.counts_steps());
-        counting().find(|l| l.fixed_elements() == Some(1)).or_else(|| counting().next())
+        let scalar = |l: &&Leaf| matches!(&l.kind, LeafKind::Tensor { shape, encoding: Encoding::None, .. } if shape.is_empty());
+        counting().find(scalar).or_else(|| counting().next())
     }
 
     /// Adds (or replaces) a feature under `steps` (per step) or `episode_metadata`.
     pub fn declare(&mut self, per_step: bool, name: &str, feature: Value) -> Result<(), SpecError> {
-        let features = if per_step {
+        self.container(per_step)?.insert(name.to_string(), feature);
+        self.reindex()
+    }
+
+    /// Moves a feature (and everything below it) to another name at the same level.
+    pub fn rename(&mut self, per_step: bool, from: &str, to: &str) -> Result<(), SpecError> {
+        let features = self.container(per_step)?;
+        let node = features.remove(from).ok_or_else(|| spec_error(from, "no such feature to rename"))?;
+        features.insert(to.to_string(), node);
+        self.reindex()
+    }
+
+    fn reindex(&mut self) -> Result<(), SpecError> {
+        let mut leaves = Vec::new();
+        walk(&self.json, "", false, 0, &mut leaves)?;
+        self.leaves = leaves;
+        Ok(())
+    }
+
+    fn container(&mut self, per_step: bool) -> Result<&mut Map<String, Value>, SpecError> {
+        Ok(if per_step {
             let steps = dict_features_mut(&mut self.json)
                 .and_then(|f| f.get_mut(STEPS))
                 .ok_or_else(|| spec_error(STEPS, "missing"))?;
@@ -184,12 +205,7 @@ impl FeatureTree {
             let top = dict_features_mut(&mut self.json).ok_or_else(|| spec_error("", "not a FeaturesDict"))?;
             let meta = top.entry(EPISODE_METADATA).or_insert_with(|| features_dict(Map::new()));
             dict_features_mut(meta).ok_or_else(|| spec_error(EPISODE_METADATA, "not a FeaturesDict"))?
-        };
-        features.insert(name.to_string(), feature);
-        let mut leaves = Vec::new();
-        walk(&self.json, "", false, 0, &mut leaves)?;
-        self.leaves = leaves;
-        Ok(())
+        })
     }
 
     pub fn to_json_text(&self) -> String {

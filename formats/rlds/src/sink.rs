@@ -40,6 +40,11 @@ pub const RUN_SETTINGS_FILE: &str = "scizor_run.json";
 
 const SPLIT_FOR_FOREIGN_SOURCES: &str = "train";
 
+const ACTION: &str = "action";
+/// Where `--unify-actions` keeps the dataset's own action (a tensor or a dict of them).
+pub const NATIVE_ACTION: &str = "action_native";
+const UNIFIED_DESCRIPTION: &str = "scizor-convert: 7-DoF delta end-effector action [dx, dy, dz, droll, dpitch, dyaw, gripper (1 = open)] formed by the OXE profile; the stored action is under action_native.";
+
 /// One output shard being written.
 struct ShardOut {
     temp: PathBuf,
@@ -110,6 +115,20 @@ impl RldsSink {
         }
         if curation {
             declare_provenance(&mut features, options.record_provenance).map_err(|e| DriverError::new(path, e.to_string()))?;
+            verbatim = None;
+        }
+        if options.unify_actions {
+            let src = rlds.filter(|s| s.profile.is_some_and(|p| p.can_unify())).ok_or_else(|| {
+                DriverError::new(
+                    &source.info().path,
+                    format!("--unify-actions needs an RLDS dataset with an OXE profile that forms a 7-DoF action; {:?} has none", source.info().name),
+                )
+            })?;
+            let spec_error = |e: crate::features::SpecError| DriverError::new(&src.root, e.to_string());
+            features.rename(true, ACTION, NATIVE_ACTION).map_err(spec_error)?;
+            features
+                .declare(true, ACTION, tensor_feature(DType::F32, &[7], Some(UNIFIED_DESCRIPTION)))
+                .map_err(spec_error)?;
             verbatim = None;
         }
         let dir = path.join(&info.name).join(&info.version);
@@ -197,15 +216,18 @@ impl RldsSink {
     fn write_rlds_segment(&mut self, source: &RldsSource, segment: &Segment) -> Result<String, DriverError> {
         let index = segment.source_index;
         let location = source.locations[index];
-        let untouched = segment.is_whole_episode() && !self.curation;
+        let untouched = segment.is_whole_episode() && !self.curation && !self.options.unify_actions;
         let payload: Bytes = if untouched {
             self.report.episodes_copied_whole += 1;
             source.payload(index)?
         } else {
-            let example = source.example(index)?;
-            let sliced = slice_example(&example, segment, self.options.record_provenance).map_err(|(key, message)| {
-                DriverError::new(&source.root, message).episode(segment.source_key.clone()).key(key)
-            })?;
+            let mut example = source.example(index)?;
+            if self.options.unify_actions {
+                let unified = source.unified_action_of(index, &example)?;
+                unify_action(&mut example, &unified);
+            }
+            let sliced = slice_example(&example, segment, self.options.record_provenance, self.curation)
+                .map_err(|(key, message)| DriverError::new(&source.root, message).episode(segment.source_key.clone()).key(key))?;
             Bytes::from(sliced.encode_to_vec())
         };
         self.append(location.split, location.shard, &payload)
@@ -407,7 +429,7 @@ fn add_curation_entries(example: &mut Example, segment: &Segment, with_source: b
 /// A segment of a stored episode: every step feature sliced to `[start, end)` (ragged ones
 /// through their row lengths), episode features copied, and, for a cut (`with_source`), the
 /// RLDS flags set for the new bounds and the provenance added.
-fn slice_example(example: &Example, segment: &Segment, with_source: bool) -> Result<Example, (String, String)> {
+fn slice_example(example: &Example, segment: &Segment, with_source: bool, curation: bool) -> Result<Example, (String, String)> {
     let steps = segment.source_len;
     let (start, end) = (segment.start, segment.end);
     let prefix = format!("{STEPS}/");
@@ -464,8 +486,23 @@ fn slice_example(example: &Example, segment: &Segment, with_source: bool) -> Res
             }
         }
     }
-    add_curation_entries(&mut out, segment, with_source);
+    if curation {
+        add_curation_entries(&mut out, segment, with_source);
+    }
     Ok(out)
+}
+
+/// Renames the stored action entries to `action_native` and stores the unified one as
+/// `action`, for the whole episode (slicing comes after).
+fn unify_action(example: &mut Example, unified: &NumericColumn) {
+    let entries = &mut example.features.get_or_insert_with(Default::default).feature;
+    let native = format!("{STEPS}/{ACTION}");
+    for entry in entries.iter_mut() {
+        if entry.key == native || entry.key.starts_with(&format!("{native}/")) {
+            entry.key = format!("{STEPS}/{NATIVE_ACTION}{}", &entry.key[native.len()..]);
+        }
+    }
+    entries.push(FeatureEntry::new(native, numeric_kind(unified)));
 }
 
 /// One foreign column's steps `[start, end)` as an Example list.
