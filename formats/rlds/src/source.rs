@@ -240,7 +240,9 @@ impl RldsSource {
     }
 
     /// Decodes one episode, keeping only step features `keep` accepts.
-    fn decode(&self, index: usize, keep: &dyn Fn(&str) -> bool) -> Result<Episode, DriverError> {
+    /// `with_derived` adds the computed columns (the unified action) `keep` asks for: only
+    /// when named, so a whole-episode read stays what is stored.
+    fn decode(&self, index: usize, keep: &dyn Fn(&str) -> bool, with_derived: bool) -> Result<Episode, DriverError> {
         let example = self.example(index)?;
         let entry = &self.entries[index];
         let by_key: HashMap<&str, &Kind> =
@@ -288,7 +290,7 @@ impl RldsSource {
                 }
             }
         }
-        if keep(UNIFIED_ACTION) {
+        if with_derived && keep(UNIFIED_ACTION) {
             let unified = self.unified_action(index, &by_key, len)?;
             episode.steps.insert(UNIFIED_ACTION.into(), Column::Numeric(unified));
         }
@@ -550,11 +552,11 @@ impl Source for RldsSource {
     }
 
     fn read_episode(&self, index: usize) -> Result<Episode, DriverError> {
-        self.decode(index, &|_| true)
+        self.decode(index, &|_| true, false)
     }
 
     fn read_columns(&self, index: usize, keys: &[&str]) -> Result<Episode, DriverError> {
-        self.decode(index, &|name| keys.contains(&name))
+        self.decode(index, &|name| keys.contains(&name), true)
     }
 
     fn native_scores(&self, _index: usize) -> Result<Option<EpisodeScores>, DriverError> {

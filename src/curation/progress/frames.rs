@@ -1,6 +1,7 @@
 //! Camera frames as the model sees them: resized to a small square and kept as bytes (3 KB a
 //! frame at 32 px), so a whole dataset's frames fit in memory for training.
 
+use rayon::prelude::*;
 use scizor_episode::{Column, DriverError, Source};
 
 /// One episode's frames, `size` x `size` x 3, row-major, uint8.
@@ -38,6 +39,17 @@ pub fn resize(image: &[u8], height: usize, width: usize, channels: usize, size: 
 pub fn read_episode_frames(source: &dyn Source, index: usize, camera: &str, size: usize) -> Result<EpisodeFrames, DriverError> {
     let episode = source.read_columns(index, &[camera])?;
     let key = &source.episodes()[index].key;
+    if let Some(Column::EncodedImages { frames, .. }) = episode.steps.get(camera) {
+        let decode = |bytes: &Vec<u8>| -> Result<Vec<u8>, DriverError> {
+            let image = image::load_from_memory(bytes)
+                .map_err(|e| DriverError::new(&source.info().path, format!("cannot decode image: {e}")).episode(key.clone()).key(camera))?
+                .to_rgb8();
+            let (w, h) = image.dimensions();
+            Ok(resize(image.as_raw(), h as usize, w as usize, 3, size))
+        };
+        let frames = frames.par_iter().map(decode).collect::<Result<Vec<_>, _>>()?;
+        return Ok(EpisodeFrames { size, frames });
+    }
     let Some(Column::Numeric(col)) = episode.steps.get(camera) else {
         return Err(DriverError::new(&source.info().path, "not a numeric image column").episode(key.clone()).key(camera));
     };
@@ -55,10 +67,16 @@ pub fn read_episode_frames(source: &dyn Source, index: usize, camera: &str, size
     Ok(EpisodeFrames { size, frames })
 }
 
-/// Every raw-image feature of the dataset, in `info` order.
+/// Every camera feature of the dataset (raw or encoded frames), in `info` order.
 pub fn cameras(source: &dyn Source) -> Vec<&str> {
     use scizor_episode::FeatureKind;
-    source.info().features.iter().filter(|f| f.kind == FeatureKind::RawImage).map(|f| f.key.as_str()).collect()
+    source
+        .info()
+        .features
+        .iter()
+        .filter(|f| matches!(f.kind, FeatureKind::RawImage | FeatureKind::EncodedImage))
+        .map(|f| f.key.as_str())
+        .collect()
 }
 
 /// The camera the model watches: `obs/agentview_image` when present (the reference's choice
@@ -68,7 +86,7 @@ pub fn default_camera(source: &dyn Source) -> Option<String> {
     images
         .iter()
         .find(|k| **k == "obs/agentview_image")
-        .or_else(|| images.iter().find(|k| k.starts_with("obs/")))
+        .or_else(|| images.iter().find(|k| k.starts_with("obs/") || k.starts_with("observation/")))
         .or_else(|| images.first())
         .map(|k| k.to_string())
 }
