@@ -144,3 +144,139 @@ fn rlds_to_rlds_without_curation_is_byte_identical_and_loads() {
         "--expect-steps", "train=250", "--expect-steps", "val=250"]).ok();
     assert!(loads.stdout.contains("\"train\""), "{}", loads.stdout);
 }
+
+/// A sidecar score table keyed by tfds_id: the last five steps of every third episode are
+/// suboptimal.
+fn write_sidecar(dir: &Path, input: &Path) -> PathBuf {
+    let info = cli(&["info", s(input), "--json"]).ok().json();
+    let keys = info["episode_keys"].as_array().expect("info --json lists episode keys");
+    let lens = info["episode_lengths"].as_array().unwrap();
+    let episodes: Vec<(String, u64)> =
+        keys.iter().zip(lens).map(|(k, n)| (k.as_str().unwrap().to_string(), n.as_u64().unwrap())).collect();
+    let spec = dir.join("episodes.json");
+    std::fs::write(&spec, serde_json::to_vec(&episodes).unwrap()).unwrap();
+    let out = dir.join("scores.parquet");
+    python_snippet(
+        "import json, sys, pyarrow as pa, pyarrow.parquet as pq\n\
+         eps = json.load(open(sys.argv[1]))\n\
+         ep, fr, sub = [], [], []\n\
+         for i, (key, n) in enumerate(eps):\n\
+         \x20   for t in range(n):\n\
+         \x20       ep.append(key); fr.append(t); sub.append(0.9 if i % 3 == 0 and t >= 5 else 0.1 + (t % 3) * 0.01)\n\
+         pq.write_table(pa.table({'episode': ep, 'frame': pa.array(fr, pa.int64()), 'subop_score': sub}), sys.argv[2])\n",
+        &[s(&spec), s(&out)],
+    )
+    .ok();
+    out
+}
+
+#[test]
+fn pruned_rlds_loads_in_tfds_with_segment_flags_provenance_and_exact_shard_lengths() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = fixture(BRIDGE);
+    let scores = write_sidecar(dir.path(), &input);
+    let out = dir.path().join("pruned");
+    let run = cli(&[
+        "prune", s(&input), s(&out), "--scores", s(&scores), "--subop-remove", "0.3", "--dedup-remove", "0",
+        "--chunking", "octo", "--shard-size", "400kB", "--json",
+    ])
+    .ok()
+    .json();
+    let written = out.join("bridge_dataset/1.0.0");
+    let shards: Vec<_> = listing(&written).into_iter().filter(|n| n.contains("-train.tfrecord-")).collect();
+    assert!(shards.len() > 1, "400 kB shards split the train split: {shards:?}");
+    assert_eq!(shards[0], format!("bridge_dataset-train.tfrecord-00000-of-{:05}", shards.len()));
+    let checked = tfds_check(&["check-prune", s(&written), "--source", s(&input)]).ok().json();
+    let total = |field: &str| checked["splits"].as_object().unwrap().values().map(|v| v[field].as_u64().unwrap()).sum::<u64>();
+    assert_eq!(total("episodes"), run["episodes_out"].as_u64().unwrap());
+    assert_eq!(total("samples"), run["transitions_kept"].as_u64().unwrap());
+    assert_eq!(total("steps"), run["frames_written"].as_u64().unwrap());
+    assert!(run["context_frames"].as_u64().unwrap() > 0, "octo chunking keeps context frames: {run}");
+    assert!(total("steps") < 500 && total("samples") < total("steps"));
+    // The features are the source's plus the declared provenance; the name and version stay.
+    let features = std::fs::read_to_string(written.join("features.json")).unwrap();
+    for key in ["scizor_source_id", "scizor_source_start", "scizor_source_end", "scizor_is_sample", "language_embedding"] {
+        assert!(features.contains(key), "features.json declares {key}");
+    }
+    let info: Value = serde_json::from_slice(&std::fs::read(written.join("dataset_info.json")).unwrap()).unwrap();
+    assert_eq!((info["name"].as_str(), info["version"].as_str()), (Some("bridge_dataset"), Some("1.0.0")));
+    assert!(written.join("scizor_run.json").exists());
+}
+
+#[test]
+fn robomimic_converted_to_rlds_loads_in_tfds() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = testdata("robomimic_small.hdf5");
+    let out = dir.path().join("rlds");
+    let run = cli(&[
+        "convert", s(&input), s(&out), "--to", "rlds", "--image-format", "jpeg", "--language", "lift the cube", "--json",
+    ])
+    .ok()
+    .json();
+    assert_eq!(run["episodes_out"], 12);
+    let written = out.join("robomimic_small/1.0.0");
+    tfds_check(&["loads", s(&written), "--expect-split", "train=12", "--expect-steps", "train=557", "--decode"]).ok();
+    let dump_path = dir.path().join("dump.json");
+    tfds_check(&["dump", s(&written), s(&dump_path)]).ok();
+    let dump: Value = serde_json::from_slice(&std::fs::read(&dump_path).unwrap()).unwrap();
+    let first = &dump["episodes"][0]["steps"];
+    assert_eq!(first["action"]["shape"][1], 7);
+    assert_eq!(first["language_instruction"]["text"][0], "lift the cube");
+    assert_eq!(first["is_first"]["values"][0], true);
+    let last = first["is_last"]["values"].as_array().unwrap();
+    assert_eq!(last.iter().filter(|v| **v == json!(true)).count(), 1);
+    assert_eq!(last.last().unwrap(), &json!(true));
+    let image_sha = &first["observation/agentview_image"]["sha256"];
+    assert!(image_sha.as_array().unwrap().len() > 30, "one JPEG per step");
+    // float64 actions are stored as float32, as TFDS itself does: compare at that width.
+    let source = scizor_robomimic::RobomimicSource::open(&input).unwrap();
+    let actions = source.read_episode(0).unwrap().numeric("actions").unwrap().to_f64();
+    let stored: Vec<f64> = first["action"]["values"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert_eq!(stored.len(), actions.len());
+    assert!(stored.iter().zip(&actions).all(|(a, b)| *a as f32 == *b as f32));
+}
+
+#[test]
+fn every_broken_fixture_gives_its_clear_error_and_writes_nothing() {
+    let cases = [
+        ("bad_data_crc", "bridge_dataset-train.tfrecord-00000-of-00002: episode bridge_dataset-train.tfrecord-00000-of-00002__0: record 0 at byte offset 0: payload CRC mismatch"),
+        ("no_features", "features.json is missing"),
+        ("no_version", "dataset_info.json: no `version`"),
+        ("no_shardlen", "split train: no `shardLengths`"),
+        ("wrong_shardlen_small", "holds 6 records but dataset_info.json shardLengths says 3 for split train shard 0"),
+        ("wrong_shardlen_big", "holds 6 records but dataset_info.json shardLengths says 9 for split train shard 0"),
+        ("name_mismatch", "other_name-train.tfrecord-00000-of-00002: shard file not found"),
+        ("unpadded_names", "bridge_dataset-train.tfrecord-00000-of-00002: shard file not found"),
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    for (variant, expected) in cases {
+        let input = fixture(&format!("rlds/broken/{variant}/bridge_dataset"));
+        let out = dir.path().join(variant);
+        let run = cli(&["convert", s(&input), s(&out)]);
+        assert_eq!(run.status, 1, "{variant}: {}", run.stderr);
+        assert!(run.stderr.contains(expected), "{variant}: expected {expected:?} in:\n{}", run.stderr);
+        assert_eq!(run.stderr.lines().count(), 1, "{variant}: one clear line:\n{}", run.stderr);
+        assert!(!out.exists(), "{variant}: nothing written");
+    }
+    assert_eq!(listing(dir.path()), Vec::<String>::new(), "no temporary output left behind");
+    // The positive control loads, in our reader and in TFDS.
+    let minimal = fixture("rlds/broken/minimal/bridge_dataset/1.0.0");
+    let info = cli(&["info", s(&minimal), "--json"]).ok().json();
+    assert_eq!(info["episodes"], 22);
+    tfds_check(&["loads", s(&minimal), "--expect-split", "train=11", "--expect-split", "val=11"]).ok();
+}
+
+#[test]
+fn skip_corrupt_leaves_out_and_counts_the_bad_episode() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = fixture("rlds/broken/bad_data_crc/bridge_dataset");
+    let out = dir.path().join("out");
+    let run = cli(&["convert", s(&input), s(&out), "--skip-corrupt", "--json"]).ok();
+    assert!(run.stderr.contains("skipped corrupt episode bridge_dataset-train.tfrecord-00000-of-00002__0"), "{}", run.stderr);
+    assert_eq!(run.json()["episodes_out"], 21);
+    let written = out.join("bridge_dataset/1.0.0");
+    tfds_check(&["loads", s(&written), "--expect-split", "train=10", "--expect-split", "val=11"]).ok();
+    let validate = cli(&["validate", s(&input)]);
+    assert_ne!(validate.status, 0);
+    assert!(validate.stdout.contains("payload CRC mismatch") || validate.stderr.contains("payload CRC mismatch"));
+}
