@@ -280,3 +280,67 @@ fn skip_corrupt_leaves_out_and_counts_the_bad_episode() {
     assert_ne!(validate.status, 0);
     assert!(validate.stdout.contains("payload CRC mismatch") || validate.stderr.contains("payload CRC mismatch"));
 }
+
+#[test]
+fn oxe_subset_by_mixture_writes_a_data_dir_with_weights_and_reports_missing_datasets() {
+    let dir = tempfile::tempdir().unwrap();
+    let oxe_root = dir.path().join("oxe");
+    std::fs::create_dir(&oxe_root).unwrap();
+    std::os::unix::fs::symlink(fixture("rlds/octo_bridge_debug/bridge_dataset"), oxe_root.join("bridge_dataset")).unwrap();
+    let scores_dir = dir.path().join("scores");
+    std::fs::create_dir(&scores_dir).unwrap();
+    let sidecar = write_sidecar(dir.path(), &fixture(BRIDGE));
+    std::fs::rename(&sidecar, scores_dir.join("bridge_dataset.parquet")).unwrap();
+
+    let out = dir.path().join("subset");
+    let run = cli(&[
+        "oxe", s(&oxe_root), s(&out), "--mixture", "rt-x", "--curate", "--scores-dir", s(&scores_dir),
+        "--subop-remove", "0.3", "--dedup-remove", "0", "--json",
+    ])
+    .ok()
+    .json();
+    let missing = run["missing"].as_array().unwrap();
+    assert_eq!(missing.len(), 10, "RT-X has 11 datasets, one is here: {run}");
+    assert!(missing.contains(&json!("fractal20220817_data")));
+    let mixture: Value = serde_json::from_slice(&std::fs::read(out.join("scizor_mixture.json")).unwrap()).unwrap();
+    assert_eq!(mixture["weights"], json!([["bridge_dataset", 1.0]]));
+    assert_eq!(mixture["mixture"], "rtx");
+    let bridge = &run["datasets"]["bridge_dataset"];
+    assert!(bridge["scores"].as_str().unwrap().contains("bridge_dataset.parquet"), "{bridge}");
+    let written = out.join("bridge_dataset/1.0.0");
+    let checked = tfds_check(&["check-prune", s(&written), "--source", s(&fixture(BRIDGE))]).ok().json();
+    let samples: u64 = checked["splits"].as_object().unwrap().values().map(|v| v["samples"].as_u64().unwrap()).sum();
+    assert_eq!(samples, bridge["transitions_kept"].as_u64().unwrap());
+
+    // Without --curate the datasets are copied losslessly; an unknown mixture is an error.
+    let copy = dir.path().join("copy");
+    cli(&["oxe", s(&oxe_root), s(&copy), "--datasets", "bridge_dataset,toto", "--quiet"]).ok();
+    let shard = "bridge_dataset/1.0.0/bridge_dataset-train.tfrecord-00000-of-00001";
+    assert_eq!(std::fs::read(copy.join(shard)).unwrap(), std::fs::read(oxe_root.join(shard)).unwrap());
+    let bad = cli(&["oxe", s(&oxe_root), s(&dir.path().join("x")), "--mixture", "no_such_mix"]);
+    assert_eq!(bad.status, 1);
+    assert!(bad.stderr.contains("unknown mixture \"no_such_mix\""), "{}", bad.stderr);
+}
+
+#[test]
+fn unify_actions_writes_the_profiles_7dof_action_and_keeps_the_native_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("unified");
+    cli(&["convert", s(&fixture(BRIDGE)), s(&out), "--unify-actions", "--quiet"]).ok();
+    let dump_path = dir.path().join("dump.json");
+    tfds_check(&["dump", s(&out.join("bridge_dataset/1.0.0")), s(&dump_path)]).ok();
+    let dump: Value = serde_json::from_slice(&std::fs::read(&dump_path).unwrap()).unwrap();
+    let steps = &dump["episodes"][0]["steps"];
+    let values = |key: &str| -> Vec<f64> { steps[key]["values"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect() };
+    let (action, native, state) = (values("action"), values("action_native"), values("observation/state"));
+    assert_eq!(native.len(), 70);
+    // bridge: xyz and rotation relabelled from state deltas, gripper binarised; last step still.
+    for t in 0..9 {
+        for j in 0..6 {
+            let delta = (state[(t + 1) * 7 + j] as f32 - state[t * 7 + j] as f32) as f64;
+            assert!((action[t * 7 + j] - delta).abs() < 1e-6, "step {t} dim {j}");
+        }
+        assert!(action[t * 7 + 6] == 0.0 || action[t * 7 + 6] == 1.0);
+    }
+    assert!(action[63..69].iter().all(|v| *v == 0.0));
+}

@@ -34,6 +34,13 @@ pub fn open_input_with(
     Ok((driver, source))
 }
 
+/// What a writing command did: the `--json` object and the human summary, printed by the
+/// caller (a batch command such as `oxe` gathers them instead).
+pub struct Summary {
+    pub json: serde_json::Value,
+    pub text: String,
+}
+
 /// How a command that writes a dataset reads its input format, writes and reports.
 #[derive(Args, Clone, Debug)]
 pub struct WriteArgs {

@@ -8,22 +8,33 @@ use std::time::Instant;
 use scizor_episode::{Segment, SinkOptions};
 use serde_json::json;
 
-use super::common::{human_bytes, open_input_with, print_json, WriteArgs};
-use super::CliResult;
+use super::common::{human_bytes, open_input_with, print_json, Summary, WriteArgs};
+use super::{CliError, CliResult};
 use crate::{pipeline, registry};
 
-#[derive(clap::Args)]
+#[derive(clap::Args, Clone)]
 #[command(after_help = "Examples:\n  scizor-convert convert demos.hdf5 copy.hdf5\n  scizor-convert convert demos.hdf5 copy.hdf5 --to robomimic --json")]
 pub struct Args {
     /// Dataset to read
-    input: PathBuf,
+    pub(super) input: PathBuf,
     /// Where to write (never the input; an existing output needs --force)
-    output: PathBuf,
+    pub(super) output: PathBuf,
     #[command(flatten)]
-    write: WriteArgs,
+    pub(super) write: WriteArgs,
 }
 
 pub fn run(args: Args) -> CliResult {
+    let summary = execute(&args)?;
+    if args.write.file.json {
+        print_json(&summary.json);
+    } else if !args.write.file.quiet {
+        println!("{}", summary.text);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Converts `args.input` into `args.output` and reports; printing is the caller's.
+pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let started = Instant::now();
     let (in_driver, source) = open_input_with(&args.input, args.write.file.from.as_deref(), &args.write.file.open_options())?;
     let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
@@ -59,20 +70,22 @@ pub fn run(args: Args) -> CliResult {
     let written = pipeline::write_plan(source.as_ref(), out_driver, &options, &plan, &dest)?;
     let elapsed = started.elapsed().as_secs_f64();
     let bytes_in = source.info().size_bytes;
-    if args.write.file.json {
-        print_json(&json!({
-            "input": args.input, "output": written.path,
-            "from": in_driver.name(), "to": out_driver.name(),
-            "episodes_in": source.episodes().len(), "episodes_out": written.report.episodes,
-            "episodes_copied_whole": written.report.episodes_copied_whole,
-            "steps": written.report.steps, "bytes_in": bytes_in, "bytes_out": written.bytes, "elapsed_s": elapsed,
-        }));
-    } else if !args.write.file.quiet {
-        println!(
-            "converted {} -> {} ({} -> {}): {} episodes, {} steps, {} -> {} in {elapsed:.2} s",
-            args.input.display(), written.path.display(), in_driver.name(), out_driver.name(),
-            written.report.episodes, written.report.steps, human_bytes(bytes_in), human_bytes(written.bytes),
-        );
-    }
-    Ok(ExitCode::SUCCESS)
+    let json = json!({
+        "input": args.input, "output": written.path,
+        "from": in_driver.name(), "to": out_driver.name(),
+        "episodes_in": source.episodes().len(), "episodes_out": written.report.episodes,
+        "episodes_skipped_corrupt": source.skipped().len(),
+        "episodes_copied_whole": written.report.episodes_copied_whole,
+        "steps": written.report.steps, "bytes_in": bytes_in, "bytes_out": written.bytes, "elapsed_s": elapsed,
+    });
+    let text = format!(
+        "converted {} -> {} ({} -> {}): {} episodes, {} steps, {} -> {} in {elapsed:.2} s{}",
+        args.input.display(), written.path.display(), in_driver.name(), out_driver.name(),
+        written.report.episodes, written.report.steps, human_bytes(bytes_in), human_bytes(written.bytes),
+        match source.skipped().len() {
+            0 => String::new(),
+            n => format!(" ({n} corrupt episodes skipped)"),
+        },
+    );
+    Ok(Summary { json, text })
 }

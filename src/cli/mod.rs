@@ -4,6 +4,7 @@
 mod common;
 mod convert;
 mod info;
+mod oxe;
 mod prune;
 mod report;
 mod score;
@@ -22,7 +23,10 @@ Examples:
   scizor-convert prune demos.hdf5 curated.hdf5 --chunking bc-transformer --json
   scizor-convert prune demos.hdf5 annotated.hdf5 --mode mask
   scizor-convert convert demos.hdf5 copy.hdf5
-  scizor-convert score demos.hdf5 --out scores.parquet";
+  scizor-convert score demos.hdf5 --out scores.parquet
+  scizor-convert convert demos.hdf5 rlds_out --to rlds --language \"lift the cube\"
+  scizor-convert prune /data/oxe/bridge_dataset/1.0.0 curated --scores bridge.parquet --preset oxe
+  scizor-convert oxe /data/oxe subset --mixture oxe_magic_soup --curate";
 
 #[derive(Parser)]
 #[command(
@@ -53,6 +57,8 @@ enum Command {
     Score(score::Args),
     /// Write an HTML report of a curation: histograms, timelines, removed segments
     Report(report::Args),
+    /// Build an Open-X-Embodiment subset (by mixture or list) from a local OXE root, optionally curated
+    Oxe(oxe::Args),
 }
 
 /// An error for the user: one message, a non-zero exit.
@@ -76,6 +82,7 @@ pub fn main() -> ExitCode {
         Command::Prune(args) => prune::run(args),
         Command::Score(args) => score::run(args),
         Command::Report(args) => report::run(args),
+        Command::Oxe(args) => oxe::run(args),
     };
     match result {
         Ok(code) => code,

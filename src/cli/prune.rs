@@ -10,7 +10,7 @@ use scizor_episode::{FrameRole, Segment, SinkOptions};
 use serde_json::json;
 
 use super::common::{
-    gather_scores, human_bytes, open_input_with, print_json, reconcile_keep, ChunkingArgs, ScoringArgs, ThresholdArgs, WriteArgs,
+    gather_scores, human_bytes, open_input_with, print_json, reconcile_keep, Summary, ChunkingArgs, ScoringArgs, ThresholdArgs, WriteArgs,
 };
 use super::{CliError, CliResult};
 use crate::curation::plan::{self, RemovalTally};
@@ -25,7 +25,7 @@ pub enum Mode {
     Mask,
 }
 
-#[derive(clap::Args)]
+#[derive(clap::Args, Clone)]
 #[command(after_help = "\
 Scores come from --scores (a Parquet table: episode, frame, any of subop_score, dedup_max_sim, keep),
 or from the input itself (robomimic: data/<demo>/subop_score, max_sim, max_sim_idx); what the input
@@ -40,31 +40,31 @@ Examples:
   scizor-convert prune demos.hdf5 annotated.hdf5 --mode mask --json")]
 pub struct Args {
     /// Dataset to prune
-    input: PathBuf,
+    pub(super) input: PathBuf,
     /// Where to write the pruned dataset (never the input; an existing output needs --force)
-    output: PathBuf,
+    pub(super) output: PathBuf,
     /// Sidecar score table (Parquet); default: the scores stored in the input
     #[arg(long, value_name = "FILE")]
-    scores: Option<PathBuf>,
+    pub(super) scores: Option<PathBuf>,
     #[command(flatten)]
-    scoring: ScoringArgs,
+    pub(super) scoring: ScoringArgs,
     #[command(flatten)]
-    thresholds: ThresholdArgs,
+    pub(super) thresholds: ThresholdArgs,
     #[command(flatten)]
-    chunking: ChunkingArgs,
+    pub(super) chunking: ChunkingArgs,
     /// cut: drop removed frames; mask: keep every frame and record the decision
     #[arg(long, value_enum, default_value = "cut")]
-    mode: Mode,
+    pub(super) mode: Mode,
     /// Also write the plan (every output segment with its source range and sample mask) as JSON
     #[arg(long, value_name = "FILE")]
-    plan_out: Option<PathBuf>,
+    pub(super) plan_out: Option<PathBuf>,
     /// Also apply a score table's `keep` column when the table has scores too (by default
     /// the decision is recomputed from the scores at these thresholds; a table with only
     /// `keep` is always applied)
     #[arg(long)]
-    use_keep: bool,
+    pub(super) use_keep: bool,
     #[command(flatten)]
-    write: WriteArgs,
+    pub(super) write: WriteArgs,
 }
 
 #[derive(Default, serde::Serialize)]
@@ -80,6 +80,17 @@ struct Counts {
 }
 
 pub fn run(args: Args) -> CliResult {
+    let summary = execute(&args)?;
+    if args.write.file.json {
+        print_json(&summary.json);
+    } else if !args.write.file.quiet {
+        println!("{}", summary.text);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Prunes `args.input` into `args.output` and reports; printing is the caller's.
+pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let started = Instant::now();
     let (in_driver, source) = open_input_with(&args.input, args.write.file.from.as_deref(), &args.write.file.open_options())?;
     let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
@@ -181,24 +192,23 @@ pub fn run(args: Args) -> CliResult {
         "subop_threshold": decisions.subop_threshold, "dedup_threshold": decisions.dedup_threshold,
         "scores": scores.origin, "keep_column_ignored": keep_ignored, "settings": settings,
     });
-    if args.write.file.json {
-        print_json(&summary);
-    } else if !args.write.file.quiet {
-        let removed = counts.transitions_in - counts.transitions_kept;
-        let thr = |v: Option<f64>| v.map(|t| format!("{t:.4}")).unwrap_or_else(|| "off".into());
-        println!("pruned {} -> {} in {elapsed:.2} s", args.input.display(), written.path.display());
-        println!("  scores       {}{}", scores.origin,
-            if keep_ignored { " (its keep column ignored: decided here from the scores; --use-keep applies it)" } else { "" });
-        println!("  thresholds   mixed subop score > {}, dedup similarity > {} (alpha {})",
-            thr(decisions.subop_threshold), thr(decisions.dedup_threshold), thresholds.alpha);
-        println!("  transitions  {} in, {} kept, {removed} removed (suboptimal {}, duplicate {}, both {}, keep mask {})",
+    let removed = counts.transitions_in - counts.transitions_kept;
+    let thr = |v: Option<f64>| v.map(|t| format!("{t:.4}")).unwrap_or_else(|| "off".into());
+    let text = [
+        format!("pruned {} -> {} in {elapsed:.2} s", args.input.display(), written.path.display()),
+        format!("  scores       {}{}", scores.origin,
+            if keep_ignored { " (its keep column ignored: decided here from the scores; --use-keep applies it)" } else { "" }),
+        format!("  thresholds   mixed subop score > {}, dedup similarity > {} (alpha {})",
+            thr(decisions.subop_threshold), thr(decisions.dedup_threshold), thresholds.alpha),
+        format!("  transitions  {} in, {} kept, {removed} removed (suboptimal {}, duplicate {}, both {}, keep mask {})",
             counts.transitions_in, counts.transitions_kept, counts.removed_suboptimal,
-            counts.removed_duplicate, counts.removed_both, counts.removed_by_keep_mask);
-        println!("  context      {} removed frames written as history/chunk context (H {}, K {})",
-            counts.context_frames, chunking.history, chunking.horizon);
-        println!("  episodes     {} in, {} out ({} copied whole)",
-            source.episodes().len(), written.report.episodes, written.report.episodes_copied_whole);
-        println!("  bytes        {} in, {} out", human_bytes(bytes_in), human_bytes(written.bytes));
-    }
-    Ok(ExitCode::SUCCESS)
+            counts.removed_duplicate, counts.removed_both, counts.removed_by_keep_mask),
+        format!("  context      {} removed frames written as history/chunk context (H {}, K {})",
+            counts.context_frames, chunking.history, chunking.horizon),
+        format!("  episodes     {} in, {} out ({} copied whole)",
+            source.episodes().len(), written.report.episodes, written.report.episodes_copied_whole),
+        format!("  bytes        {} in, {} out", human_bytes(bytes_in), human_bytes(written.bytes)),
+    ]
+    .join("\n");
+    Ok(Summary { json: summary, text })
 }
