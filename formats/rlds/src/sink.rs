@@ -610,3 +610,69 @@ impl Sink for RldsSink {
         Ok(self.report.clone())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ints(v: &[i64]) -> Kind {
+        Kind::Int64List(Int64List { value: v.to_vec() })
+    }
+
+    fn get<'a>(example: &'a Example, key: &str) -> &'a Kind {
+        example.entries().iter().find(|e| e.key == key).and_then(|e| e.kind()).unwrap_or_else(|| panic!("{key}"))
+    }
+
+    fn segment(start: usize, end: usize, len: usize) -> Segment {
+        Segment {
+            source_index: 0,
+            source_key: "x-train.tfrecord-00000-of-00001__3".into(),
+            start,
+            end,
+            roles: (start..end).map(|i| if i == start { FrameRole::Context } else { FrameRole::Sample }).collect(),
+            source_len: len,
+            scores: None,
+        }
+    }
+
+    #[test]
+    fn a_cut_slices_every_step_feature_and_sets_the_segment_flags() {
+        // 4 steps: a 2-wide action, ragged points (row lengths 1, 0, 2, 1), an episode field.
+        let example = Example::from_entries(vec![
+            FeatureEntry::new("steps/action", Kind::FloatList(FloatList { value: (0..8).map(|v| v as f32).collect() })),
+            FeatureEntry::new("steps/points/ragged_flat_values", ints(&[10, 30, 31, 40])),
+            FeatureEntry::new("steps/points/ragged_row_lengths_0", ints(&[1, 0, 2, 1])),
+            FeatureEntry::new("steps/is_first", ints(&[1, 0, 0, 0])),
+            FeatureEntry::new("steps/is_last", ints(&[0, 0, 0, 1])),
+            FeatureEntry::new("steps/is_terminal", ints(&[0, 0, 0, 1])),
+            FeatureEntry::new("episode_metadata/id", ints(&[7])),
+        ]);
+        let cut = slice_example(&example, &segment(1, 3, 4), true, true).unwrap();
+        assert_eq!(get(&cut, "steps/action"), &Kind::FloatList(FloatList { value: vec![2.0, 3.0, 4.0, 5.0] }));
+        assert_eq!(get(&cut, "steps/points/ragged_flat_values"), &ints(&[30, 31]));
+        assert_eq!(get(&cut, "steps/points/ragged_row_lengths_0"), &ints(&[0, 2]));
+        assert_eq!(get(&cut, "steps/is_first"), &ints(&[1, 0]));
+        assert_eq!(get(&cut, "steps/is_last"), &ints(&[0, 1]));
+        assert_eq!(get(&cut, "steps/is_terminal"), &ints(&[0, 0]), "a cut before the end is a truncation");
+        assert_eq!(get(&cut, "episode_metadata/id"), &ints(&[7]));
+        assert_eq!(get(&cut, "steps/scizor_is_sample"), &ints(&[0, 1]));
+        assert_eq!(get(&cut, "episode_metadata/scizor_source_start"), &ints(&[1]));
+        let tail = slice_example(&example, &segment(2, 4, 4), true, true).unwrap();
+        assert_eq!(get(&tail, "steps/is_terminal"), &ints(&[0, 1]), "the source's terminal end stays terminal");
+        let bad = Example::from_entries(vec![FeatureEntry::new("steps/action", ints(&[1, 2, 3]))]);
+        let (key, message) = slice_example(&bad, &segment(0, 2, 2), true, true).unwrap_err();
+        assert_eq!(key, "steps/action");
+        assert!(message.contains("do not split into 2 steps"), "{message}");
+    }
+
+    #[test]
+    fn foreign_names_map_to_rlds_conventions() {
+        assert_eq!(rlds_step_name("obs/agentview_image"), "observation/agentview_image");
+        assert_eq!(rlds_step_name("actions"), "action");
+        assert_eq!(rlds_step_name("observation.images.top"), "observation/top");
+        assert_eq!(rlds_step_name("observation.state"), "observation/state");
+        assert_eq!(rlds_step_name("dones"), "dones");
+        assert_eq!(tfds_name("Lift-PH 2"), "lift_ph_2");
+        assert!(valid_name("bridge_dataset") && !valid_name("Bridge") && !valid_name("1x"));
+    }
+}
