@@ -41,6 +41,17 @@ pub struct Summary {
     pub text: String,
 }
 
+impl Summary {
+    /// As the output flags ask: one JSON object, the text, or nothing.
+    pub fn print(&self, flags: &FileOutputArgs) {
+        if flags.json {
+            print_json(&self.json);
+        } else if !flags.quiet {
+            println!("{}", self.text);
+        }
+    }
+}
+
 /// How a command that writes a dataset reads its input format, writes and reports.
 #[derive(Args, Clone, Debug)]
 pub struct WriteArgs {

@@ -8,7 +8,7 @@ use std::time::Instant;
 use scizor_episode::{Segment, SinkOptions};
 use serde_json::json;
 
-use super::common::{human_bytes, open_input_with, print_json, Summary, WriteArgs};
+use super::common::{human_bytes, open_input_with, Summary, WriteArgs};
 use super::{CliError, CliResult};
 use crate::{pipeline, registry};
 
@@ -24,12 +24,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> CliResult {
-    let summary = execute(&args)?;
-    if args.write.file.json {
-        print_json(&summary.json);
-    } else if !args.write.file.quiet {
-        println!("{}", summary.text);
-    }
+    execute(&args)?.print(&args.write.file);
     Ok(ExitCode::SUCCESS)
 }
 

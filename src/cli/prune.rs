@@ -10,7 +10,7 @@ use scizor_episode::{FrameRole, Segment, SinkOptions};
 use serde_json::json;
 
 use super::common::{
-    gather_scores, human_bytes, open_input_with, print_json, reconcile_keep, Summary, ChunkingArgs, ScoringArgs, ThresholdArgs, WriteArgs,
+    gather_scores, human_bytes, open_input_with, reconcile_keep, Summary, ChunkingArgs, ScoringArgs, ThresholdArgs, WriteArgs,
 };
 use super::{CliError, CliResult};
 use crate::curation::plan::{self, RemovalTally};
@@ -80,12 +80,7 @@ struct Counts {
 }
 
 pub fn run(args: Args) -> CliResult {
-    let summary = execute(&args)?;
-    if args.write.file.json {
-        print_json(&summary.json);
-    } else if !args.write.file.quiet {
-        println!("{}", summary.text);
-    }
+    execute(&args)?.print(&args.write.file);
     Ok(ExitCode::SUCCESS)
 }
 
