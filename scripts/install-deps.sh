@@ -1,14 +1,19 @@
 #!/usr/bin/env bash
 # Installs what scizor-convert needs on Debian / Ubuntu and is missing: the system libraries
 # its crates link (libhdf5 for the robomimic driver), a C toolchain, and the Python venv
-# (target/venv) holding the reference clients the interop tests run: h5py, numpy, pyarrow;
-# and Debian's chromium, the headless browser the `report` tests load the HTML report in.
+# (target/venv) holding the reference clients the interop tests run: h5py, numpy, pyarrow,
+# tensorflow-cpu and tensorflow-datasets (the RLDS checks); and Debian's chromium, the headless
+# browser the `report` tests load the HTML report in.
 # Safe to run again: it installs only what is absent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 APT_PACKAGES=(libhdf5-dev pkg-config gcc g++ make python3 python3-venv chromium)
-PY_PACKAGES=(h5py==3.16.0 numpy==2.4.6 pyarrow==26.0.1)
+PY_PACKAGES=(numpy==2.4.6 pyarrow==26.0.1 tensorflow-cpu==2.21.0 tensorflow-datasets==4.9.10)
+# tensorflow-cpu 2.21.0 declares h5py<3.15 (for Keras model files, which nothing here uses), but the
+# robomimic fixtures are written with h5py 3.16.0 (HDF5 2.0.0, testdata/README.md): pip resolves the
+# rest first and h5py 3.16.0 goes in over it (TF and TFDS were checked to work with it).
+H5PY=h5py==3.16.0
 
 missing=()
 for pkg in "${APT_PACKAGES[@]}"; do
@@ -33,8 +38,18 @@ if ! command -v cargo >/dev/null; then
 fi
 
 VENV=target/venv
-if ! "$VENV/bin/python" -c 'import h5py, numpy, pyarrow' 2>/dev/null; then
-    echo "creating the interop venv in $VENV (${PY_PACKAGES[*]})"
+# Up to date when every pin is installed at its version and the light modules import (importing
+# tensorflow takes seconds, so for it the installed version is what is checked).
+if ! "$VENV/bin/python" - "$H5PY" "${PY_PACKAGES[@]}" 2>/dev/null <<'EOF'
+import sys
+from importlib.metadata import version
+import h5py, numpy, pyarrow  # noqa: F401
+sys.exit(any(version(name) != want for name, want in (pin.split("==") for pin in sys.argv[1:])))
+EOF
+then
+    echo "creating or updating the interop venv in $VENV ($H5PY ${PY_PACKAGES[*]})"
     python3 -m venv "$VENV"
     "$VENV/bin/pip" install -q --disable-pip-version-check "${PY_PACKAGES[@]}"
+    "$VENV/bin/pip" install -q --disable-pip-version-check --no-deps "$H5PY" 2>&1 \
+        | { grep -v -e "dependency resolver does not currently" -e "requires h5py<" || true; } >&2
 fi
