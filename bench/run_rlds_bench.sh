@@ -32,7 +32,7 @@ fi
 BYTES=$(du -sb "$SRC" | cut -f1)
 MB=$(awk "BEGIN {printf \"%.1f\", $BYTES / 1e6}")
 EPISODES=$((50 * COPIES))
-rm -rf "$OUT/tf" "$OUT/scizor" "$OUT/cp"
+rm -rf "$OUT/tf" "$OUT/scizor" "$OUT/cp" "$OUT/scizor_reencode"
 cat "$SRC"/* > /dev/null   # every contender starts with the input in the page cache
 
 ROWS=()
@@ -56,12 +56,16 @@ measure() {   # id, label, command...
 measure cp "cp -r" cp -r "$SRC" "$OUT/cp"
 measure tf "TensorFlow: tf.data + Example re-serialize (bench/rlds_tf_rewrite.py)" \
     "$PY" bench/rlds_tf_rewrite.py "$SRC" "$OUT/tf/bridge_dataset/1.0.0"
-measure scizor "scizor-convert convert --to rlds" \
+measure scizor "scizor-convert convert --to rlds (unchanged episodes: stored payloads, CRC-checked)" \
     "$BIN" convert "$SRC" "$OUT/scizor" --to rlds --force --quiet
+# Every episode decoded, its action re-formed by the OXE profile and re-encoded: the path a
+# prune takes for every cut episode.
+measure scizor_reencode "scizor-convert convert --unify-actions (every Example decoded and re-encoded)" \
+    "$BIN" convert "$SRC" "$OUT/scizor_reencode" --to rlds --unify-actions --force --quiet
 
 # Each output must load in TFDS with every episode (not timed).
 CHECKS=()
-for id in tf scizor; do
+for id in tf scizor scizor_reencode; do
     dir="$OUT/$id/bridge_dataset/1.0.0"
     [[ " ${FAILED[*]} " == *" $id "* ]] && continue
     if $CHECK loads "$dir" --expect-split "train=$((25 * COPIES))" --expect-split "val=$((25 * COPIES))" \

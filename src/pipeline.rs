@@ -59,6 +59,9 @@ pub fn write_plan(
     let mut keys = Vec::new();
     for segments in plan {
         keys.extend(sink.write_episode(source, segments).map_err(shown)?);
+        if let Some(first) = segments.first() {
+            source.release_episode(first.source_index);
+        }
         bar.inc(1);
     }
     let report = sink.finish().map_err(shown)?;

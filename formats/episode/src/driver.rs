@@ -128,6 +128,11 @@ pub trait Source: Send + Sync {
     fn skipped(&self) -> &[SkippedEpisode] {
         &[]
     }
+    /// Called once the pipeline has written everything of an episode, so a driver that maps
+    /// files can return the pages and keep memory bounded by an episode.
+    fn release_episode(&self, index: usize) {
+        let _ = index;
+    }
 }
 
 /// How to open a Source.

@@ -4,6 +4,7 @@
 use std::any::Any;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use bytes::Bytes;
 use prost::Message;
@@ -29,6 +30,7 @@ pub struct Shard {
     pub path: PathBuf,
     pub file_name: String,
     pub(crate) bytes: Bytes,
+    map: Arc<memmap2::Mmap>,
     pub records: Vec<RecordSpan>,
 }
 
@@ -62,7 +64,7 @@ pub struct RldsSource {
 
 /// Owner of a mapped shard for `Bytes::from_owner`: payload slices share the mapping
 /// instead of copying images out of it.
-struct MappedShard(memmap2::Mmap);
+struct MappedShard(Arc<memmap2::Mmap>);
 
 impl AsRef<[u8]> for MappedShard {
     fn as_ref(&self) -> &[u8] {
@@ -337,9 +339,10 @@ fn map_shard(path: &Path, file_name: String, info_path: &Path, name: &str) -> Re
     // SAFETY: the shard is opened read-only and only read; a concurrent writer truncating
     // it is outside what any TFRecord reader can defend against.
     let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| DriverError::new(path, format!("cannot map: {e}")))?;
-    let bytes = Bytes::from_owner(MappedShard(map));
+    let map = Arc::new(map);
+    let bytes = Bytes::from_owner(MappedShard(Arc::clone(&map)));
     let records = tfrecord::scan(&bytes).map_err(|e| DriverError::new(path, e.to_string()))?;
-    Ok(Shard { path: path.to_path_buf(), file_name, bytes, records })
+    Ok(Shard { path: path.to_path_buf(), file_name, bytes, map, records })
 }
 
 /// An episode's step count, read from one small feature without decoding the images; with
@@ -569,6 +572,22 @@ impl Source for RldsSource {
 
     fn skipped(&self) -> &[SkippedEpisode] {
         &self.skipped
+    }
+
+    /// Drops the episode's pages from this process's resident set: they are file-backed and
+    /// read-only, so the kernel re-reads them if touched again. Without it a streaming pass
+    /// over a mapped dataset would count the whole dataset in its RSS.
+    fn release_episode(&self, index: usize) {
+        let Ok((loc, shard)) = self.location(index) else { return };
+        let span = shard.records[loc.record];
+        let page = 4096;
+        let start = (span.offset as usize).next_multiple_of(page);
+        let end = (span.end() as usize) / page * page;
+        if end > start {
+            // SAFETY: DONTNEED on a private read-only file mapping discards only cached
+            // pages; later reads see the file's bytes again, which are the same.
+            let _ = unsafe { shard.map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, start, end - start) };
+        }
     }
 }
 
