@@ -7,6 +7,7 @@
 mod chunks;
 mod h5;
 mod layout;
+mod neutral;
 mod sink;
 mod source;
 mod validate;
@@ -17,6 +18,7 @@ use std::path::Path;
 use scizor_episode::{Driver, DriverError, Probe, Sink, SinkOptions, Source, Violation};
 
 pub use layout::{demo_number, PER_CHUNK_NAMES, PER_EPISODE_NAMES, REMOVAL_REASON, SAMPLE_MASK};
+pub use neutral::{robomimic_key, NeutralSink};
 pub use sink::RobomimicSink;
 pub use source::RobomimicSource;
 
@@ -49,7 +51,13 @@ impl Driver for RobomimicDriver {
     }
 
     fn create(&self, path: &Path, source: &dyn Source, options: &SinkOptions) -> Result<Box<dyn Sink>, DriverError> {
-        Ok(Box::new(RobomimicSink::create(path, source, options)?))
+        // A robomimic source is copied natively (stored bytes); any other goes through the
+        // neutral model.
+        if source.as_any().is::<RobomimicSource>() {
+            Ok(Box::new(RobomimicSink::create(path, source, options)?))
+        } else {
+            Ok(Box::new(NeutralSink::create(path, source, options)?))
+        }
     }
 
     fn validate(&self, path: &Path) -> Result<Vec<Violation>, DriverError> {

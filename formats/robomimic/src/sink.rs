@@ -134,8 +134,8 @@ impl RobomimicSink {
 
     /// The SCIZOR reference layout the robomimic fork's trainer reads: per-step
     /// `subop_score` (unmixed) and per-chunk `max_sim` with its `[start, end)` rows.
-    fn write_reference_scores(&self, out: &Group, name: &str, scores: &SegmentScores) -> Result<(), DriverError> {
-        let err = |what: &str, e: &dyn std::fmt::Display| h5_error(&self.path, what, e).episode(name.to_string());
+    fn write_reference_scores(path: &Path, out: &Group, name: &str, scores: &SegmentScores) -> Result<(), DriverError> {
+        let err = |what: &str, e: &dyn std::fmt::Display| h5_error(path, what, e).episode(name.to_string());
         let replace = |key: &str| -> Result<(), DriverError> {
             if out.link_exists(key) {
                 out.unlink(key).map_err(|e| err(&format!("replacing {key}"), &e))?;
@@ -160,11 +160,13 @@ impl RobomimicSink {
         Ok(())
     }
 
-    fn annotate(&self, out: &Group, name: &str, segment: &Segment) -> Result<(), DriverError> {
-        let err = |what: &str, e: &dyn std::fmt::Display| h5_error(&self.path, what, e).episode(name.to_string());
-        if self.options.reference_scores {
+    /// Provenance attributes, the sample mask and scores of one written demo; shared with the
+    /// neutral writer (`neutral.rs`) so both paths record the same.
+    pub(crate) fn annotate(path: &Path, options: &SinkOptions, out: &Group, name: &str, segment: &Segment) -> Result<(), DriverError> {
+        let err = |what: &str, e: &dyn std::fmt::Display| h5_error(path, what, e).episode(name.to_string());
+        if options.reference_scores {
             return match &segment.scores {
-                Some(scores) => self.write_reference_scores(out, name, scores),
+                Some(scores) => Self::write_reference_scores(path, out, name, scores),
                 None => Ok(()),
             };
         }
@@ -173,7 +175,7 @@ impl RobomimicSink {
                 out.unlink(stale).map_err(|e| err("replacing an old scizor dataset", &e))?;
             }
         }
-        if self.options.record_provenance {
+        if options.record_provenance {
             h5::write_string_attr(out, "scizor_source_demo", &segment.source_key).map_err(|e| err("provenance", &e))?;
             for (attr, value) in [("scizor_source_start", segment.start), ("scizor_source_end", segment.end)] {
                 if out.attr(attr).is_ok() {
@@ -268,7 +270,7 @@ impl Sink for RobomimicSink {
         self.write_cuts(src, &cuts)?;
         for (segment, out, name) in &written {
             if self.options.record_provenance || segment.scores.is_some() {
-                self.annotate(out, name, segment)?;
+                Self::annotate(&self.path, &self.options, out, name, segment)?;
             }
             self.total += segment.len() as i64;
             self.outputs.push((name.clone(), segment.source_key.clone()));
