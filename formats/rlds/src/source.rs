@@ -62,6 +62,22 @@ pub struct RldsSource {
     info: DatasetInfo,
 }
 
+impl Shard {
+    /// Returns a record's whole pages to the kernel. They are file-backed and read-only, so a
+    /// later read faults the same bytes back in; without this every page a pass touched would
+    /// stay in the process's resident set until the shard is closed.
+    pub(crate) fn release(&self, span: RecordSpan) {
+        const PAGE: usize = 4096;
+        let start = (span.offset as usize).next_multiple_of(PAGE);
+        let end = (span.end() as usize) / PAGE * PAGE;
+        if end > start {
+            // SAFETY: DONTNEED on a read-only file mapping drops only cached pages of it;
+            // nothing was written through the mapping, so nothing is lost.
+            let _ = unsafe { self.map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, start, end - start) };
+        }
+    }
+}
+
 /// Owner of a mapped shard for `Bytes::from_owner`: payload slices share the mapping
 /// instead of copying images out of it.
 struct MappedShard(Arc<memmap2::Mmap>);
@@ -161,7 +177,9 @@ impl RldsSource {
                 }
                 for (record, span) in shard.records.iter().enumerate() {
                     let key = format!("{}__{record}", shard.file_name);
-                    match episode_length(&shard, record, *span, &length_leaf, options.skip_corrupt) {
+                    let counted = episode_length(&shard, record, *span, &length_leaf, options.skip_corrupt);
+                    shard.release(*span);
+                    match counted {
                         Ok(len) => {
                             locations.push(EpisodeLocation { split: split_index, shard: shard_index, record });
                             entries.push(EpisodeEntry { key, len });
@@ -574,19 +592,11 @@ impl Source for RldsSource {
         &self.skipped
     }
 
-    /// Drops the episode's pages from this process's resident set: they are file-backed and
-    /// read-only, so the kernel re-reads them if touched again. Without it a streaming pass
-    /// over a mapped dataset would count the whole dataset in its RSS.
+    /// Drops the episode's pages from this process's resident set, so a streaming pass over a
+    /// mapped dataset keeps memory bounded by an episode.
     fn release_episode(&self, index: usize) {
-        let Ok((loc, shard)) = self.location(index) else { return };
-        let span = shard.records[loc.record];
-        let page = 4096;
-        let start = (span.offset as usize).next_multiple_of(page);
-        let end = (span.end() as usize) / page * page;
-        if end > start {
-            // SAFETY: DONTNEED on a private read-only file mapping discards only cached
-            // pages; later reads see the file's bytes again, which are the same.
-            let _ = unsafe { shard.map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, start, end - start) };
+        if let Ok((loc, shard)) = self.location(index) {
+            shard.release(shard.records[loc.record]);
         }
     }
 }
