@@ -344,3 +344,38 @@ fn unify_actions_writes_the_profiles_7dof_action_and_keeps_the_native_one() {
     }
     assert!(action[63..69].iter().all(|v| *v == 0.0));
 }
+
+#[test]
+fn rlds_converted_to_robomimic_reads_in_h5py_with_the_tfds_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("bridge.hdf5");
+    let run = cli(&["convert", s(&fixture(BRIDGE)), s(&out), "--to", "robomimic", "--json"]).ok().json();
+    assert_eq!(run["episodes_out"], 50);
+    cli(&["validate", s(&out)]).ok();
+    let tfds_dump = dir.path().join("tfds.json");
+    tfds_check(&["dump", s(&fixture(BRIDGE)), s(&tfds_dump)]).ok();
+    // h5py reads the file as robomimic does: demos in order, actions bit-equal to TFDS's, one
+    // decoded uint8 frame per step, total = sum of num_samples, env_args JSON with the fps.
+    let checked = python_snippet(
+        "import json, sys, h5py, numpy as np\n\
+         dump = json.load(open(sys.argv[2]))\n\
+         f = h5py.File(sys.argv[1], 'r')\n\
+         demos = sorted(f['data'], key=lambda n: int(n.split('_')[1]))\n\
+         assert len(demos) == 50, len(demos)\n\
+         assert f['data'].attrs['total'] == sum(f['data'][d].attrs['num_samples'] for d in demos) == 500\n\
+         env = json.loads(f['data'].attrs['env_args'])\n\
+         assert env['env_kwargs']['control_freq'] == 5.0, env\n\
+         for d, ep in zip(demos, dump['episodes']):\n\
+         \x20   g = f['data'][d]\n\
+         \x20   a = g['actions'][()]\n\
+         \x20   assert a.dtype == np.float32 and a.shape == (10, 7), (a.dtype, a.shape)\n\
+         \x20   assert a.reshape(-1).tolist() == ep['steps']['action']['values'], d\n\
+         \x20   img = g['obs/image_0']\n\
+         \x20   assert img.dtype == np.uint8 and img.shape == (10, 64, 64, 3), img.shape\n\
+         \x20   assert g['obs/state'].shape == (10, 7)\n\
+         print(json.dumps({'demos': len(demos)}))\n",
+        &[s(&out), s(&tfds_dump)],
+    )
+    .ok();
+    assert!(checked.stdout.contains("\"demos\": 50"), "{}", checked.stdout);
+}
