@@ -7,13 +7,7 @@
 #
 #   bench/run_prune_bench.sh            # default: 100 demos of 200-300 steps, about 1.05 GB
 #   DEMOS=300 bench/run_prune_bench.sh  # about 3.2 GB
-set -euo pipefail
-cd "$(dirname "$0")/.."
-scripts/install-deps.sh
-command -v /usr/bin/time >/dev/null || { apt-get install -y -qq time >/dev/null; }
-cargo build --release --quiet
-BIN=target/release/scizor-convert
-PY=target/venv/bin/python
+source "$(dirname "$0")/prologue.sh"
 OUT=bench/out
 mkdir -p "$OUT"
 SRC="$OUT/bench.hdf5"

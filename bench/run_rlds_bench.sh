@@ -8,13 +8,7 @@
 #
 #   bench/run_rlds_bench.sh              # default: COPIES=72, 2 x 1800 episodes, about 500 MB
 #   COPIES=144 bench/run_rlds_bench.sh   # about 1 GB
-set -euo pipefail
-cd "$(dirname "$0")/.."
-scripts/install-deps.sh
-command -v /usr/bin/time >/dev/null || { apt-get install -y -qq time >/dev/null; }
-cargo build --release --quiet
-BIN=target/release/scizor-convert
-PY=target/venv/bin/python
+source "$(dirname "$0")/prologue.sh"
 CHECK="$PY tests/interop/check_rlds.py"
 FIXTURE="${SCIZOR_FIXTURES:-../shared/fixtures}/rlds/octo_bridge_debug/bridge_dataset/1.0.0"
 OUT=bench/out/rlds
