@@ -379,3 +379,17 @@ fn rlds_converted_to_robomimic_reads_in_h5py_with_the_tfds_values() {
     .ok();
     assert!(checked.stdout.contains("\"demos\": 50"), "{}", checked.stdout);
 }
+
+#[test]
+fn a_name_folder_means_its_newest_version_with_features() {
+    let dir = tempfile::tempdir().unwrap();
+    let name_dir = dir.path().join("bridge_dataset");
+    std::fs::create_dir(&name_dir).unwrap();
+    // 0.9.0 and 1.0.0 are datasets; 2.0.0 has no features.json, so TFDS would not count it.
+    std::os::unix::fs::symlink(fixture("rlds/broken/minimal/bridge_dataset/1.0.0"), name_dir.join("0.9.0")).unwrap();
+    std::os::unix::fs::symlink(fixture(BRIDGE), name_dir.join("1.0.0")).unwrap();
+    std::fs::create_dir(name_dir.join("2.0.0")).unwrap();
+    let info = cli(&["info", s(&name_dir), "--json"]).ok().json();
+    assert_eq!(info["path"], s(&name_dir.join("1.0.0")));
+    assert_eq!(info["episodes"], 50);
+}
