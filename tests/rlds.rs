@@ -393,3 +393,65 @@ fn a_name_folder_means_its_newest_version_with_features() {
     assert_eq!(info["path"], s(&name_dir.join("1.0.0")));
     assert_eq!(info["episodes"], 50);
 }
+
+/// SCIZOR's OXE score files (scores.npy + traj_meta.pkl) written by numpy and pickle as the
+/// reference does, beside the dataset's version folder (score_dir = data_dir).
+fn write_reference_scores(name_dir: &Path) {
+    let info = cli(&["info", s(name_dir), "--json"]).ok().json();
+    let spec = name_dir.join("episodes.json");
+    std::fs::write(&spec, serde_json::to_vec(&json!([info["episode_keys"], info["episode_lengths"]])).unwrap()).unwrap();
+    python_snippet(
+        "import json, pickle, sys, numpy as np\n\
+         keys, lens = json.load(open(sys.argv[1] + '/episodes.json'))\n\
+         scores, meta = [], {}\n\
+         for i, (k, n) in enumerate(zip(keys, lens)):\n\
+         \x20   meta[k.encode()] = {'start': len(scores), 'end': len(scores) + n, 'language_instruction': b''}\n\
+         \x20   scores += [0.9 if i % 3 == 0 and t >= 5 else 0.1 + (t % 3) * 0.01 for t in range(n)]\n\
+         np.save(sys.argv[1] + '/scores.npy', np.array(scores, dtype=np.float32))\n\
+         pickle.dump({'traj_meta': meta}, open(sys.argv[1] + '/traj_meta.pkl', 'wb'))\n",
+        &[s(name_dir)],
+    )
+    .ok();
+    std::fs::remove_file(spec).unwrap();
+}
+
+#[test]
+fn scizor_reference_oxe_scores_are_read_beside_the_dataset_and_written_by_score() {
+    let dir = tempfile::tempdir().unwrap();
+    let name_dir = dir.path().join("oxe/bridge_dataset");
+    std::fs::create_dir_all(&name_dir).unwrap();
+    std::os::unix::fs::symlink(fixture(BRIDGE), name_dir.join("1.0.0")).unwrap();
+    write_reference_scores(&name_dir);
+
+    // prune finds them as the dataset's own scores and decides as from the same sidecar.
+    let flags = ["--subop-remove", "0.3", "--dedup-threshold", "2", "--json"];
+    let native = cli(&[&["prune", s(&name_dir), s(&dir.path().join("a"))][..], &flags].concat()).ok().json();
+    assert!(native["scores"].as_str().unwrap().contains("subop from the dataset"), "{}", native["scores"]);
+    let sidecar = write_sidecar(dir.path(), &fixture(BRIDGE));
+    let with_sidecar = cli(&[&["prune", s(&fixture(BRIDGE)), s(&dir.path().join("b")), "--scores", s(&sidecar)][..], &flags].concat()).ok().json();
+    assert_eq!(native["transitions_kept"], with_sidecar["transitions_kept"]);
+    assert_eq!(native["episodes_out"], with_sidecar["episodes_out"]);
+
+    // score --write-native writes them for the reference trainers: numpy + pickle read them
+    // back, scores[start:end] per tfds_id equal to the sidecar.
+    let table = dir.path().join("written.parquet");
+    let out = dir.path().join("native");
+    cli(&["score", s(&name_dir), "--out", s(&table), "--write-native", s(&out), "--dedup-threshold", "2", "--quiet"]).ok();
+    let checked = python_snippet(
+        "import json, pickle, sys, numpy as np, pyarrow.parquet as pq\n\
+         scores = np.load(sys.argv[1] + '/bridge_dataset/scores.npy')\n\
+         meta = pickle.load(open(sys.argv[1] + '/bridge_dataset/traj_meta.pkl', 'rb'))['traj_meta']\n\
+         t = pq.read_table(sys.argv[2]).to_pydict()\n\
+         by = {}\n\
+         for e, f, v in zip(t['episode'], t['frame'], t['subop_score']): by.setdefault(e, {})[f] = v\n\
+         assert scores.dtype == np.float64 and len(meta) == 50, (scores.dtype, len(meta))\n\
+         for k, m in meta.items():\n\
+         \x20   ours = scores[m['start']:m['end']].tolist()\n\
+         \x20   assert ours == [by[k.decode()][i] for i in range(len(ours))], k\n\
+         print(json.dumps({'episodes': len(meta), 'rows': int(scores.shape[0])}))\n",
+        &[s(&out), s(&table)],
+    )
+    .ok();
+    assert!(checked.stdout.contains("\"rows\": 500"), "{}", checked.stdout);
+    assert!(out.join("bridge_dataset/1.0.0/features.json").exists(), "the dataset is copied beside its scores");
+}

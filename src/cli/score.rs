@@ -42,7 +42,8 @@ pub struct Args {
     #[command(flatten)]
     scoring: ScoringArgs,
     /// Also write a copy of the input with the scores in the format's SCIZOR reference layout
-    /// (robomimic: data/<demo>/subop_score, max_sim, max_sim_idx), for the reference trainers
+    /// (robomimic: data/<demo>/subop_score, max_sim, max_sim_idx; RLDS: OUT/<name>/scores.npy
+    /// and traj_meta.pkl beside the copied dataset), for the reference trainers
     #[arg(long, value_name = "OUT")]
     write_native: Option<PathBuf>,
     #[command(flatten)]

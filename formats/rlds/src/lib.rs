@@ -7,6 +7,7 @@ pub mod dataset_info;
 pub mod example;
 pub mod features;
 pub mod oxe;
+pub mod reference_scores;
 mod sink;
 mod source;
 pub mod tfrecord;

@@ -21,6 +21,7 @@ use serde_json::{Map, Value};
 
 use crate::dataset_info::{shard_file_name, DatasetInfoFile, SplitInfo, DEFAULT_TEMPLATE};
 use crate::example::{BytesList, Example, FeatureEntry, FloatList, Int64List, Kind};
+use crate::reference_scores::{self, ScoredEpisode};
 use crate::features::{
     features_dict, image_feature, steps_dataset, tensor_feature, text_feature, FeatureTree, EPISODE_METADATA, STEPS,
 };
@@ -87,6 +88,8 @@ pub struct RldsSink {
     layout: Layout,
     splits: Vec<SplitOut>,
     foreign: Vec<ForeignFeature>,
+    /// Suboptimality per written episode, for SCIZOR's OXE score files (`reference_scores`).
+    scored: Vec<ScoredEpisode>,
     report: SinkReport,
 }
 
@@ -169,6 +172,7 @@ impl RldsSink {
             layout,
             splits,
             foreign,
+            scored: Vec::new(),
             report: SinkReport::default(),
         })
     }
@@ -563,6 +567,15 @@ impl Sink for RldsSink {
             Some(rlds) => self.write_rlds_segment(rlds, segment)?,
             None => self.write_foreign_segment(source, segment)?,
         };
+        if self.options.reference_scores {
+            if let Some(subop) = segment.scores.as_ref().and_then(|s| s.subop.clone()) {
+                let language = match source.read_columns(segment.source_index, &["language_instruction"])?.steps.get("language_instruction") {
+                    Some(Column::Text(t)) => t.get(segment.start).cloned().unwrap_or_default(),
+                    _ => self.options.language_instruction.clone().unwrap_or_default(),
+                };
+                self.scored.push(ScoredEpisode { tfds_id: key.clone(), scores: subop, language_instruction: language });
+            }
+        }
         self.report.episodes += 1;
         self.report.steps += segment.len();
         Ok(key)
@@ -606,6 +619,11 @@ impl Sink for RldsSink {
         write(FEATURES_FILE, &features_text)?;
         if let Some(settings) = &self.options.run_settings {
             write(RUN_SETTINGS_FILE, settings)?;
+        }
+        if self.options.reference_scores && !self.scored.is_empty() {
+            // score_dir/<dataset>/: the name folder, beside the version folders.
+            let name_dir = self.dir.parent().unwrap_or(&self.dir);
+            reference_scores::write(name_dir, &self.scored)?;
         }
         Ok(self.report.clone())
     }

@@ -17,6 +17,7 @@ use crate::dataset_info::{is_valid_version, shard_file_name, DatasetInfoFile};
 use crate::example::{count_elements, Example, Kind};
 use crate::features::{Encoding, FeatureTree, Leaf, LeafKind, TfType, STEPS};
 use crate::oxe::{self, OxeProfile};
+use crate::reference_scores::{self, ReferenceScores};
 use crate::tfrecord::{self, RecordSpan};
 
 pub const FEATURES_FILE: &str = "features.json";
@@ -57,6 +58,8 @@ pub struct RldsSource {
     pub dataset_info: DatasetInfoFile,
     pub splits: Vec<Split>,
     pub locations: Vec<EpisodeLocation>,
+    /// SCIZOR's OXE suboptimality files found in the name folder (score_dir = data_dir).
+    reference: Option<ReferenceScores>,
     entries: Vec<EpisodeEntry>,
     skipped: Vec<SkippedEpisode>,
     info: DatasetInfo,
@@ -224,7 +227,12 @@ impl RldsSource {
             size_bytes: splits.iter().flat_map(|s| &s.shards).map(|s| s.bytes.len() as u64).sum(),
             action,
         };
+        let reference = match root.parent() {
+            Some(name_dir) => reference_scores::read(name_dir)?,
+            None => None,
+        };
         Ok(RldsSource {
+            reference,
             profile, root, features, features_text, dataset_info, splits, locations, entries, skipped, info })
     }
 
@@ -580,8 +588,15 @@ impl Source for RldsSource {
         self.decode(index, &|name| keys.contains(&name), true)
     }
 
-    fn native_scores(&self, _index: usize) -> Result<Option<EpisodeScores>, DriverError> {
-        Ok(None)
+    fn native_scores(&self, index: usize) -> Result<Option<EpisodeScores>, DriverError> {
+        let entry = &self.entries[index];
+        let Some(subop) = self.reference.as_ref().and_then(|r| r.by_id.get(&entry.key)) else { return Ok(None) };
+        if subop.len() != entry.len {
+            let file = self.root.parent().unwrap_or(&self.root).join(reference_scores::TRAJ_META_FILE);
+            return Err(DriverError::new(file, format!("{} scores for an episode of {} steps", subop.len(), entry.len))
+                .episode(entry.key.clone()));
+        }
+        Ok(Some(EpisodeScores { subop: Some(subop.clone()), dedup_chunks: None }))
     }
 
     fn as_any(&self) -> &dyn Any {
