@@ -64,6 +64,7 @@ pub fn write_plan(
         }
         bar.inc(1);
     }
+    sink.flush(source).map_err(shown)?;
     let report = sink.finish().map_err(shown)?;
     bar.finish_and_clear();
     let path = pending.commit()?;

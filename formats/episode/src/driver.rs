@@ -198,6 +198,12 @@ pub trait Sink {
     fn write_episode(&mut self, source: &dyn Source, segments: &[Segment]) -> Result<Vec<String>, DriverError> {
         segments.iter().map(|s| self.write_segment(source, s)).collect()
     }
+    /// Writes whatever the sink still holds back (a driver may batch episodes to encode them
+    /// in parallel); called once after the last episode, before `finish`.
+    fn flush(&mut self, source: &dyn Source) -> Result<(), DriverError> {
+        let _ = source;
+        Ok(())
+    }
     /// Writes dataset-level data (totals, filter keys, indexes) and closes the output.
     fn finish(self: Box<Self>) -> Result<SinkReport, DriverError>;
 }

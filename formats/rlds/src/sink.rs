@@ -88,6 +88,10 @@ pub struct RldsSink {
     layout: Layout,
     splits: Vec<SplitOut>,
     foreign: Vec<ForeignFeature>,
+    /// Segments of an RLDS source waiting to be encoded together.
+    queue: Vec<Segment>,
+    /// Keys handed out per (split, shard), ahead of the queued writes.
+    assigned: std::collections::HashMap<(usize, usize), u64>,
     /// Suboptimality per written episode, for SCIZOR's OXE score files (`reference_scores`).
     scored: Vec<ScoredEpisode>,
     report: SinkReport,
@@ -172,18 +176,37 @@ impl RldsSink {
             layout,
             splits,
             foreign,
+            queue: Vec::new(),
+            assigned: Default::default(),
             scored: Vec::new(),
             report: SinkReport::default(),
         })
     }
 
-    /// Appends one record to its split and returns the output episode key: the final
-    /// tfds_id when shards mirror the source, else `split/position` (shard names depend on
-    /// the shard count, known only at the end; the provenance table maps them).
-    fn append(&mut self, split: usize, source_shard: usize, payload: &[u8]) -> Result<String, DriverError> {
+    /// The output episode key of the next record of a split: the final tfds_id when shards
+    /// mirror the source, else `split/position` (shard names depend on the shard count, known
+    /// only at the end; `scizor_source_id` in each episode maps it back).
+    fn assign_key(&mut self, split: usize, source_shard: usize) -> String {
+        let out = &self.splits[split];
+        match self.layout {
+            Layout::Mirror => {
+                let count = self.assigned.entry((split, source_shard)).or_insert(0);
+                *count += 1;
+                let name = out.shards[source_shard].temp.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+                format!("{name}__{}", *count - 1)
+            }
+            Layout::BySize(_) => {
+                let count = self.assigned.entry((split, 0)).or_insert(0);
+                *count += 1;
+                format!("{}/{}", out.name, *count - 1)
+            }
+        }
+    }
+
+    /// Appends one record to its split, opening a new shard when the current one is full.
+    fn append(&mut self, split: usize, source_shard: usize, payload: &[u8]) -> Result<(), DriverError> {
         let dir = self.dir.clone();
         let out = &mut self.splits[split];
-        let position: u64 = out.shards.iter().map(|s| s.records).sum();
         let shard_index = match self.layout {
             Layout::Mirror => source_shard,
             Layout::BySize(limit) => {
@@ -207,34 +230,36 @@ impl RldsSink {
         writer.write(payload).map_err(|e| io_error(&shard.temp, "cannot write", e))?;
         shard.records += 1;
         shard.payload_bytes += payload.len() as u64;
-        Ok(match self.layout {
-            Layout::Mirror => format!(
-                "{}__{}",
-                shard.temp.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
-                shard.records - 1
-            ),
-            Layout::BySize(_) => format!("{}/{position}", out.name),
-        })
+        Ok(())
     }
 
+    /// Queues a segment of an RLDS source; queued segments are encoded together on all cores
+    /// and written in order, so at most a queue of episodes is in memory.
     fn write_rlds_segment(&mut self, source: &RldsSource, segment: &Segment) -> Result<String, DriverError> {
-        let index = segment.source_index;
-        let location = source.locations[index];
-        let untouched = segment.is_whole_episode() && !self.curation && !self.options.unify_actions;
-        let payload: Bytes = if untouched {
-            self.report.episodes_copied_whole += 1;
-            source.payload(index)?
-        } else {
-            let mut example = source.example(index)?;
-            if self.options.unify_actions {
-                let unified = source.unified_action_of(index, &example)?;
-                unify_action(&mut example, &unified);
-            }
-            let sliced = slice_example(&example, segment, self.options.record_provenance, self.curation)
-                .map_err(|(key, message)| DriverError::new(&source.root, message).episode(segment.source_key.clone()).key(key))?;
-            Bytes::from(sliced.encode_to_vec())
-        };
-        self.append(location.split, location.shard, &payload)
+        let location = source.locations[segment.source_index];
+        let key = self.assign_key(location.split, location.shard);
+        self.queue.push(segment.clone());
+        if self.queue.len() >= (rayon::current_num_threads() * 4).max(8) {
+            self.drain(source)?;
+        }
+        Ok(key)
+    }
+
+    fn drain(&mut self, source: &RldsSource) -> Result<(), DriverError> {
+        let queue = std::mem::take(&mut self.queue);
+        let (options, curation) = (&self.options, self.curation);
+        let payloads: Vec<Result<(Bytes, bool), DriverError>> =
+            queue.par_iter().map(|segment| encode_rlds_segment(source, segment, options, curation)).collect();
+        for (segment, payload) in queue.iter().zip(payloads) {
+            let (payload, copied) = payload?;
+            self.report.episodes_copied_whole += usize::from(copied);
+            let location = source.locations[segment.source_index];
+            self.append(location.split, location.shard, &payload)?;
+            // The pipeline released the pages when it queued the episode; encoding read them
+            // back.
+            source.release_episode(segment.source_index);
+        }
+        Ok(())
     }
 
     fn write_foreign_segment(&mut self, source: &dyn Source, segment: &Segment) -> Result<String, DriverError> {
@@ -271,8 +296,27 @@ impl RldsSink {
         if self.curation {
             add_curation_entries(&mut example, segment, self.options.record_provenance);
         }
-        self.append(0, 0, &example.encode_to_vec())
+        let key = self.assign_key(0, 0);
+        self.append(0, 0, &example.encode_to_vec())?;
+        Ok(key)
     }
+}
+
+/// A segment's record: the stored payload when the episode is unchanged (`true`), else the
+/// Example sliced (and its action unified).
+fn encode_rlds_segment(source: &RldsSource, segment: &Segment, options: &SinkOptions, curation: bool) -> Result<(Bytes, bool), DriverError> {
+    let index = segment.source_index;
+    if segment.is_whole_episode() && !curation && !options.unify_actions {
+        return Ok((source.payload(index)?, true));
+    }
+    let mut example = source.example(index)?;
+    if options.unify_actions {
+        let unified = source.unified_action_of(index, &example)?;
+        unify_action(&mut example, &unified);
+    }
+    let sliced = slice_example(&example, segment, options.record_provenance, curation)
+        .map_err(|(key, message)| DriverError::new(&source.root, message).episode(segment.source_key.clone()).key(key))?;
+    Ok((Bytes::from(sliced.encode_to_vec()), false))
 }
 
 fn close(shard: &mut ShardOut) -> Result<(), DriverError> {
@@ -581,7 +625,17 @@ impl Sink for RldsSink {
         Ok(key)
     }
 
+    fn flush(&mut self, source: &dyn Source) -> Result<(), DriverError> {
+        match source.as_any().downcast_ref::<RldsSource>() {
+            Some(rlds) => self.drain(rlds),
+            None => Ok(()),
+        }
+    }
+
     fn finish(mut self: Box<Self>) -> Result<SinkReport, DriverError> {
+        if !self.queue.is_empty() {
+            return Err(DriverError::new(&self.dir, "internal: segments left unwritten (flush was not called before finish)"));
+        }
         let mut splits = Vec::new();
         for split in &mut self.splits {
             if split.shards.is_empty() {
