@@ -455,3 +455,25 @@ fn scizor_reference_oxe_scores_are_read_beside_the_dataset_and_written_by_score(
     assert!(checked.stdout.contains("\"rows\": 500"), "{}", checked.stdout);
     assert!(out.join("bridge_dataset/1.0.0/features.json").exists(), "the dataset is copied beside its scores");
 }
+
+#[test]
+fn validate_lists_a_wrong_num_bytes_and_a_folder_octo_would_not_find() {
+    let dir = tempfile::tempdir().unwrap();
+    let copy = dir.path().join("renamed/1.0.0");
+    std::fs::create_dir_all(&copy).unwrap();
+    let source = fixture("rlds/broken/minimal/bridge_dataset/1.0.0");
+    for name in listing(&source) {
+        std::fs::copy(source.join(&name), copy.join(&name)).unwrap();
+    }
+    let info_path = copy.join("dataset_info.json");
+    let mut info: Value = serde_json::from_slice(&std::fs::read(&info_path).unwrap()).unwrap();
+    info["splits"][0]["numBytes"] = json!("12345");
+    std::fs::write(&info_path, serde_json::to_vec(&info).unwrap()).unwrap();
+    let run = cli(&["validate", s(&copy), "--json"]);
+    assert_eq!(run.status, 1, "{}", run.stdout);
+    let report = run.json();
+    let messages: Vec<&str> = report["violations"].as_array().unwrap().iter().map(|v| v["message"].as_str().unwrap()).collect();
+    assert_eq!(messages.len(), 2, "{messages:?}");
+    assert!(messages.iter().any(|m| m.contains("dataset_info.json says 12345 bytes, the records hold 1075366")), "{messages:?}");
+    assert!(messages.iter().any(|m| m.contains("the dataset folder is \"renamed\"")), "{messages:?}");
+}
