@@ -1,1 +1,1677 @@
-//! (being written)
+//! Record-level MCAP reading over a memory map.
+//!
+//! [`McapFile`] maps a file (never reads it into memory as a whole) and offers four views:
+//!
+//! * [`McapFile::records`]: every record in file order, chunk contents flattened inline
+//!   (decompressed: none / zstd / lz4) and MessageIndex records left out: the form of the
+//!   foxglove conformance suite's expected reader output. A streaming scan that needs neither
+//!   a summary nor an end magic; a damaged tail ends the iteration with an error.
+//! * [`McapFile::summary`]: schemas, channels (also those that only appear in the summary or
+//!   have no messages), per-channel counts and first/last log_time, metadata, attachments,
+//!   header, chunk compression and sizes, statistics. Taken from the summary section when it is
+//!   present and consistent ([`FileSummary::indexed`]), from a linear scan otherwise.
+//! * [`McapFile::topic_infos`]: one [`TopicInfo`] per topic (what `info FILE.mcap --json` prints).
+//! * [`McapFile::messages`]: messages in file order with topic and `[start, end)` log-time
+//!   filters, read through the chunk indexes when the summary is usable, linearly otherwise.
+//!
+//! Record framing (opcode, length, bounds) is done here over the mapped bytes, so that every
+//! error names the file and a byte offset, and records outside compressed chunks borrow from
+//! the map. Record bodies are parsed with [`mcap::parse_record`]; compressed chunks are decoded
+//! with [`mcap::read::ChunkReader`] (the crate's zstd and lz4 decoders, CRC checked).
+
+use std::borrow::Cow;
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, OnceLock};
+
+use mcap::records::{op, ChunkHeader, ChunkIndex};
+use memmap2::Mmap;
+use serde::Serialize;
+
+pub use mcap::records::{Record, Statistics};
+
+/// The 8 magic bytes at both ends of an MCAP file.
+pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+
+/// opcode (1) + record length (8).
+const FRAME_HEADER: usize = 9;
+/// Footer record: frame header + summary_start (8) + summary_offset_start (8) + summary_crc (4).
+const FOOTER_RECORD_LEN: usize = FRAME_HEADER + 20;
+
+// ---------------------------------------------------------------------------------------------
+// Errors
+
+/// An error reading an MCAP file. Every variant names the file; all but [`McapError::Io`] also
+/// name the byte offset of the offending record (for records inside a compressed chunk: the
+/// offset of the chunk record).
+#[derive(Debug, thiserror::Error)]
+pub enum McapError {
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{}: byte {offset}: not an MCAP file: {detail}", path.display())]
+    BadMagic {
+        path: PathBuf,
+        offset: u64,
+        detail: String,
+    },
+    /// The file (or a record inside a chunk) ends in the middle of a record.
+    #[error("{}: byte {offset}: truncated: {detail}", path.display())]
+    Truncated {
+        path: PathBuf,
+        offset: u64,
+        detail: String,
+    },
+    /// A structurally invalid record (bad opcode, nested chunk, size or CRC mismatch, ...).
+    #[error("{}: byte {offset}: {detail}", path.display())]
+    Malformed {
+        path: PathBuf,
+        offset: u64,
+        detail: String,
+    },
+    /// The `mcap` crate failed to parse or decompress a record.
+    #[error("{}: byte {offset}: {what}: {source}", path.display())]
+    Record {
+        path: PathBuf,
+        offset: u64,
+        what: String,
+        #[source]
+        source: mcap::McapError,
+    },
+    /// A message on a channel id that no Channel record (before it) defines.
+    #[error("{}: byte {offset}: message (sequence {sequence}) on unknown channel {channel_id}", path.display())]
+    UnknownChannel {
+        path: PathBuf,
+        offset: u64,
+        channel_id: u16,
+        sequence: u32,
+    },
+}
+
+impl McapError {
+    /// The byte offset the error refers to, if any.
+    pub fn offset(&self) -> Option<u64> {
+        match self {
+            McapError::Io { .. } => None,
+            McapError::BadMagic { offset, .. }
+            | McapError::Truncated { offset, .. }
+            | McapError::Malformed { offset, .. }
+            | McapError::Record { offset, .. }
+            | McapError::UnknownChannel { offset, .. } => Some(*offset),
+        }
+    }
+
+    /// The file the error refers to.
+    pub fn path(&self) -> &Path {
+        match self {
+            McapError::Io { path, .. }
+            | McapError::BadMagic { path, .. }
+            | McapError::Truncated { path, .. }
+            | McapError::Malformed { path, .. }
+            | McapError::Record { path, .. }
+            | McapError::UnknownChannel { path, .. } => path,
+        }
+    }
+
+    /// Whether the error is the file ending in the middle of a record (e.g. a recording that
+    /// was cut off), as opposed to corrupt content.
+    pub fn is_truncation(&self) -> bool {
+        matches!(self, McapError::Truncated { .. })
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Public data types
+
+/// One record as read by [`McapFile::records`].
+#[derive(Debug)]
+pub struct RecordView<'a> {
+    /// File offset of the record's opcode byte. For a record inside a compressed chunk (whose
+    /// position in the file does not exist) it is the offset of the enclosing Chunk record.
+    pub offset: u64,
+    /// For a record from inside a chunk: the file offset of the Chunk record.
+    pub chunk_offset: Option<u64>,
+    /// The parsed record. Byte fields borrow from the memory map, except for records from
+    /// compressed chunks, which own their decompressed bytes.
+    pub record: Record<'a>,
+}
+
+impl RecordView<'_> {
+    pub fn opcode(&self) -> u8 {
+        self.record.opcode()
+    }
+}
+
+/// A Schema record.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SchemaInfo {
+    pub id: u16,
+    pub name: String,
+    pub encoding: String,
+    pub data: Vec<u8>,
+}
+
+/// A Channel record, linked to its schema (`None` for schema id 0 or a schema the file does
+/// not define).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ChannelInfo {
+    pub id: u16,
+    pub topic: String,
+    pub message_encoding: String,
+    pub schema_id: u16,
+    pub metadata: BTreeMap<String, String>,
+    pub schema: Option<Arc<SchemaInfo>>,
+}
+
+impl ChannelInfo {
+    /// The schema name, `""` for schemaless channels.
+    pub fn schema_name(&self) -> &str {
+        self.schema.as_ref().map_or("", |s| s.name.as_str())
+    }
+}
+
+/// A channel with its message count and log-time range (`None` without messages).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ChannelSummary {
+    pub channel: Arc<ChannelInfo>,
+    pub message_count: u64,
+    pub first_log_time_ns: Option<u64>,
+    pub last_log_time_ns: Option<u64>,
+}
+
+/// A Metadata record.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MetadataInfo {
+    /// File offset of the Metadata record.
+    pub offset: u64,
+    pub name: String,
+    pub metadata: BTreeMap<String, String>,
+}
+
+/// An Attachment (its data stays in the file; see [`McapFile::attachment_data`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AttachmentInfo {
+    /// File offset of the Attachment record.
+    pub offset: u64,
+    pub name: String,
+    pub media_type: String,
+    pub log_time: u64,
+    pub create_time: u64,
+    pub data_len: u64,
+}
+
+/// The chunks of a file.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ChunkSummary {
+    pub count: usize,
+    /// Distinct compression names in order of first appearance (`""` = uncompressed).
+    pub compressions: Vec<String>,
+    /// The uncompressed size of the first chunk: the best guess at the writer's chunk size
+    /// target (writers close a chunk once it reaches the target, so later chunks are similar
+    /// and the last one is usually smaller).
+    pub target_chunk_size: Option<u64>,
+    /// Per chunk, in file order.
+    pub uncompressed_sizes: Vec<u64>,
+    pub compressed_sizes: Vec<u64>,
+}
+
+/// What [`McapFile::summary`] found.
+#[derive(Debug, Clone)]
+pub struct FileSummary {
+    /// True when read from the summary section (chunk, attachment and metadata indexes,
+    /// statistics), false when from a linear scan of the file.
+    pub indexed: bool,
+    /// Why the linear scan was used, and anything tolerated (e.g. a truncated tail).
+    pub notes: Vec<String>,
+    pub profile: String,
+    pub library: String,
+    /// Sorted by id.
+    pub schemas: Vec<Arc<SchemaInfo>>,
+    /// Sorted by id; every channel of the file, with or without messages.
+    pub channels: Vec<ChannelSummary>,
+    /// In file order.
+    pub metadata: Vec<MetadataInfo>,
+    /// In file order.
+    pub attachments: Vec<AttachmentInfo>,
+    pub chunks: ChunkSummary,
+    /// The file's Statistics record as stored, if it has one (and it could be read).
+    pub statistics: Option<Statistics>,
+    /// Counted (not copied from `statistics`).
+    pub message_count: u64,
+    pub message_start_time_ns: Option<u64>,
+    pub message_end_time_ns: Option<u64>,
+}
+
+/// One topic, as printed by `info FILE.mcap --json`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct TopicInfo {
+    pub topic: String,
+    pub schema_name: String,
+    pub message_encoding: String,
+    pub message_count: u64,
+    pub first_log_time_ns: Option<u64>,
+    pub last_log_time_ns: Option<u64>,
+}
+
+impl FileSummary {
+    /// One entry per topic, sorted by topic. A topic carried by several channels (allowed by
+    /// MCAP, e.g. after a merge) gets one entry: counts summed, the earliest first and latest
+    /// last log time; schema name and message encoding are those of its lowest channel id.
+    pub fn topic_infos(&self) -> Vec<TopicInfo> {
+        let mut by_topic: BTreeMap<&str, TopicInfo> = BTreeMap::new();
+        // self.channels is sorted by id, so the first channel seen for a topic is its lowest.
+        for ch in &self.channels {
+            let entry = by_topic
+                .entry(ch.channel.topic.as_str())
+                .or_insert_with(|| TopicInfo {
+                    topic: ch.channel.topic.clone(),
+                    schema_name: ch.channel.schema_name().to_string(),
+                    message_encoding: ch.channel.message_encoding.clone(),
+                    message_count: 0,
+                    first_log_time_ns: None,
+                    last_log_time_ns: None,
+                });
+            entry.message_count += ch.message_count;
+            entry.first_log_time_ns = min_opt(entry.first_log_time_ns, ch.first_log_time_ns);
+            entry.last_log_time_ns = max_opt(entry.last_log_time_ns, ch.last_log_time_ns);
+        }
+        by_topic.into_values().collect()
+    }
+
+    /// The channel with this id.
+    pub fn channel(&self, id: u16) -> Option<&ChannelSummary> {
+        self.channels
+            .binary_search_by_key(&id, |c| c.channel.id)
+            .ok()
+            .map(|i| &self.channels[i])
+    }
+}
+
+/// Which messages [`McapFile::messages`] yields. The default yields all.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct MessageFilter {
+    /// Only these topics (`None` = all).
+    pub topics: Option<BTreeSet<String>>,
+    /// Only log_time >= start.
+    pub start_ns: Option<u64>,
+    /// Only log_time < end.
+    pub end_ns: Option<u64>,
+}
+
+impl MessageFilter {
+    pub fn all() -> Self {
+        Self::default()
+    }
+    /// Adds a topic to the topic set (the first call turns topic filtering on).
+    pub fn topic(mut self, topic: impl Into<String>) -> Self {
+        self.topics
+            .get_or_insert_with(BTreeSet::new)
+            .insert(topic.into());
+        self
+    }
+    pub fn topics<I: IntoIterator<Item = S>, S: Into<String>>(mut self, topics: I) -> Self {
+        let set = self.topics.get_or_insert_with(BTreeSet::new);
+        set.extend(topics.into_iter().map(Into::into));
+        self
+    }
+    /// Log times in `[start_ns, end_ns)`.
+    pub fn time_range(mut self, start_ns: Option<u64>, end_ns: Option<u64>) -> Self {
+        self.start_ns = start_ns;
+        self.end_ns = end_ns;
+        self
+    }
+    fn time_ok(&self, t: u64) -> bool {
+        self.start_ns.is_none_or(|s| t >= s) && self.end_ns.is_none_or(|e| t < e)
+    }
+    fn topic_ok(&self, topic: &str) -> bool {
+        self.topics.as_ref().is_none_or(|t| t.contains(topic))
+    }
+    /// Whether a chunk holding messages in `[first, last]` (inclusive) can hold a match.
+    fn range_overlaps(&self, first: u64, last: u64) -> bool {
+        self.start_ns.is_none_or(|s| last >= s) && self.end_ns.is_none_or(|e| first < e)
+    }
+}
+
+/// One message, as yielded by [`McapFile::messages`].
+#[derive(Debug, Clone)]
+pub struct MessageView<'a> {
+    pub channel: Arc<ChannelInfo>,
+    pub sequence: u32,
+    pub log_time: u64,
+    pub publish_time: u64,
+    /// Borrowed from the memory map unless the message came from a compressed chunk.
+    pub data: Cow<'a, [u8]>,
+    /// File offset of the Message record (of its chunk, for compressed chunks).
+    pub offset: u64,
+}
+
+impl MessageView<'_> {
+    pub fn channel_id(&self) -> u16 {
+        self.channel.id
+    }
+    pub fn topic(&self) -> &str {
+        &self.channel.topic
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The file
+
+/// A memory-mapped MCAP file.
+pub struct McapFile {
+    path: PathBuf,
+    map: Mmap,
+    /// The validated summary section, or why it cannot be used.
+    index: OnceLock<Result<Arc<Index>, String>>,
+}
+
+impl std::fmt::Debug for McapFile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("McapFile")
+            .field("path", &self.path)
+            .field("len", &self.map.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl McapFile {
+    /// Maps the file and checks the leading magic.
+    ///
+    /// The file must not be modified or truncated by another process while it is mapped.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self, McapError> {
+        let path = path.as_ref().to_path_buf();
+        let io = |source| McapError::Io {
+            path: path.clone(),
+            source,
+        };
+        let file = File::open(&path).map_err(io)?;
+        let len = file.metadata().map_err(io)?.len();
+        if len < MAGIC.len() as u64 {
+            return Err(McapError::BadMagic {
+                path,
+                offset: 0,
+                detail: format!("file has {len} bytes, fewer than the 8-byte magic"),
+            });
+        }
+        // SAFETY: read-only map; the documented contract is that the file is not modified
+        // while mapped (the same contract as every mmap-based reader).
+        let map = unsafe { Mmap::map(&file) }.map_err(io)?;
+        if &map[..8] != MAGIC {
+            return Err(McapError::BadMagic {
+                path,
+                offset: 0,
+                detail: format!("leading bytes {:02x?} are not the MCAP magic", &map[..8]),
+            });
+        }
+        Ok(Self {
+            path,
+            map,
+            index: OnceLock::new(),
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The mapped bytes.
+    pub fn bytes(&self) -> &[u8] {
+        &self.map
+    }
+
+    /// Every record in file order: chunk contents inline (decompressed) in place of the Chunk
+    /// record, MessageIndex records left out (their offsets point into chunks that are no
+    /// longer there), everything else (Header, Schema, Channel, Message, Attachment, Metadata,
+    /// DataEnd, summary records, Footer, unknown/private opcodes) as stored.
+    ///
+    /// Needs no summary and no end magic: a file cut off anywhere yields its complete records
+    /// and then one [`McapError::Truncated`]. The iteration stops after the first error.
+    pub fn records(&self) -> impl Iterator<Item = Result<RecordView<'_>, McapError>> + '_ {
+        Records::new(self)
+    }
+
+    /// The file's schemas, channels, counts, metadata, attachments, chunks and statistics,
+    /// from the summary section when it is usable, otherwise from a linear scan (see
+    /// [`FileSummary::indexed`] and [`FileSummary::notes`]). The linear scan reads as far as
+    /// the file is readable: a truncated tail is noted, not an error; corrupt records are
+    /// errors.
+    pub fn summary(&self) -> Result<FileSummary, McapError> {
+        match self.index() {
+            Ok(index) => self.indexed_summary(&index),
+            Err(reason) => self.linear_summary(reason),
+        }
+    }
+
+    /// [`FileSummary::topic_infos`] of [`McapFile::summary`].
+    pub fn topic_infos(&self) -> Result<Vec<TopicInfo>, McapError> {
+        Ok(self.summary()?.topic_infos())
+    }
+
+    /// The messages that pass `filter`, in file order. Through the chunk indexes (skipping
+    /// chunks outside the time range or without a wanted channel) when the summary section is
+    /// usable, else a linear scan of the data section (which ends at DataEnd, so a damaged or
+    /// missing summary does not matter).
+    pub fn messages(
+        &self,
+        filter: &MessageFilter,
+    ) -> impl Iterator<Item = Result<MessageView<'_>, McapError>> + '_ {
+        match self.index() {
+            Ok(index) => Messages::Indexed(IndexedMessages::new(self, index, filter.clone())),
+            Err(_) => Messages::Linear(LinearMessages::new(self, filter.clone())),
+        }
+    }
+
+    /// Like [`McapFile::messages`], but always by a linear scan.
+    pub fn messages_linear(
+        &self,
+        filter: &MessageFilter,
+    ) -> impl Iterator<Item = Result<MessageView<'_>, McapError>> + '_ {
+        Messages::Linear(LinearMessages::new(self, filter.clone()))
+    }
+
+    /// Whether the summary section is usable for indexed reading; `Err` gives the reason not.
+    pub fn index_status(&self) -> Result<(), String> {
+        self.index().map(|_| ())
+    }
+
+    /// The data of the attachment at `info.offset`.
+    pub fn attachment_data(&self, info: &AttachmentInfo) -> Result<&[u8], McapError> {
+        let (opcode, body, _) = self.frame_at(info.offset as usize, self.map.len())?;
+        match self.parse(opcode, body, info.offset)? {
+            Record::Attachment {
+                data: Cow::Borrowed(d),
+                ..
+            } => Ok(d),
+            _ => Err(self.malformed(info.offset, "no Attachment record at this offset".into())),
+        }
+    }
+
+    // --- internals -----------------------------------------------------------------------
+
+    fn malformed(&self, offset: u64, detail: String) -> McapError {
+        McapError::Malformed {
+            path: self.path.clone(),
+            offset,
+            detail,
+        }
+    }
+
+    fn truncated(&self, offset: u64, detail: String) -> McapError {
+        McapError::Truncated {
+            path: self.path.clone(),
+            offset,
+            detail,
+        }
+    }
+
+    fn parse<'a>(&self, opcode: u8, body: &'a [u8], offset: u64) -> Result<Record<'a>, McapError> {
+        mcap::parse_record(opcode, body).map_err(|source| McapError::Record {
+            path: self.path.clone(),
+            offset,
+            what: format!("{} record", opcode_name(opcode)),
+            source,
+        })
+    }
+
+    /// Reads the record frame at `pos` of the file, which must end by `limit`. Returns the
+    /// opcode, the body and the position after the record.
+    fn frame_at(&self, pos: usize, limit: usize) -> Result<(u8, &[u8], usize), McapError> {
+        let buf = &self.map[..limit.min(self.map.len())];
+        match frame(buf, pos) {
+            Ok(f) => Ok(f),
+            Err(FrameError::Short(detail)) => Err(self.truncated(pos as u64, detail)),
+            Err(FrameError::Bad(detail)) => Err(self.malformed(pos as u64, detail)),
+        }
+    }
+
+    /// File offset of a slice borrowed from the map.
+    fn offset_of(&self, slice: &[u8]) -> u64 {
+        (slice.as_ptr() as usize - self.map.as_ptr() as usize) as u64
+    }
+
+    fn header(&self) -> Result<mcap::records::Header, McapError> {
+        let (opcode, body, _) = self.frame_at(8, self.map.len())?;
+        match self.parse(opcode, body, 8)? {
+            Record::Header(h) => Ok(h),
+            other => Err(self.malformed(
+                8,
+                format!(
+                    "first record is {}, not Header",
+                    opcode_name(other.opcode())
+                ),
+            )),
+        }
+    }
+
+    fn index(&self) -> Result<Arc<Index>, String> {
+        self.index
+            .get_or_init(|| Index::load(self).map(Arc::new))
+            .clone()
+    }
+
+    fn indexed_summary(&self, index: &Index) -> Result<FileSummary, McapError> {
+        let header = self.header()?;
+        let mut metadata = Vec::new();
+        for mi in &index.summary.metadata_indexes {
+            let (opcode, body, _) = self.frame_at(mi.offset as usize, self.map.len())?;
+            match self.parse(opcode, body, mi.offset)? {
+                Record::Metadata(m) => metadata.push(MetadataInfo {
+                    offset: mi.offset,
+                    name: m.name,
+                    metadata: m.metadata,
+                }),
+                _ => {
+                    return Err(self.malformed(
+                        mi.offset,
+                        "MetadataIndex points to a record that is not Metadata".into(),
+                    ))
+                }
+            }
+        }
+        let attachments = index
+            .summary
+            .attachment_indexes
+            .iter()
+            .map(|a| AttachmentInfo {
+                offset: a.offset,
+                name: a.name.clone(),
+                media_type: a.media_type.clone(),
+                log_time: a.log_time,
+                create_time: a.create_time,
+                data_len: a.data_size,
+            })
+            .collect();
+        let mut chunks = ChunkSummary::default();
+        for ci in &index.chunk_indexes {
+            chunks.add(&ci.compression, ci.uncompressed_size, ci.compressed_size);
+        }
+        let channels = index
+            .channels
+            .values()
+            .map(|c| {
+                let st = index.stats.get(&c.id).copied().unwrap_or_default();
+                ChannelSummary {
+                    channel: c.clone(),
+                    message_count: st.count,
+                    first_log_time_ns: st.first,
+                    last_log_time_ns: st.last,
+                }
+            })
+            .collect();
+        let mut s = FileSummary {
+            indexed: true,
+            notes: Vec::new(),
+            profile: header.profile,
+            library: header.library,
+            schemas: index.schemas.values().cloned().collect(),
+            channels,
+            metadata,
+            attachments,
+            chunks,
+            statistics: index.summary.stats.clone(),
+            message_count: 0,
+            message_start_time_ns: None,
+            message_end_time_ns: None,
+        };
+        s.compute_totals();
+        Ok(s)
+    }
+
+    fn linear_summary(&self, reason: String) -> Result<FileSummary, McapError> {
+        let mut notes = vec![format!("summary section not used: {reason}; read linearly")];
+        let mut header: Option<mcap::records::Header> = None;
+        let mut schemas: BTreeMap<u16, Arc<SchemaInfo>> = BTreeMap::new();
+        let mut channel_recs: BTreeMap<u16, mcap::records::Channel> = BTreeMap::new();
+        let mut stats: HashMap<u16, ChanStats> = HashMap::new();
+        let mut metadata = Vec::new();
+        let mut attachments = Vec::new();
+        let mut chunks = ChunkSummary::default();
+        let mut statistics = None;
+        let mut seen_data_end = false;
+
+        let mut records = Records::new(self);
+        records.report_chunks = true;
+        for item in records {
+            let view = match item {
+                Ok(v) => v,
+                Err(e) if e.is_truncation() => {
+                    let place = if seen_data_end {
+                        "summary section"
+                    } else {
+                        "data section"
+                    };
+                    notes.push(format!("{place} is truncated: {e}"));
+                    break;
+                }
+                Err(e) => return Err(e),
+            };
+            let offset = view.offset;
+            match view.record {
+                Record::Header(h) if header.is_none() => header = Some(h),
+                Record::Schema { header: h, data } => {
+                    if let Some(prev) = schemas.get(&h.id) {
+                        if prev.name != h.name || prev.encoding != h.encoding || prev.data != *data
+                        {
+                            notes.push(format!(
+                                "byte {offset}: schema {} redefined with other content; kept the first",
+                                h.id
+                            ));
+                        }
+                        continue;
+                    }
+                    schemas.insert(
+                        h.id,
+                        Arc::new(SchemaInfo {
+                            id: h.id,
+                            name: h.name,
+                            encoding: h.encoding,
+                            data: data.into_owned(),
+                        }),
+                    );
+                }
+                Record::Channel(c) => {
+                    if let Some(prev) = channel_recs.get(&c.id) {
+                        if *prev != c {
+                            notes.push(format!(
+                                "byte {offset}: channel {} redefined with other content; kept the first",
+                                c.id
+                            ));
+                        }
+                        continue;
+                    }
+                    channel_recs.insert(c.id, c);
+                }
+                Record::Message { header: h, .. } => {
+                    if !channel_recs.contains_key(&h.channel_id) {
+                        return Err(McapError::UnknownChannel {
+                            path: self.path.clone(),
+                            offset,
+                            channel_id: h.channel_id,
+                            sequence: h.sequence,
+                        });
+                    }
+                    stats.entry(h.channel_id).or_default().add(h.log_time);
+                }
+                Record::Chunk { header: h, .. } => {
+                    chunks.add(&h.compression, h.uncompressed_size, h.compressed_size);
+                }
+                Record::Attachment {
+                    header: h, data, ..
+                } => attachments.push(AttachmentInfo {
+                    offset,
+                    name: h.name,
+                    media_type: h.media_type,
+                    log_time: h.log_time,
+                    create_time: h.create_time,
+                    data_len: data.len() as u64,
+                }),
+                Record::Metadata(m) => metadata.push(MetadataInfo {
+                    offset,
+                    name: m.name,
+                    metadata: m.metadata,
+                }),
+                Record::Statistics(st) => statistics = Some(st),
+                Record::DataEnd(_) if view.chunk_offset.is_none() => seen_data_end = true,
+                _ => {}
+            }
+        }
+        let header = header.ok_or_else(|| self.malformed(8, "no Header record".into()))?;
+        let channels = channel_recs
+            .into_values()
+            .map(|c| {
+                let st = stats.get(&c.id).copied().unwrap_or_default();
+                ChannelSummary {
+                    channel: Arc::new(link_channel(c, &schemas)),
+                    message_count: st.count,
+                    first_log_time_ns: st.first,
+                    last_log_time_ns: st.last,
+                }
+            })
+            .collect();
+        let mut s = FileSummary {
+            indexed: false,
+            notes,
+            profile: header.profile,
+            library: header.library,
+            schemas: schemas.into_values().collect(),
+            channels,
+            metadata,
+            attachments,
+            chunks,
+            statistics,
+            message_count: 0,
+            message_start_time_ns: None,
+            message_end_time_ns: None,
+        };
+        s.compute_totals();
+        Ok(s)
+    }
+}
+
+impl FileSummary {
+    fn compute_totals(&mut self) {
+        self.message_count = self.channels.iter().map(|c| c.message_count).sum();
+        self.message_start_time_ns = self
+            .channels
+            .iter()
+            .fold(None, |a, c| min_opt(a, c.first_log_time_ns));
+        self.message_end_time_ns = self
+            .channels
+            .iter()
+            .fold(None, |a, c| max_opt(a, c.last_log_time_ns));
+    }
+}
+
+impl ChunkSummary {
+    fn add(&mut self, compression: &str, uncompressed: u64, compressed: u64) {
+        if self.count == 0 {
+            self.target_chunk_size = Some(uncompressed);
+        }
+        self.count += 1;
+        if !self.compressions.iter().any(|c| c == compression) {
+            self.compressions.push(compression.to_string());
+        }
+        self.uncompressed_sizes.push(uncompressed);
+        self.compressed_sizes.push(compressed);
+    }
+}
+
+fn link_channel(
+    c: mcap::records::Channel,
+    schemas: &BTreeMap<u16, Arc<SchemaInfo>>,
+) -> ChannelInfo {
+    ChannelInfo {
+        id: c.id,
+        schema: if c.schema_id == 0 {
+            None
+        } else {
+            schemas.get(&c.schema_id).cloned()
+        },
+        topic: c.topic,
+        message_encoding: c.message_encoding,
+        schema_id: c.schema_id,
+        metadata: c.metadata,
+    }
+}
+
+fn min_opt(a: Option<u64>, b: Option<u64>) -> Option<u64> {
+    match (a, b) {
+        (Some(x), Some(y)) => Some(x.min(y)),
+        (x, None) => x,
+        (None, y) => y,
+    }
+}
+
+fn max_opt(a: Option<u64>, b: Option<u64>) -> Option<u64> {
+    match (a, b) {
+        (Some(x), Some(y)) => Some(x.max(y)),
+        (x, None) => x,
+        (None, y) => y,
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct ChanStats {
+    count: u64,
+    first: Option<u64>,
+    last: Option<u64>,
+}
+
+impl ChanStats {
+    fn add(&mut self, t: u64) {
+        self.count += 1;
+        self.first = Some(self.first.map_or(t, |f| f.min(t)));
+        self.last = Some(self.last.map_or(t, |l| l.max(t)));
+    }
+}
+
+pub(crate) fn opcode_name(op: u8) -> &'static str {
+    match op {
+        op::HEADER => "Header",
+        op::FOOTER => "Footer",
+        op::SCHEMA => "Schema",
+        op::CHANNEL => "Channel",
+        op::MESSAGE => "Message",
+        op::CHUNK => "Chunk",
+        op::MESSAGE_INDEX => "MessageIndex",
+        op::CHUNK_INDEX => "ChunkIndex",
+        op::ATTACHMENT => "Attachment",
+        op::ATTACHMENT_INDEX => "AttachmentIndex",
+        op::STATISTICS => "Statistics",
+        op::METADATA => "Metadata",
+        op::METADATA_INDEX => "MetadataIndex",
+        op::SUMMARY_OFFSET => "SummaryOffset",
+        op::DATA_END => "DataEnd",
+        0x80..=0xff => "private",
+        _ => "unknown",
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Framing and CRC
+
+enum FrameError {
+    /// Not enough bytes left.
+    Short(String),
+    /// Invalid frame.
+    Bad(String),
+}
+
+/// The record frame at `pos` of `buf`: (opcode, body, position after the record).
+fn frame(buf: &[u8], pos: usize) -> Result<(u8, &[u8], usize), FrameError> {
+    let left = buf.len().saturating_sub(pos);
+    if left < FRAME_HEADER {
+        return Err(FrameError::Short(format!(
+            "{left} bytes left, a record needs at least {FRAME_HEADER}"
+        )));
+    }
+    let opcode = buf[pos];
+    if opcode == 0 {
+        return Err(FrameError::Bad("invalid opcode 0x00".into()));
+    }
+    let len = u64::from_le_bytes(buf[pos + 1..pos + FRAME_HEADER].try_into().unwrap());
+    let avail = (left - FRAME_HEADER) as u64;
+    if len > avail {
+        return Err(FrameError::Short(format!(
+            "{} record of {len} bytes, only {avail} bytes left",
+            opcode_name(opcode)
+        )));
+    }
+    let start = pos + FRAME_HEADER;
+    let end = start + len as usize;
+    Ok((opcode, &buf[start..end], end))
+}
+
+const CRC_TABLE: [[u32; 256]; 8] = {
+    let mut t = [[0u32; 256]; 8];
+    let mut i = 0;
+    while i < 256 {
+        let mut c = i as u32;
+        let mut k = 0;
+        while k < 8 {
+            c = if c & 1 != 0 {
+                0xEDB8_8320 ^ (c >> 1)
+            } else {
+                c >> 1
+            };
+            k += 1;
+        }
+        t[0][i] = c;
+        i += 1;
+    }
+    let mut i = 0;
+    while i < 256 {
+        let mut s = 1;
+        while s < 8 {
+            t[s][i] = (t[s - 1][i] >> 8) ^ t[0][(t[s - 1][i] & 0xff) as usize];
+            s += 1;
+        }
+        i += 1;
+    }
+    t
+};
+
+/// CRC-32 (IEEE, the zlib polynomial), slicing-by-8.
+pub(crate) fn crc32(data: &[u8]) -> u32 {
+    let mut c = !0u32;
+    let mut chunks = data.chunks_exact(8);
+    for b in &mut chunks {
+        let lo = c ^ u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        c = CRC_TABLE[7][(lo & 0xff) as usize]
+            ^ CRC_TABLE[6][((lo >> 8) & 0xff) as usize]
+            ^ CRC_TABLE[5][((lo >> 16) & 0xff) as usize]
+            ^ CRC_TABLE[4][(lo >> 24) as usize]
+            ^ CRC_TABLE[3][b[4] as usize]
+            ^ CRC_TABLE[2][b[5] as usize]
+            ^ CRC_TABLE[1][b[6] as usize]
+            ^ CRC_TABLE[0][b[7] as usize];
+    }
+    for &b in chunks.remainder() {
+        c = CRC_TABLE[0][((c ^ b as u32) & 0xff) as usize] ^ (c >> 8);
+    }
+    !c
+}
+
+// ---------------------------------------------------------------------------------------------
+// Chunk contents
+
+enum ChunkRecords<'a> {
+    /// Uncompressed: records framed here, borrowing from the map.
+    Plain {
+        file: &'a McapFile,
+        chunk_offset: u64,
+        buf: &'a [u8],
+        base: u64,
+        pos: usize,
+    },
+    /// Compressed: the crate's chunk reader (owned records).
+    Compressed {
+        file: &'a McapFile,
+        chunk_offset: u64,
+        reader: Box<mcap::read::ChunkReader<'a>>,
+    },
+}
+
+impl<'a> ChunkRecords<'a> {
+    fn new(
+        file: &'a McapFile,
+        chunk_offset: u64,
+        header: ChunkHeader,
+        data: &'a [u8],
+    ) -> Result<Self, McapError> {
+        if header.compression.is_empty() {
+            if data.len() as u64 != header.uncompressed_size {
+                return Err(file.malformed(
+                    chunk_offset,
+                    format!(
+                        "uncompressed chunk holds {} bytes, header says uncompressed_size {}",
+                        data.len(),
+                        header.uncompressed_size
+                    ),
+                ));
+            }
+            if header.uncompressed_crc != 0 {
+                let crc = crc32(data);
+                if crc != header.uncompressed_crc {
+                    return Err(file.malformed(
+                        chunk_offset,
+                        format!(
+                            "chunk CRC mismatch: stored {:08x}, computed {crc:08x}",
+                            header.uncompressed_crc
+                        ),
+                    ));
+                }
+            }
+            Ok(ChunkRecords::Plain {
+                file,
+                chunk_offset,
+                base: file.offset_of(data),
+                buf: data,
+                pos: 0,
+            })
+        } else {
+            let compression = header.compression.clone();
+            let reader =
+                mcap::read::ChunkReader::new(header, data).map_err(|source| McapError::Record {
+                    path: file.path.clone(),
+                    offset: chunk_offset,
+                    what: format!("chunk with compression {compression:?}"),
+                    source,
+                })?;
+            Ok(ChunkRecords::Compressed {
+                file,
+                chunk_offset,
+                reader: Box::new(reader),
+            })
+        }
+    }
+
+    fn chunk_offset(&self) -> u64 {
+        match self {
+            ChunkRecords::Plain { chunk_offset, .. }
+            | ChunkRecords::Compressed { chunk_offset, .. } => *chunk_offset,
+        }
+    }
+}
+
+impl<'a> Iterator for ChunkRecords<'a> {
+    /// (record offset, record)
+    type Item = Result<(u64, Record<'a>), McapError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        let (file, chunk_offset, offset, record) = match self {
+            ChunkRecords::Plain {
+                file,
+                chunk_offset,
+                buf,
+                base,
+                pos,
+            } => {
+                if *pos >= buf.len() {
+                    return None;
+                }
+                let offset = *base + *pos as u64;
+                let (opcode, body, next) = match frame(buf, *pos) {
+                    Ok(f) => f,
+                    Err(FrameError::Short(d) | FrameError::Bad(d)) => {
+                        *pos = buf.len();
+                        return Some(Err(
+                            file.malformed(offset, format!("in chunk at byte {chunk_offset}: {d}"))
+                        ));
+                    }
+                };
+                *pos = next;
+                match file.parse(opcode, body, offset) {
+                    Ok(r) => (*file, *chunk_offset, offset, r),
+                    Err(e) => {
+                        *pos = buf.len();
+                        return Some(Err(e));
+                    }
+                }
+            }
+            ChunkRecords::Compressed {
+                file,
+                chunk_offset,
+                reader,
+            } => match reader.next()? {
+                Ok(r) => (*file, *chunk_offset, *chunk_offset, r),
+                Err(source) => {
+                    return Some(Err(McapError::Record {
+                        path: file.path.clone(),
+                        offset: *chunk_offset,
+                        what: "reading compressed chunk".into(),
+                        source,
+                    }))
+                }
+            },
+        };
+        if let Record::Chunk { .. } = record {
+            return Some(Err(file.malformed(
+                offset,
+                format!("Chunk record inside the chunk at byte {chunk_offset}"),
+            )));
+        }
+        Some(Ok((offset, record)))
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Linear record iteration
+
+struct Records<'a> {
+    file: &'a McapFile,
+    pos: usize,
+    chunk: Option<ChunkRecords<'a>>,
+    after_footer: bool,
+    done: bool,
+    /// Also yield Chunk records (with their compressed data, before their contents); used by
+    /// the linear summary to see chunk headers.
+    report_chunks: bool,
+}
+
+impl<'a> Records<'a> {
+    fn new(file: &'a McapFile) -> Self {
+        Self {
+            file,
+            pos: MAGIC.len(),
+            chunk: None,
+            after_footer: false,
+            done: false,
+            report_chunks: false,
+        }
+    }
+
+    fn fail(&mut self, e: McapError) -> Option<Result<RecordView<'a>, McapError>> {
+        self.done = true;
+        self.chunk = None;
+        Some(Err(e))
+    }
+}
+
+impl<'a> Iterator for Records<'a> {
+    type Item = Result<RecordView<'a>, McapError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            if self.done {
+                return None;
+            }
+            if let Some(chunk) = &mut self.chunk {
+                let chunk_offset = chunk.chunk_offset();
+                match chunk.next() {
+                    Some(Ok((_, Record::MessageIndex(_)))) => continue,
+                    Some(Ok((offset, record))) => {
+                        return Some(Ok(RecordView {
+                            offset,
+                            chunk_offset: Some(chunk_offset),
+                            record,
+                        }))
+                    }
+                    Some(Err(e)) => return self.fail(e),
+                    None => {
+                        self.chunk = None;
+                        continue;
+                    }
+                }
+            }
+            let file = self.file;
+            let len = file.map.len();
+            if self.after_footer {
+                self.done = true;
+                let rest = &file.map[self.pos..];
+                if rest.len() < MAGIC.len() {
+                    return Some(Err(file.truncated(
+                        self.pos as u64,
+                        format!(
+                            "{} bytes after the Footer, the end magic needs 8",
+                            rest.len()
+                        ),
+                    )));
+                }
+                if &rest[..8] != MAGIC {
+                    return Some(Err(McapError::BadMagic {
+                        path: file.path.clone(),
+                        offset: self.pos as u64,
+                        detail: "no end magic after the Footer".into(),
+                    }));
+                }
+                if rest.len() > 8 {
+                    return Some(Err(file.malformed(
+                        self.pos as u64 + 8,
+                        format!("{} bytes after the end magic", rest.len() - 8),
+                    )));
+                }
+                return None;
+            }
+            let offset = self.pos;
+            if offset >= len {
+                self.done = true;
+                return Some(Err(file.truncated(
+                    offset as u64,
+                    "file ends without a Footer record and end magic".into(),
+                )));
+            }
+            let (opcode, body, next) = match file.frame_at(offset, len) {
+                Ok(f) => f,
+                Err(e) => return self.fail(e),
+            };
+            self.pos = next;
+            let record = match file.parse(opcode, body, offset as u64) {
+                Ok(r) => r,
+                Err(e) => return self.fail(e),
+            };
+            match record {
+                Record::Chunk { header, data } => {
+                    let data: &'a [u8] = match data {
+                        Cow::Borrowed(d) => d,
+                        Cow::Owned(_) => unreachable!("parse_record borrows chunk data"),
+                    };
+                    match ChunkRecords::new(file, offset as u64, header.clone(), data) {
+                        Ok(c) => self.chunk = Some(c),
+                        Err(e) => return self.fail(e),
+                    }
+                    if self.report_chunks {
+                        return Some(Ok(RecordView {
+                            offset: offset as u64,
+                            chunk_offset: None,
+                            record: Record::Chunk {
+                                header,
+                                data: Cow::Borrowed(data),
+                            },
+                        }));
+                    }
+                    continue;
+                }
+                Record::MessageIndex(_) => continue,
+                Record::Footer(_) => self.after_footer = true,
+                _ => {}
+            }
+            return Some(Ok(RecordView {
+                offset: offset as u64,
+                chunk_offset: None,
+                record,
+            }));
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The summary section
+
+/// A summary section that was checked to describe the whole file.
+#[derive(Debug)]
+struct Index {
+    summary: mcap::Summary,
+    /// Sorted by chunk_start_offset.
+    chunk_indexes: Vec<ChunkIndex>,
+    schemas: BTreeMap<u16, Arc<SchemaInfo>>,
+    channels: BTreeMap<u16, Arc<ChannelInfo>>,
+    /// Per channel, from the message indexes (or the chunk contents where a chunk has none).
+    stats: HashMap<u16, ChanStats>,
+}
+
+impl Index {
+    /// Reads the summary section and checks it against itself and the file; `Err` says why it
+    /// cannot stand in for a linear scan.
+    fn load(file: &McapFile) -> Result<Index, String> {
+        let buf: &[u8] = &file.map;
+        let len = buf.len();
+        if len < MAGIC.len() + FOOTER_RECORD_LEN + MAGIC.len() {
+            return Err("file too short for a Footer".into());
+        }
+        if &buf[len - 8..] != MAGIC {
+            return Err("no end magic (file truncated?)".into());
+        }
+        let footer_pos = len - 8 - FOOTER_RECORD_LEN;
+        if buf[footer_pos] != op::FOOTER {
+            return Err(format!("no Footer record at byte {footer_pos}"));
+        }
+        let body = &buf[footer_pos + FRAME_HEADER..len - 8];
+        let summary_start = u64::from_le_bytes(body[0..8].try_into().unwrap());
+        let summary_crc = u32::from_le_bytes(body[16..20].try_into().unwrap());
+        if summary_start == 0 {
+            return Err("file has no summary section".into());
+        }
+        if summary_start < 8 || summary_start > footer_pos as u64 {
+            return Err(format!("summary_start {summary_start} is outside the file"));
+        }
+        if summary_crc != 0 {
+            let crc = crc32(&buf[summary_start as usize..footer_pos + FRAME_HEADER + 16]);
+            if crc != summary_crc {
+                return Err(format!(
+                    "summary CRC mismatch: stored {summary_crc:08x}, computed {crc:08x}"
+                ));
+            }
+        }
+        let summary = match mcap::Summary::read(buf) {
+            Ok(Some(s)) => s,
+            Ok(None) => return Err("file has no summary section".into()),
+            Err(e) => return Err(format!("summary section unreadable: {e}")),
+        };
+        let Some(st) = summary.stats.clone() else {
+            return Err(
+                "summary has no Statistics record, so it cannot be checked for completeness".into(),
+            );
+        };
+        // Statistics counts are a floor, not an exact figure: libmcap (rosbag2) counts only the
+        // schemas and channels it wrote into the data section (those with messages), while its
+        // summary repeats all of them, e.g. ros2/rosbag2 only_topics.mcap: 1 stated, 3 held.
+        // A summary holding fewer than stated is incomplete. Chunks must match exactly (the
+        // message-count check below relies on every chunk being indexed).
+        let at_least = |what: &str, stated: u64, found: usize| -> Result<(), String> {
+            if (found as u64) < stated {
+                Err(format!(
+                    "Statistics count {stated} {what} but the summary holds only {found}"
+                ))
+            } else {
+                Ok(())
+            }
+        };
+        at_least("schemas", st.schema_count as u64, summary.schemas.len())?;
+        at_least("channels", st.channel_count as u64, summary.channels.len())?;
+        at_least(
+            "attachments (AttachmentIndex)",
+            st.attachment_count as u64,
+            summary.attachment_indexes.len(),
+        )?;
+        at_least(
+            "metadata (MetadataIndex)",
+            st.metadata_count as u64,
+            summary.metadata_indexes.len(),
+        )?;
+        if st.chunk_count as usize != summary.chunk_indexes.len() {
+            return Err(format!(
+                "Statistics count {} chunks but the summary indexes {}",
+                st.chunk_count,
+                summary.chunk_indexes.len()
+            ));
+        }
+
+        let schemas: BTreeMap<u16, Arc<SchemaInfo>> = summary
+            .schemas
+            .values()
+            .map(|s| {
+                (
+                    s.id,
+                    Arc::new(SchemaInfo {
+                        id: s.id,
+                        name: s.name.clone(),
+                        encoding: s.encoding.clone(),
+                        data: s.data.to_vec(),
+                    }),
+                )
+            })
+            .collect();
+        let channels: BTreeMap<u16, Arc<ChannelInfo>> = summary
+            .channels
+            .values()
+            .map(|c| {
+                (
+                    c.id,
+                    Arc::new(ChannelInfo {
+                        id: c.id,
+                        topic: c.topic.clone(),
+                        message_encoding: c.message_encoding.clone(),
+                        schema_id: c.schema.as_ref().map_or(0, |s| s.id),
+                        metadata: c.metadata.clone(),
+                        schema: c.schema.as_ref().and_then(|s| schemas.get(&s.id).cloned()),
+                    }),
+                )
+            })
+            .collect();
+
+        let mut chunk_indexes = summary.chunk_indexes.clone();
+        chunk_indexes.sort_by_key(|c| c.chunk_start_offset);
+        let mut stats: HashMap<u16, ChanStats> = HashMap::new();
+        for ci in &chunk_indexes {
+            let at = ci.chunk_start_offset;
+            let end = at.checked_add(ci.chunk_length);
+            if at < 8 || end.is_none_or(|e| e > summary_start) || buf[at as usize] != op::CHUNK {
+                return Err(format!("ChunkIndex points to no Chunk record at byte {at}"));
+            }
+            for ch in ci.message_index_offsets.keys() {
+                if !channels.contains_key(ch) {
+                    return Err(format!(
+                        "chunk at byte {at} indexes channel {ch}, which the summary lacks"
+                    ));
+                }
+            }
+            if ci.message_index_offsets.is_empty() {
+                // No message indexes: count from the chunk contents.
+                let chunk = file
+                    .chunk_at(ci)
+                    .map_err(|e| format!("chunk unreadable: {e}"))?;
+                for item in chunk {
+                    match item {
+                        Ok((_, Record::Message { header, .. })) => stats
+                            .entry(header.channel_id)
+                            .or_default()
+                            .add(header.log_time),
+                        Ok(_) => {}
+                        Err(e) => return Err(format!("chunk unreadable: {e}")),
+                    }
+                }
+            } else {
+                for (&ch, &off) in &ci.message_index_offsets {
+                    let (opcode, body, _) = file
+                        .frame_at(off as usize, summary_start as usize)
+                        .map_err(|e| format!("message index unreadable: {e}"))?;
+                    match file.parse(opcode, body, off) {
+                        Ok(Record::MessageIndex(mi)) if mi.channel_id == ch => {
+                            let s = stats.entry(ch).or_default();
+                            for e in &mi.records {
+                                s.add(e.log_time);
+                            }
+                        }
+                        Ok(_) => {
+                            return Err(format!("no MessageIndex for channel {ch} at byte {off}"))
+                        }
+                        Err(e) => return Err(format!("message index unreadable: {e}")),
+                    }
+                }
+            }
+        }
+        for ch in stats.keys() {
+            if !channels.contains_key(ch) {
+                return Err(format!(
+                    "chunks hold messages on channel {ch}, which the summary lacks"
+                ));
+            }
+        }
+        let total: u64 = stats.values().map(|s| s.count).sum();
+        if total != st.message_count {
+            return Err(format!(
+                "Statistics count {} messages, the chunk indexes {total} (messages outside chunks?)",
+                st.message_count
+            ));
+        }
+        if !st.channel_message_counts.is_empty() {
+            for (&ch, s) in &stats {
+                let stated = st.channel_message_counts.get(&ch).copied().unwrap_or(0);
+                if stated != s.count {
+                    return Err(format!(
+                        "Statistics count {stated} messages on channel {ch}, the indexes {}",
+                        s.count
+                    ));
+                }
+            }
+        }
+        Ok(Index {
+            summary,
+            chunk_indexes,
+            schemas,
+            channels,
+            stats,
+        })
+    }
+}
+
+impl McapFile {
+    /// The contents of the chunk a ChunkIndex points to.
+    fn chunk_at(&self, ci: &ChunkIndex) -> Result<ChunkRecords<'_>, McapError> {
+        let at = ci.chunk_start_offset;
+        let limit = at
+            .saturating_add(ci.chunk_length)
+            .min(self.map.len() as u64) as usize;
+        let (opcode, body, _) = self.frame_at(at as usize, limit)?;
+        if opcode != op::CHUNK {
+            return Err(self.malformed(
+                at,
+                format!("ChunkIndex points to a {} record", opcode_name(opcode)),
+            ));
+        }
+        match self.parse(opcode, body, at)? {
+            Record::Chunk {
+                header,
+                data: Cow::Borrowed(data),
+            } => ChunkRecords::new(self, at, header, data),
+            _ => Err(self.malformed(at, "ChunkIndex points to no Chunk record".into())),
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Messages
+
+enum Messages<'a> {
+    Indexed(IndexedMessages<'a>),
+    Linear(LinearMessages<'a>),
+}
+
+impl<'a> Iterator for Messages<'a> {
+    type Item = Result<MessageView<'a>, McapError>;
+    fn next(&mut self) -> Option<Self::Item> {
+        match self {
+            Messages::Indexed(m) => m.next(),
+            Messages::Linear(m) => m.next(),
+        }
+    }
+}
+
+struct IndexedMessages<'a> {
+    file: &'a McapFile,
+    index: Arc<Index>,
+    filter: MessageFilter,
+    /// Channel ids whose topic passes the filter.
+    wanted: HashSet<u16>,
+    /// Selected chunk indexes (positions in index.chunk_indexes), in file order.
+    chunks: std::vec::IntoIter<usize>,
+    current: Option<ChunkRecords<'a>>,
+    done: bool,
+}
+
+impl<'a> IndexedMessages<'a> {
+    fn new(file: &'a McapFile, index: Arc<Index>, filter: MessageFilter) -> Self {
+        let wanted: HashSet<u16> = index
+            .channels
+            .values()
+            .filter(|c| filter.topic_ok(&c.topic))
+            .map(|c| c.id)
+            .collect();
+        let chunks: Vec<usize> = index
+            .chunk_indexes
+            .iter()
+            .enumerate()
+            .filter(|(_, ci)| {
+                filter.range_overlaps(ci.message_start_time, ci.message_end_time)
+                    && (ci.message_index_offsets.is_empty()
+                        || ci.message_index_offsets.keys().any(|c| wanted.contains(c)))
+            })
+            .map(|(i, _)| i)
+            .collect();
+        Self {
+            file,
+            index,
+            filter,
+            wanted,
+            chunks: chunks.into_iter(),
+            current: None,
+            done: false,
+        }
+    }
+}
+
+impl<'a> Iterator for IndexedMessages<'a> {
+    type Item = Result<MessageView<'a>, McapError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            if self.done {
+                return None;
+            }
+            if let Some(chunk) = &mut self.current {
+                match chunk.next() {
+                    None => self.current = None,
+                    Some(Err(e)) => {
+                        self.done = true;
+                        return Some(Err(e));
+                    }
+                    Some(Ok((offset, Record::Message { header, data }))) => {
+                        if !self.wanted.contains(&header.channel_id)
+                            || !self.filter.time_ok(header.log_time)
+                        {
+                            continue;
+                        }
+                        let Some(channel) = self.index.channels.get(&header.channel_id) else {
+                            self.done = true;
+                            return Some(Err(McapError::UnknownChannel {
+                                path: self.file.path.clone(),
+                                offset,
+                                channel_id: header.channel_id,
+                                sequence: header.sequence,
+                            }));
+                        };
+                        return Some(Ok(MessageView {
+                            channel: channel.clone(),
+                            sequence: header.sequence,
+                            log_time: header.log_time,
+                            publish_time: header.publish_time,
+                            data,
+                            offset,
+                        }));
+                    }
+                    Some(Ok(_)) => {}
+                }
+                continue;
+            }
+            let i = self.chunks.next()?;
+            match self.file.chunk_at(&self.index.chunk_indexes[i]) {
+                Ok(c) => self.current = Some(c),
+                Err(e) => {
+                    self.done = true;
+                    return Some(Err(e));
+                }
+            }
+        }
+    }
+}
+
+struct LinearMessages<'a> {
+    records: Records<'a>,
+    filter: MessageFilter,
+    schemas: BTreeMap<u16, Arc<SchemaInfo>>,
+    channels: HashMap<u16, Arc<ChannelInfo>>,
+    done: bool,
+}
+
+impl<'a> LinearMessages<'a> {
+    fn new(file: &'a McapFile, filter: MessageFilter) -> Self {
+        Self {
+            records: Records::new(file),
+            filter,
+            schemas: BTreeMap::new(),
+            channels: HashMap::new(),
+            done: false,
+        }
+    }
+}
+
+impl<'a> Iterator for LinearMessages<'a> {
+    type Item = Result<MessageView<'a>, McapError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        while !self.done {
+            let view = match self.records.next()? {
+                Ok(v) => v,
+                Err(e) => {
+                    self.done = true;
+                    return Some(Err(e));
+                }
+            };
+            let offset = view.offset;
+            match view.record {
+                Record::Schema { header, data } => {
+                    self.schemas.entry(header.id).or_insert_with(|| {
+                        Arc::new(SchemaInfo {
+                            id: header.id,
+                            name: header.name,
+                            encoding: header.encoding,
+                            data: data.into_owned(),
+                        })
+                    });
+                }
+                Record::Channel(c) if !self.channels.contains_key(&c.id) => {
+                    let info = link_channel(c, &self.schemas);
+                    self.channels.insert(info.id, Arc::new(info));
+                }
+                Record::Message { header, data } => {
+                    let Some(channel) = self.channels.get(&header.channel_id) else {
+                        self.done = true;
+                        return Some(Err(McapError::UnknownChannel {
+                            path: self.records.file.path.clone(),
+                            offset,
+                            channel_id: header.channel_id,
+                            sequence: header.sequence,
+                        }));
+                    };
+                    if self.filter.topic_ok(&channel.topic) && self.filter.time_ok(header.log_time)
+                    {
+                        return Some(Ok(MessageView {
+                            channel: channel.clone(),
+                            sequence: header.sequence,
+                            log_time: header.log_time,
+                            publish_time: header.publish_time,
+                            data,
+                            offset,
+                        }));
+                    }
+                }
+                // The data section ends here; what follows (a summary, maybe damaged) holds no
+                // messages.
+                Record::DataEnd(_) if view.chunk_offset.is_none() => self.done = true,
+                Record::Footer(_) => self.done = true,
+                _ => {}
+            }
+        }
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn crc32_known_values() {
+        assert_eq!(crc32(b""), 0);
+        assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
+        let long: Vec<u8> = (0..1000u32).map(|i| (i * 7 + 3) as u8).collect();
+        let mut slow = !0u32;
+        for &b in &long {
+            slow = CRC_TABLE[0][((slow ^ b as u32) & 0xff) as usize] ^ (slow >> 8);
+        }
+        assert_eq!(crc32(&long), !slow);
+    }
+
+    #[test]
+    fn filter_ranges() {
+        let f = MessageFilter::all().time_range(Some(10), Some(20));
+        assert!(f.time_ok(10) && f.time_ok(19) && !f.time_ok(20) && !f.time_ok(9));
+        assert!(f.range_overlaps(0, 10) && f.range_overlaps(19, 30) && !f.range_overlaps(20, 30));
+        assert!(!f.range_overlaps(0, 9));
+    }
+}
