@@ -4,10 +4,11 @@
 use std::path::Path;
 
 use scizor_episode::{Driver, Probe};
+use scizor_mcap::McapDriver;
 use scizor_rlds::RldsDriver;
 use scizor_robomimic::RobomimicDriver;
 
-static DRIVERS: &[&dyn Driver] = &[&RobomimicDriver, &RldsDriver];
+static DRIVERS: &[&dyn Driver] = &[&RobomimicDriver, &RldsDriver, &McapDriver];
 
 pub fn drivers() -> &'static [&'static dyn Driver] {
     DRIVERS

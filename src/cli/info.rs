@@ -47,19 +47,43 @@ pub fn run(args: Args) -> CliResult {
             "attributes": info.attributes.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
             "episode_keys": source.episodes().iter().map(|e| &e.key).collect::<Vec<_>>(),
             "episode_lengths": lengths,
+            "topics": info.topics,
         }));
         return Ok(ExitCode::SUCCESS);
     }
     let fps = info.fps.map(|f| format!("{f} Hz ({})", info.fps_source)).unwrap_or_else(|| "unknown fps".into());
-    println!("{}: {}, {} episodes, {} steps, {}, {}", info.path.display(), info.format, lengths.len(), steps, fps, human_bytes(info.size_bytes));
-    if let (Some(min), Some(max)) = (lengths.iter().min(), lengths.iter().max()) {
+    if !info.topics.is_empty() {
+        // A recording: one item of messages until a mapping makes episodes of it.
+        println!("{}: {}, {} messages on {} topics, {}", info.path.display(), info.format, steps, info.topics.len(), human_bytes(info.size_bytes));
+    } else {
+        println!("{}: {}, {} episodes, {} steps, {}, {}", info.path.display(), info.format, lengths.len(), steps, fps, human_bytes(info.size_bytes));
+    }
+    if let (true, Some(min), Some(max)) = (info.topics.is_empty(), lengths.iter().min(), lengths.iter().max()) {
         println!("episode length: min {min}, mean {:.1}, max {max}", steps as f64 / lengths.len() as f64);
     }
     if !info.subsets.is_empty() {
         let subsets: Vec<String> = info.subsets.iter().map(|(k, n)| format!("{k} ({n})")).collect();
         println!("subsets: {}", subsets.join(", "));
     }
-    println!("features (per step):");
+    if !info.topics.is_empty() {
+        let width = info.topics.iter().map(|t| t.topic.len()).max().unwrap_or(0);
+        let schema_width = info.topics.iter().map(|t| t.schema_name.len()).max().unwrap_or(0);
+        println!("topics:");
+        for t in &info.topics {
+            let span = match (t.first_log_time_ns, t.last_log_time_ns) {
+                (Some(a), Some(b)) if t.message_count > 1 => {
+                    let seconds = (b - a) as f64 / 1e9;
+                    let rate = if seconds > 0.0 { format!(", {:.1} Hz", (t.message_count - 1) as f64 / seconds) } else { String::new() };
+                    format!("{seconds:.3} s{rate}")
+                }
+                _ => "-".into(),
+            };
+            println!("  {:width$}  {:schema_width$}  {:6}  {:>7} msgs  {span}", t.topic, t.schema_name, t.message_encoding, t.message_count);
+        }
+    }
+    if !info.features.is_empty() {
+        println!("features (per step):");
+    }
     let width = info.features.iter().map(|f| f.key.len()).max().unwrap_or(0);
     for f in &info.features {
         let dtype = f.dtype.map(|d| d.to_string()).unwrap_or_else(|| "-".into());

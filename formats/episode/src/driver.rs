@@ -70,6 +70,20 @@ pub struct DatasetInfo {
     /// The per-step feature holding the commanded action, and how to read it, so the
     /// pipeline can derive the 7-DoF delta end-effector view without knowing the format.
     pub action: Option<ActionInfo>,
+    /// The message streams of a recording (MCAP topics), empty for episode formats.
+    pub topics: Vec<TopicInfo>,
+}
+
+/// One message stream of a recording: what a user needs to write a topic mapping.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct TopicInfo {
+    pub topic: String,
+    pub schema_name: String,
+    pub message_encoding: String,
+    pub message_count: u64,
+    /// None for a topic without messages.
+    pub first_log_time_ns: Option<u64>,
+    pub last_log_time_ns: Option<u64>,
 }
 
 /// How a dataset's native actions are encoded.

@@ -226,6 +226,7 @@ impl RldsSource {
                 .collect(),
             size_bytes: splits.iter().flat_map(|s| &s.shards).map(|s| s.bytes.len() as u64).sum(),
             action,
+            topics: Vec::new(),
         };
         let reference = match root.parent() {
             Some(name_dir) => reference_scores::read(name_dir)?,

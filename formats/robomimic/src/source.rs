@@ -63,6 +63,7 @@ impl RobomimicSource {
             size_bytes: std::fs::metadata(path).map(|m| m.len()).unwrap_or(0),
             // robomimic's actions are robosuite OSC_POSE deltas (format-robomimic-hdf5.md §5).
             action: Some(ActionInfo { key: "actions".into(), convention: ActionConvention::OscPoseDelta }),
+            topics: Vec::new(),
         };
         Ok(Self { path: path.to_path_buf(), file, demos, data_extras, entries, info })
     }
