@@ -75,7 +75,7 @@ pub struct DatasetInfo {
 }
 
 /// One message stream of a recording: what a user needs to write a topic mapping.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize)]
 pub struct TopicInfo {
     pub topic: String,
     pub schema_name: String,

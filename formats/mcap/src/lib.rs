@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 use scizor_episode::{
     DatasetInfo, Driver, DriverError, Episode, EpisodeEntry, EpisodeScores, Probe, Segment, Sink, SinkOptions, SinkReport,
-    Source, TopicInfo, Violation,
+    Source, Violation,
 };
 
 use records::{FileSummary, McapFile};
@@ -41,18 +41,7 @@ impl McapSource {
         let error = |e: records::McapError| DriverError::new(path, e.to_string());
         let file = McapFile::open(path).map_err(error)?;
         let summary = file.summary().map_err(error)?;
-        let topics = summary
-            .topic_infos()
-            .into_iter()
-            .map(|t| TopicInfo {
-                topic: t.topic,
-                schema_name: t.schema_name,
-                message_encoding: t.message_encoding,
-                message_count: t.message_count,
-                first_log_time_ns: t.first_log_time_ns,
-                last_log_time_ns: t.last_log_time_ns,
-            })
-            .collect();
+        let topics = summary.topic_infos();
         let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         let info = DatasetInfo {
             format: "mcap".into(),

@@ -27,7 +27,6 @@ use std::sync::{Arc, OnceLock};
 
 use mcap::records::{op, ChunkHeader, ChunkIndex};
 use memmap2::Mmap;
-use serde::Serialize;
 
 pub use mcap::records::{Record, Statistics};
 
@@ -246,16 +245,9 @@ pub struct FileSummary {
     pub message_end_time_ns: Option<u64>,
 }
 
-/// One topic, as printed by `info FILE.mcap --json`.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
-pub struct TopicInfo {
-    pub topic: String,
-    pub schema_name: String,
-    pub message_encoding: String,
-    pub message_count: u64,
-    pub first_log_time_ns: Option<u64>,
-    pub last_log_time_ns: Option<u64>,
-}
+/// One topic, as printed by `info FILE.mcap --json`: the neutral model's type, so `info`
+/// shows it without knowing MCAP.
+pub use scizor_episode::TopicInfo;
 
 impl FileSummary {
     /// One entry per topic, sorted by topic. A topic carried by several channels (allowed by

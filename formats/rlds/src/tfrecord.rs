@@ -81,7 +81,7 @@ pub fn scan(bytes: &[u8]) -> Result<Vec<RecordSpan>, FramingError> {
             return Err(FramingError::LengthCrc { index, offset, stored, computed });
         }
         let len = u64::from_le_bytes(header[..8].try_into().expect("8 bytes"));
-        let needed = len.checked_add(FRAMING_BYTES).unwrap_or(u64::MAX);
+        let needed = len.saturating_add(FRAMING_BYTES);
         if needed > left {
             return Err(FramingError::Truncated { index, offset, needed, available: left });
         }
@@ -92,7 +92,7 @@ pub fn scan(bytes: &[u8]) -> Result<Vec<RecordSpan>, FramingError> {
 }
 
 /// The payload of a listed record, its CRC checked.
-pub fn payload<'a>(bytes: &'a [u8], index: usize, span: RecordSpan) -> Result<&'a [u8], FramingError> {
+pub fn payload(bytes: &[u8], index: usize, span: RecordSpan) -> Result<&[u8], FramingError> {
     let start = span.payload_start() as usize;
     let end = start + span.len as usize;
     let data = &bytes[start..end];
@@ -156,7 +156,7 @@ mod tests {
         let crc = crc32c::crc32c(b"123456789");
         let masked = masked_crc(b"123456789");
         let r = masked.wrapping_sub(MASK_DELTA);
-        assert_eq!((r >> 17) | (r << 15), crc, "unmask undoes the mask");
+        assert_eq!(r.rotate_left(15), crc, "unmask undoes the mask (TF writes it as (r >> 17) | (r << 15))");
     }
 
     #[test]
