@@ -95,3 +95,87 @@ fn what_needs_a_topic_mapping_is_refused_clearly() {
     assert!(run.stderr.contains("needs a topic mapping"), "{}", run.stderr);
     assert!(!dir.path().join("x.hdf5").exists());
 }
+
+const SENSORS_MAPPING: &str = r#"
+[time]
+reference_topic = "/battery_state"
+max_age_ms = 150
+[features]
+"observation/voltage" = { topic = "/battery_state", field = "voltage" }
+"observation/pressure" = { topic = "/fluid_pressure", field = "fluid_pressure" }
+"observation/illuminance" = { topic = "/illuminance", field = "illuminance" }
+"#;
+
+const RERUN: &str = "mcap/rerun/rosbag2_2025_09_10-13_03_56_0.mcap";
+
+#[test]
+fn a_mapping_makes_episodes_of_topics_aligned_to_the_reference_ticks() {
+    let dir = tempfile::tempdir().unwrap();
+    let mapping = dir.path().join("joints.toml");
+    std::fs::write(&mapping, "[time]\nreference_topic = \"/joint_state\"\n[features]\n\"observation/state\" = { topic = \"/joint_state\", field = \"position\" }\n\"observation/effort\" = { topic = \"/joint_state\", field = \"effort\" }\n").unwrap();
+    let input = fixture(RERUN);
+    let info = cli(&["info", s(&input), "--mapping", s(&mapping), "--json"]).ok().json();
+    assert_eq!(info["episode_lengths"], json!([15]));
+    assert!((info["fps"].as_f64().unwrap() - 10.0).abs() < 1.0, "{}", info["fps"]);
+    // Through RLDS, as TFDS reads it: the first JointState's values.
+    let out = dir.path().join("rlds");
+    cli(&["convert", s(&input), s(&out), "--mapping", s(&mapping), "--to", "rlds", "--quiet"]).ok();
+    let dump = dir.path().join("dump.json");
+    let check = Command::new(python()).arg(root().join("tests/interop/check_rlds.py"))
+        .args(["dump", s(&out.join("rosbag2_2025_09_10_13_03_56_0/1.0.0")), s(&dump)]).status().unwrap();
+    assert!(check.success());
+    let dump: serde_json::Value = serde_json::from_slice(&std::fs::read(&dump).unwrap()).unwrap();
+    let steps = &dump["episodes"][0]["steps"];
+    let first = |key: &str| -> Vec<f64> { steps[key]["values"].as_array().unwrap()[..4].iter().map(|v| v.as_f64().unwrap()).collect() };
+    assert_eq!(first("observation/state"), vec![0.0, 1.3f32 as f64, -0.2f32 as f64, 0.1f32 as f64]);
+    assert_eq!(first("observation/effort"), vec![2.0, 4.5, 1.2f32 as f64, 0.5]);
+
+    // A topic whose messages never come near the ticks is reported as gaps, not invented.
+    std::fs::write(&mapping, "[time]\nreference_topic = \"/joint_state\"\n[features]\n\"observation/state\" = { topic = \"/joint_state\", field = \"position\" }\n\"observation/light\" = { topic = \"/illuminance\", field = \"illuminance\" }\n").unwrap();
+    let info = cli(&["info", s(&input), "--mapping", s(&mapping), "--json"]).ok().json();
+    assert_eq!(info["episode_lengths"], json!([0]));
+    assert_eq!(info["attributes"]["gaps/observation/light"], 15);
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[time]\nfps = 10.0\n[features]\n\"x\" = { topic = \"/nope\" }\n").unwrap();
+    let run = cli(&["info", s(&input), "--mapping", s(&bad)]);
+    assert_eq!(run.status, 1);
+    assert!(run.stderr.contains("topic /nope is not in the recording"), "{}", run.stderr);
+}
+
+#[test]
+fn a_pruned_recording_drops_every_topics_messages_in_removed_ranges_and_keeps_the_rest() {
+    let dir = tempfile::tempdir().unwrap();
+    let mapping = dir.path().join("sensors.toml");
+    std::fs::write(&mapping, SENSORS_MAPPING).unwrap();
+    let input = fixture(RERUN);
+    let info = cli(&["info", s(&input), "--mapping", s(&mapping), "--json"]).ok().json();
+    let key = info["episode_keys"][0].as_str().unwrap().to_string();
+    assert_eq!(info["episode_lengths"], json!([10]));
+    // Frames 4..7 suboptimal; no duplicates.
+    let scores = dir.path().join("scores.parquet");
+    let made = common::python_snippet(
+        "import sys, pyarrow as pa, pyarrow.parquet as pq\n\
+         n = 10\n\
+         pq.write_table(pa.table({'episode': [sys.argv[1]] * n, 'frame': pa.array(range(n), pa.int64()),\n\
+         \x20   'subop_score': [0.9 if 4 <= t < 7 else 0.1 for t in range(n)], 'dedup_max_sim': [0.0] * n}), sys.argv[2])\n",
+        &[&key, s(&scores)],
+    );
+    assert_eq!(made.status, 0, "{}", made.stderr);
+    let out = dir.path().join("pruned.mcap");
+    let plan = dir.path().join("plan.json");
+    let run = cli(&[
+        "prune", s(&input), s(&out), "--mapping", s(&mapping), "--scores", s(&scores), "--subop-threshold", "0.5",
+        "--alpha", "0", "--plan-out", s(&plan), "--json",
+    ])
+    .ok()
+    .json();
+    assert_eq!(run["transitions_kept"], 7, "{run}");
+    let checked = mcap_check(&["check-prune", s(&input), s(&out), s(&plan), "/battery_state"]);
+    assert_eq!(checked.status, 0, "{}", checked.stderr);
+    let summary: serde_json::Value = serde_json::from_str(&checked.stdout).unwrap();
+    assert_eq!(summary["removed_ranges"], 1);
+    assert_eq!(summary["per_topic"]["/battery_state"], 7);
+    assert!(summary["messages_out"].as_u64().unwrap() < summary["messages_in"].as_u64().unwrap());
+    let decoded = mcap_check(&["decode", s(&out)]);
+    assert_eq!(decoded.status, 0, "{}", decoded.stderr);
+}

@@ -16,10 +16,6 @@ use crate::progress;
 use crate::curation::thresholds::{Preset, Rule, Thresholds};
 use crate::registry;
 
-pub fn open_input(path: &Path, from: Option<&str>) -> Result<(&'static dyn Driver, Box<dyn Source>), CliError> {
-    open_input_with(path, from, &OpenOptions::default())
-}
-
 /// Opens an input with reading options; episodes a driver skipped are reported on stderr.
 pub fn open_input_with(
     path: &Path,
@@ -135,6 +131,15 @@ pub struct ReadArgs {
     /// Print one JSON object
     #[arg(long)]
     pub json: bool,
+    /// How a recording becomes episodes (MCAP topic mapping, TOML)
+    #[arg(long, value_name = "FILE")]
+    pub mapping: Option<PathBuf>,
+}
+
+impl ReadArgs {
+    pub fn open_options(&self) -> OpenOptions {
+        OpenOptions { mapping: self.mapping.clone(), ..Default::default() }
+    }
 }
 
 /// Threshold options, shared by `prune` and `score`.
@@ -389,11 +394,15 @@ pub struct FileOutputArgs {
     /// them, instead of stopping at the first
     #[arg(long)]
     pub skip_corrupt: bool,
+    /// How a recording becomes episodes (MCAP: a TOML file mapping topics to features, the
+    /// episode rule and the time base; docs/formats/mcap.md)
+    #[arg(long, value_name = "FILE")]
+    pub mapping: Option<PathBuf>,
 }
 
 impl FileOutputArgs {
     pub fn open_options(&self) -> OpenOptions {
-        OpenOptions { skip_corrupt: self.skip_corrupt }
+        OpenOptions { skip_corrupt: self.skip_corrupt, mapping: self.mapping.clone() }
     }
 }
 

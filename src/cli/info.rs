@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use scizor_episode::AttrValue;
 use serde_json::json;
 
-use super::common::{human_bytes, open_input, print_json, ReadArgs};
+use super::common::{human_bytes, open_input_with, print_json, ReadArgs};
 use super::CliResult;
 
 #[derive(clap::Args)]
@@ -28,7 +28,7 @@ fn shorten(value: &AttrValue) -> String {
 }
 
 pub fn run(args: Args) -> CliResult {
-    let (_, source) = open_input(&args.input.path, args.input.from.as_deref())?;
+    let (_, source) = open_input_with(&args.input.path, args.input.from.as_deref(), &args.input.open_options())?;
     let info = source.info();
     let lengths: Vec<usize> = source.episodes().iter().map(|e| e.len).collect();
     let steps: usize = lengths.iter().sum();
@@ -52,13 +52,13 @@ pub fn run(args: Args) -> CliResult {
         return Ok(ExitCode::SUCCESS);
     }
     let fps = info.fps.map(|f| format!("{f} Hz ({})", info.fps_source)).unwrap_or_else(|| "unknown fps".into());
-    if !info.topics.is_empty() {
-        // A recording: one item of messages until a mapping makes episodes of it.
+    if !info.topics.is_empty() && info.features.is_empty() {
+        // A recording without a mapping: one item of messages.
         println!("{}: {}, {} messages on {} topics, {}", info.path.display(), info.format, steps, info.topics.len(), human_bytes(info.size_bytes));
     } else {
         println!("{}: {}, {} episodes, {} steps, {}, {}", info.path.display(), info.format, lengths.len(), steps, fps, human_bytes(info.size_bytes));
     }
-    if let (true, Some(min), Some(max)) = (info.topics.is_empty(), lengths.iter().min(), lengths.iter().max()) {
+    if let (false, Some(min), Some(max)) = (info.features.is_empty(), lengths.iter().min(), lengths.iter().max()) {
         println!("episode length: min {min}, mean {:.1}, max {max}", steps as f64 / lengths.len() as f64);
     }
     if !info.subsets.is_empty() {

@@ -10,6 +10,13 @@
   decode FILE.mcap
       Every message on a `cdr` channel with a `ros2msg` schema decodes with mcap_ros2.
 
+  check-prune IN OUT PLAN.json REFERENCE_TOPIC
+      OUT is IN pruned by the plan (`prune --plan-out`) of a mapping whose ticks are the log
+      times of REFERENCE_TOPIC in one episode: frames no segment covers are removed, a removed
+      run [a, b) drops the messages of every topic with log time in [tick[a], tick[b]) (or to
+      the end of the recording). Checks per-topic message counts and that every kept message,
+      schema, channel (empty ones too), metadata record and attachment is there unchanged.
+
 Exit 1 with one problem per line on stderr when a check fails.
 """
 
@@ -59,6 +66,40 @@ def cmd_decode(path):
     print(json.dumps({"decoded": decoded}))
 
 
+def cmd_check_prune(in_path, out_path, plan_path, reference_topic):
+    a, b = content(in_path), content(out_path)
+    plan = json.load(open(plan_path))
+    topic_of = {cid: c[0] for cid, c in a["channels"].items()}
+    ticks = sorted(m[2] for m in a["messages"] if topic_of[m[0]] == reference_topic)
+    covered = [False] * len(ticks)
+    for segment in plan["segments"]:
+        for frame in range(segment["start"], segment["end"]):
+            covered[frame] = True
+    removed, frame = [], 0
+    while frame < len(ticks):
+        if covered[frame]:
+            frame += 1
+            continue
+        start = frame
+        while frame < len(ticks) and not covered[frame]:
+            frame += 1
+        removed.append((ticks[start], ticks[frame] if frame < len(ticks) else float("inf")))
+    expected = [m for m in a["messages"] if not any(lo <= m[2] < hi for lo, hi in removed)]
+    problems = []
+    if b["messages"] != expected:
+        problems.append(f"messages: {len(b['messages'])} written, {len(expected)} expected after removing {removed}")
+    for key in ("profile", "schemas", "channels", "metadata", "attachments"):
+        if a[key] != b[key]:
+            problems.append(f"{key} differ")
+    if problems:
+        sys.exit("\n".join(problems))
+    counts = {}
+    for m in b["messages"]:
+        counts[topic_of[m[0]]] = counts.get(topic_of[m[0]], 0) + 1
+    print(json.dumps({"removed_ranges": len(removed), "messages_in": len(a["messages"]), "messages_out": len(b["messages"]),
+                      "per_topic": counts}))
+
+
 if __name__ == "__main__":
     command, *rest = sys.argv[1:]
-    {"compare": cmd_compare, "decode": cmd_decode}[command](*rest)
+    {"compare": cmd_compare, "decode": cmd_decode, "check-prune": cmd_check_prune}[command](*rest)

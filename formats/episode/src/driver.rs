@@ -155,6 +155,9 @@ pub struct OpenOptions {
     /// Leave corrupt episodes out (counted in `Source::skipped`) instead of failing. Drivers
     /// whose format can tell one episode's corruption from the file's honour it.
     pub skip_corrupt: bool,
+    /// A mapping file that says how a recording becomes episodes (MCAP: topics to features,
+    /// what an episode is, the time base).
+    pub mapping: Option<PathBuf>,
 }
 
 /// An episode a Source left out, and why.

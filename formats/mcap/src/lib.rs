@@ -7,6 +7,8 @@
 //! and pruning inside a recording refuse with a message saying so.
 
 pub mod cdr;
+pub mod episodes;
+pub mod mapping;
 pub mod records;
 pub mod rewrite;
 pub mod ros2msg;
@@ -15,10 +17,12 @@ use std::any::Any;
 use std::path::{Path, PathBuf};
 
 use scizor_episode::{
-    DatasetInfo, Driver, DriverError, Episode, EpisodeEntry, EpisodeScores, Probe, Segment, Sink, SinkOptions, SinkReport,
-    Source, Violation,
+    ActionConvention, ActionInfo, DatasetInfo, Driver, DriverError, Episode, EpisodeEntry, EpisodeScores, FeatureKind,
+    OpenOptions, Probe, Provenance, Segment, Sink, SinkOptions, SinkReport, Source, Violation,
 };
 
+use episodes::MappedRecording;
+use mapping::Mapping;
 use records::{FileSummary, McapFile};
 
 /// The MCAP magic at the start (and end) of every file.
@@ -29,15 +33,16 @@ pub struct McapDriver;
 pub struct McapSource {
     pub file: McapFile,
     pub summary: FileSummary,
+    /// The episodes a mapping made of the recording, if one was given.
+    pub mapped: Option<MappedRecording>,
     entries: Vec<EpisodeEntry>,
     info: DatasetInfo,
 }
 
-const NO_MAPPING: &str = "turning MCAP topics into episodes needs a topic mapping, which this version does not have yet; \
-                          `convert in.mcap out.mcap` (a lossless rewrite) and `info` work";
+const NO_MAPPING: &str = "turning MCAP topics into episodes needs a topic mapping: pass --mapping FILE (docs/formats/mcap.md)";
 
 impl McapSource {
-    pub fn open(path: &Path) -> Result<Self, DriverError> {
+    pub fn open(path: &Path, options: &OpenOptions) -> Result<Self, DriverError> {
         let error = |e: records::McapError| DriverError::new(path, e.to_string());
         let file = McapFile::open(path).map_err(error)?;
         let summary = file.summary().map_err(error)?;
@@ -63,10 +68,88 @@ impl McapSource {
             action: None,
             topics,
         };
-        // The whole recording is one item until a mapping cuts it into episodes; its length
-        // counts messages.
-        let entries = vec![EpisodeEntry { key: stem, len: summary.message_count as usize }];
-        Ok(McapSource { file, summary, entries, info })
+        let mut info = info;
+        let (mapped, entries) = match &options.mapping {
+            Some(mapping_path) => {
+                let mapping = Mapping::read(mapping_path).map_err(|m| DriverError::new(mapping_path, m))?;
+                let recording = episodes::plan(&file, &summary, mapping, &stem).map_err(|m| DriverError::new(mapping_path, m))?;
+                info.fps = recording.fps;
+                info.fps_source = match (&recording.mapping.time.reference_topic, recording.mapping.time.fps) {
+                    (Some(topic), _) => format!("median rate of the reference topic {topic}"),
+                    _ => "the mapping's fps".into(),
+                };
+                info.features = recording.features.clone();
+                info.action = recording
+                    .features
+                    .iter()
+                    .find(|f| f.key == "action" && f.kind == FeatureKind::Numeric && f.step_shape == [7])
+                    .map(|_| ActionInfo { key: "action".into(), convention: ActionConvention::DeltaEef });
+                for (feature, dropped) in &recording.gaps {
+                    info.attributes.push((format!("gaps/{feature}"), scizor_episode::AttrValue::Int(*dropped as i64)));
+                }
+                let entries = recording.episodes.iter().map(|e| EpisodeEntry { key: e.key.clone(), len: e.ticks.len() }).collect();
+                (Some(recording), entries)
+            }
+            // The whole recording is one item until a mapping cuts it into episodes; its
+            // length counts messages.
+            None => (None, vec![EpisodeEntry { key: stem, len: summary.message_count as usize }]),
+        };
+        Ok(McapSource { file, summary, mapped, entries, info })
+    }
+}
+
+impl McapSource {
+    fn read_mapped(&self, index: usize, keep: &dyn Fn(&str) -> bool) -> Result<Episode, DriverError> {
+        let Some(recording) = &self.mapped else { return Err(DriverError::new(self.file.path(), NO_MAPPING)) };
+        let entry = self.entries.get(index).ok_or_else(|| DriverError::new(self.file.path(), format!("no episode {index}")))?;
+        let steps = episodes::read_columns(&self.file, &self.summary, recording, index, keep)
+            .map_err(|(key, m)| DriverError::new(self.file.path(), m).episode(entry.key.clone()).key(key))?;
+        let ticks = &recording.episodes[index].ticks;
+        let start = ticks.first().copied().unwrap_or(0);
+        Ok(Episode {
+            key: entry.key.clone(),
+            len: ticks.len(),
+            steps,
+            provenance: Provenance {
+                source_file: self.file.path().to_path_buf(),
+                source_key: entry.key.clone(),
+                source_start: 0,
+                source_end: ticks.len(),
+            },
+            fps: recording.fps,
+            timestamps: Some(ticks.iter().map(|t| (t - start) as f64 / 1e9).collect()),
+            ..Default::default()
+        })
+    }
+
+    /// Log-time ranges `[from, to)` of the frames a plan leaves out: a removed run of frames
+    /// runs from its first tick to the next kept tick (or the episode's end).
+    fn removed_ranges(&self, kept: &[(usize, Vec<(usize, usize)>)]) -> Vec<(u64, u64)> {
+        let Some(recording) = &self.mapped else { return Vec::new() };
+        let mut covered: Vec<Vec<bool>> = recording.episodes.iter().map(|e| vec![false; e.ticks.len()]).collect();
+        for (index, segments) in kept {
+            for (start, end) in segments {
+                covered[*index][*start..*end].iter_mut().for_each(|c| *c = true);
+            }
+        }
+        let mut ranges = Vec::new();
+        for (episode, covered) in recording.episodes.iter().zip(&covered) {
+            let mut frame = 0;
+            while frame < covered.len() {
+                if covered[frame] {
+                    frame += 1;
+                    continue;
+                }
+                let run_start = frame;
+                while frame < covered.len() && !covered[frame] {
+                    frame += 1;
+                }
+                let to = episode.ticks.get(frame).copied().unwrap_or(episode.end_ns);
+                ranges.push((episode.ticks[run_start], to));
+            }
+        }
+        ranges.sort_unstable();
+        ranges
     }
 }
 
@@ -79,8 +162,12 @@ impl Source for McapSource {
         &self.entries
     }
 
-    fn read_episode(&self, _index: usize) -> Result<Episode, DriverError> {
-        Err(DriverError::new(self.file.path(), NO_MAPPING))
+    fn read_episode(&self, index: usize) -> Result<Episode, DriverError> {
+        self.read_mapped(index, &|_| true)
+    }
+
+    fn read_columns(&self, index: usize, keys: &[&str]) -> Result<Episode, DriverError> {
+        self.read_mapped(index, &|name| keys.contains(&name))
     }
 
     fn native_scores(&self, _index: usize) -> Result<Option<EpisodeScores>, DriverError> {
@@ -92,9 +179,12 @@ impl Source for McapSource {
     }
 }
 
-/// Writes MCAP from an MCAP source: the whole recording, losslessly.
+/// Writes MCAP from an MCAP source: the whole recording with every record kept, except, for a
+/// pruned plan, the messages of every topic whose log time falls in a removed range.
 pub struct McapSink {
     target: PathBuf,
+    /// Frame ranges the plan keeps, per source episode.
+    kept: Vec<(usize, Vec<(usize, usize)>)>,
     report: SinkReport,
 }
 
@@ -103,15 +193,29 @@ impl Sink for McapSink {
         let Some(mcap) = source.as_any().downcast_ref::<McapSource>() else {
             return Err(DriverError::new(&self.target, format!("writing MCAP from {} input: {NO_MAPPING}", source.info().format)));
         };
-        if !segment.is_whole_episode() || segment.roles.iter().any(|r| *r != scizor_episode::FrameRole::Sample) {
+        let cut = !segment.is_whole_episode() || segment.roles.iter().any(|r| *r == scizor_episode::FrameRole::Removed);
+        if cut && mcap.mapped.is_none() {
             return Err(DriverError::new(mcap.file.path(), format!("pruning inside a recording: {NO_MAPPING}")));
         }
-        let report = rewrite::rewrite(&mcap.file, &mcap.summary, &self.target, &|_| true)
-            .map_err(|e| DriverError::new(&self.target, e.to_string()))?;
+        match self.kept.last_mut() {
+            Some((index, ranges)) if *index == segment.source_index => ranges.push((segment.start, segment.end)),
+            _ => self.kept.push((segment.source_index, vec![(segment.start, segment.end)])),
+        }
         self.report.episodes += 1;
-        self.report.steps += report.messages_out as usize;
-        self.report.episodes_copied_whole += 1;
+        self.report.steps += segment.len();
+        self.report.episodes_copied_whole += usize::from(!cut);
         Ok(segment.source_key.clone())
+    }
+
+    fn flush(&mut self, source: &dyn Source) -> Result<(), DriverError> {
+        let Some(mcap) = source.as_any().downcast_ref::<McapSource>() else { return Ok(()) };
+        let removed = mcap.removed_ranges(&self.kept);
+        let keep = |message: &records::MessageView| {
+            let at = removed.partition_point(|(from, _)| *from <= message.log_time);
+            at == 0 || message.log_time >= removed[at - 1].1
+        };
+        rewrite::rewrite(&mcap.file, &mcap.summary, &self.target, &keep).map_err(|e| DriverError::new(&self.target, e.to_string()))?;
+        Ok(())
     }
 
     fn finish(self: Box<Self>) -> Result<SinkReport, DriverError> {
@@ -141,14 +245,18 @@ impl Driver for McapDriver {
     }
 
     fn open(&self, path: &Path) -> Result<Box<dyn Source>, DriverError> {
-        Ok(Box::new(McapSource::open(path)?))
+        self.open_with(path, &OpenOptions::default())
+    }
+
+    fn open_with(&self, path: &Path, options: &OpenOptions) -> Result<Box<dyn Source>, DriverError> {
+        Ok(Box::new(McapSource::open(path, options)?))
     }
 
     fn create(&self, path: &Path, source: &dyn Source, _options: &SinkOptions) -> Result<Box<dyn Sink>, DriverError> {
         if source.as_any().downcast_ref::<McapSource>().is_none() {
             return Err(DriverError::new(path, format!("writing MCAP from {} input: {NO_MAPPING}", source.info().format)));
         }
-        Ok(Box::new(McapSink { target: path.to_path_buf(), report: SinkReport::default() }))
+        Ok(Box::new(McapSink { target: path.to_path_buf(), kept: Vec::new(), report: SinkReport::default() }))
     }
 
     fn validate(&self, path: &Path) -> Result<Vec<Violation>, DriverError> {

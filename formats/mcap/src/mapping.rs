@@ -1,0 +1,149 @@
+//! From a recording to episodes: a mapping file (TOML) says which topic feeds which feature,
+//! what an episode is, and the time base. Every feature is sampled at the ticks of the time
+//! base by the latest message at or before the tick, if it is at most `max_age_ms` old; a tick
+//! where some feature has no fresh message is dropped and counted as a gap of that feature.
+//!
+//! ```toml
+//! [episodes]
+//! by = "file"                      # or "marker" (topic = "/episode_start"), or "ranges"
+//! [time]
+//! reference_topic = "/camera/image_raw/compressed"   # or fps = 10.0
+//! max_age_ms = 100
+//! [features]
+//! "observation/image" = { topic = "/camera/image_raw/compressed" }
+//! "observation/state" = { topic = "/joint_states", field = "position" }
+//! "action" = { topic = "/cmd", field = "data" }
+//! ```
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::Deserialize;
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Mapping {
+    #[serde(default)]
+    pub episodes: EpisodeRule,
+    pub time: TimeBase,
+    pub features: BTreeMap<String, FeatureSource>,
+}
+
+/// What one episode is.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(tag = "by", rename_all = "snake_case", deny_unknown_fields)]
+pub enum EpisodeRule {
+    /// The whole recording.
+    #[default]
+    File,
+    /// Every message on `topic` starts an episode that lasts until the next one.
+    Marker { topic: String },
+    /// Explicit `[start_ns, end_ns)` log-time ranges.
+    Ranges { ranges: Vec<[u64; 2]> },
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TimeBase {
+    /// Ticks at the log times of this topic's messages.
+    pub reference_topic: Option<String>,
+    /// Or a fixed grid from the episode start.
+    pub fps: Option<f64>,
+    /// How old the latest message of a feature may be at a tick.
+    #[serde(default = "default_max_age")]
+    pub max_age_ms: f64,
+}
+
+fn default_max_age() -> f64 {
+    100.0
+}
+
+/// Where a feature comes from: a topic and, for structured messages, a field path
+/// (`position`, `pose.position`, `data`). Without a field every number of the message is
+/// taken in definition order (headers skipped); image topics give their frames.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FeatureSource {
+    pub topic: String,
+    pub field: Option<String>,
+}
+
+impl Mapping {
+    pub fn read(path: &Path) -> Result<Mapping, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+        let mapping: Mapping = toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+        mapping.check().map_err(|m| format!("{}: {m}", path.display()))?;
+        Ok(mapping)
+    }
+
+    fn check(&self) -> Result<(), String> {
+        match (&self.time.reference_topic, self.time.fps) {
+            (Some(_), Some(_)) => return Err("[time] takes reference_topic or fps, not both".into()),
+            (None, None) => return Err("[time] needs reference_topic or fps".into()),
+            (None, Some(fps)) if !(fps > 0.0 && fps.is_finite()) => return Err(format!("[time] fps {fps} must be positive")),
+            _ => {}
+        }
+        if !(self.time.max_age_ms >= 0.0) {
+            return Err("[time] max_age_ms must be at least 0".into());
+        }
+        if self.features.is_empty() {
+            return Err("[features] is empty: map at least one topic".into());
+        }
+        Ok(())
+    }
+
+    pub fn max_age_ns(&self) -> u64 {
+        (self.time.max_age_ms * 1e6) as u64
+    }
+}
+
+/// The ticks of one episode over `[start, end]` on a fixed grid.
+pub fn grid_ticks(start: u64, end: u64, fps: f64) -> Vec<u64> {
+    let step = 1e9 / fps;
+    (0..)
+        .map(|i| start + (i as f64 * step).round() as u64)
+        .take_while(|t| *t <= end)
+        .collect()
+}
+
+/// Index of the latest time at or before `tick` in sorted `times`, if it is fresh enough.
+pub fn latest_fresh(times: &[u64], tick: u64, max_age: u64) -> Option<usize> {
+    let after = times.partition_point(|t| *t <= tick);
+    let index = after.checked_sub(1)?;
+    (tick - times[index] <= max_age).then_some(index)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_mapping_file_parses_and_is_checked() {
+        let text = r#"
+            [episodes]
+            by = "marker"
+            topic = "/start"
+            [time]
+            fps = 10.0
+            [features]
+            "observation/state" = { topic = "/joint_states", field = "position" }
+        "#;
+        let mapping: Mapping = toml::from_str(text).unwrap();
+        assert_eq!(mapping.episodes, EpisodeRule::Marker { topic: "/start".into() });
+        assert_eq!(mapping.max_age_ns(), 100_000_000);
+        mapping.check().unwrap();
+        let both: Mapping = toml::from_str(&text.replace("fps = 10.0", "fps = 10.0\nreference_topic = \"/x\"")).unwrap();
+        assert!(both.check().unwrap_err().contains("not both"));
+        assert!(toml::from_str::<Mapping>(&text.replace("field", "feild")).is_err(), "unknown keys are errors");
+    }
+
+    #[test]
+    fn ticks_and_latest_fresh_message() {
+        assert_eq!(grid_ticks(1_000, 1_000 + 300_000_000, 10.0), vec![1_000, 100_001_000, 200_001_000, 300_001_000]);
+        let times = [10, 20, 30];
+        assert_eq!(latest_fresh(&times, 25, 10), Some(1));
+        assert_eq!(latest_fresh(&times, 25, 4), None, "20 is 5 old");
+        assert_eq!(latest_fresh(&times, 5, 100), None, "nothing yet");
+        assert_eq!(latest_fresh(&times, 30, 0), Some(2));
+    }
+}
