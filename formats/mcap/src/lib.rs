@@ -193,7 +193,7 @@ impl Sink for McapSink {
         let Some(mcap) = source.as_any().downcast_ref::<McapSource>() else {
             return Err(DriverError::new(&self.target, format!("writing MCAP from {} input: {NO_MAPPING}", source.info().format)));
         };
-        let cut = !segment.is_whole_episode() || segment.roles.iter().any(|r| *r == scizor_episode::FrameRole::Removed);
+        let cut = !segment.is_whole_episode() || segment.roles.contains(&scizor_episode::FrameRole::Removed);
         if cut && mcap.mapped.is_none() {
             return Err(DriverError::new(mcap.file.path(), format!("pruning inside a recording: {NO_MAPPING}")));
         }

@@ -83,7 +83,7 @@ impl Mapping {
             (None, Some(fps)) if !(fps > 0.0 && fps.is_finite()) => return Err(format!("[time] fps {fps} must be positive")),
             _ => {}
         }
-        if !(self.time.max_age_ms >= 0.0) {
+        if self.time.max_age_ms.is_nan() || self.time.max_age_ms < 0.0 {
             return Err("[time] max_age_ms must be at least 0".into());
         }
         if self.features.is_empty() {
