@@ -179,3 +179,36 @@ fn a_pruned_recording_drops_every_topics_messages_in_removed_ranges_and_keeps_th
     let decoded = mcap_check(&["decode", s(&out)]);
     assert_eq!(decoded.status, 0, "{}", decoded.stderr);
 }
+
+#[test]
+fn json_channels_feed_features_and_bad_messages_are_errors_or_skipped() {
+    let dir = tempfile::tempdir().unwrap();
+    let mapping = dir.path().join("mouse.toml");
+    std::fs::write(&mapping, "[time]\nreference_topic = \"mouse\"\n[features]\n\"observation/pointer\" = { topic = \"mouse\" }\n\"observation/x\" = { topic = \"mouse\", field = \"clientX\" }\n").unwrap();
+    let input = fixture("mcap/rerun/simple-protobuf.mcap");
+    let info = cli(&["info", s(&input), "--mapping", s(&mapping), "--json"]).ok().json();
+    assert_eq!(info["episode_lengths"], json!([292]));
+    let out = dir.path().join("mouse.hdf5");
+    cli(&["convert", s(&input), s(&out), "--mapping", s(&mapping), "--to", "robomimic", "--quiet"]).ok();
+    let read = common::python_snippet(
+        "import json, sys, h5py\nf = h5py.File(sys.argv[1], 'r')\ng = f['data/demo_0/obs']\n\
+         print(json.dumps({'pointer': g['pointer'][0].tolist(), 'x': float(g['x'][0]), 'n': len(g['x'])}))\n",
+        &[s(&out)],
+    )
+    .ok();
+    let values: serde_json::Value = serde_json::from_str(read.stdout.trim()).unwrap();
+    // JSON objects give their numbers in key order: clientX, clientY.
+    assert_eq!(values, json!({"pointer": [1022.6953125, 1171.1796875], "x": 1022.6953125, "n": 292}));
+
+    // A field that some messages lack: an error naming the topic and log time, or, with
+    // --skip-bad-messages, those messages are left out and counted.
+    std::fs::write(&mapping, "[time]\nfps = 5.0\nmax_age_ms = 10000\n[features]\n\"observation/missing\" = { topic = \"mouse\", field = \"clientZ\" }\n").unwrap();
+    let run = cli(&["convert", s(&input), s(&dir.path().join("bad.hdf5")), "--mapping", s(&mapping), "--to", "robomimic"]);
+    assert_eq!(run.status, 1);
+    assert!(run.stderr.contains("no field \"clientZ\""), "{}", run.stderr);
+    std::fs::write(&mapping, "[time]\nfps = 5.0\nmax_age_ms = 10000\n[features]\n\"observation/x\" = { topic = \"mouse\", field = \"clientX\" }\n\"observation/missing\" = { topic = \"mouse\", field = \"clientZ\" }\n").unwrap();
+    let skipped = cli(&["info", s(&input), "--mapping", s(&mapping), "--skip-bad-messages", "--json"]).ok().json();
+    assert_eq!(skipped["attributes"]["bad_messages/observation/missing"], 292);
+    assert!(skipped["attributes"].get("bad_messages/observation/x").is_none());
+    assert_eq!(skipped["episode_lengths"], json!([0]), "no tick has the missing field");
+}

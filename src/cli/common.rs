@@ -134,11 +134,14 @@ pub struct ReadArgs {
     /// How a recording becomes episodes (MCAP topic mapping, TOML)
     #[arg(long, value_name = "FILE")]
     pub mapping: Option<PathBuf>,
+    /// Leave out and count what is corrupt (MCAP: messages that do not match their schema)
+    #[arg(long, alias = "skip-bad-messages")]
+    pub skip_corrupt: bool,
 }
 
 impl ReadArgs {
     pub fn open_options(&self) -> OpenOptions {
-        OpenOptions { mapping: self.mapping.clone(), ..Default::default() }
+        OpenOptions { mapping: self.mapping.clone(), skip_corrupt: self.skip_corrupt }
     }
 }
 
@@ -390,9 +393,9 @@ pub struct FileOutputArgs {
     /// No progress bar, no summary
     #[arg(long, short)]
     pub quiet: bool,
-    /// Skip episodes whose stored bytes are corrupt (bad CRC, malformed record) and count
-    /// them, instead of stopping at the first
-    #[arg(long)]
+    /// Skip what is corrupt and count it, instead of stopping at the first: RLDS episodes
+    /// with a bad CRC or a malformed record, MCAP messages that do not match their schema
+    #[arg(long, alias = "skip-bad-messages")]
     pub skip_corrupt: bool,
     /// How a recording becomes episodes (MCAP: a TOML file mapping topics to features, the
     /// episode rule and the time base; docs/formats/mcap.md)

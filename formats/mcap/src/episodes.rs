@@ -7,7 +7,7 @@ use std::sync::Arc;
 use scizor_episode::{Column, DType, FeatureInfo, FeatureKind, NumericColumn};
 
 use crate::cdr::{self, ChannelDecoder, Value};
-use crate::mapping::{grid_ticks, latest_fresh, EpisodeRule, Mapping};
+use crate::mapping::{grid_ticks, latest_fresh, EpisodeRule, FeatureSource, Mapping};
 use crate::records::{ChannelInfo, FileSummary, McapFile, MessageFilter};
 
 /// One episode: `[start, end)` in log time and the ticks kept (every feature fresh).
@@ -29,6 +29,9 @@ pub struct MappedRecording {
     pub features: Vec<FeatureInfo>,
     /// Control frequency: the fps of the mapping, or the reference topic's median rate.
     pub fps: Option<f64>,
+    /// Messages left out because they did not decode (`--skip-bad-messages`), per feature.
+    pub bad_messages: BTreeMap<String, usize>,
+    skip_bad: bool,
 }
 
 const IMAGE: &str = "sensor_msgs/msg/Image";
@@ -48,7 +51,32 @@ fn sorted_log_times(file: &McapFile, topic: &str) -> Result<Vec<u64>, String> {
 }
 
 /// Finds the episodes and their ticks. Errors name the mapping's topic or feature.
-pub fn plan(file: &McapFile, summary: &FileSummary, mapping: Mapping, stem: &str) -> Result<MappedRecording, String> {
+/// Log times of a feature's messages, sorted. With `skip_bad` every message is decoded first
+/// and those that do not decode are left out and counted.
+fn feature_times(file: &McapFile, summary: &FileSummary, source: &FeatureSource, skip_bad: bool) -> Result<(Vec<u64>, usize), String> {
+    if !skip_bad {
+        return Ok((sorted_log_times(file, &source.topic)?, 0));
+    }
+    let extractor = Extractor::new(channel_for(summary, &source.topic)?, source.field.clone())?;
+    let (mut times, mut bad) = (Vec::new(), 0);
+    for message in file.messages(&MessageFilter::all().topic(source.topic.clone())) {
+        let message = message.map_err(|e| e.to_string())?;
+        match extractor.extract(&message.data) {
+            Ok(_) => times.push(message.log_time),
+            Err(_) => bad += 1,
+        }
+    }
+    times.sort_unstable();
+    Ok((times, bad))
+}
+
+pub fn plan(
+    file: &McapFile,
+    summary: &FileSummary,
+    mapping: Mapping,
+    stem: &str,
+    skip_bad: bool,
+) -> Result<MappedRecording, String> {
     let known: Vec<&str> = summary.channels.iter().map(|c| c.channel.topic.as_str()).collect();
     let require = |topic: &str| -> Result<(), String> {
         if known.contains(&topic) {
@@ -57,12 +85,13 @@ pub fn plan(file: &McapFile, summary: &FileSummary, mapping: Mapping, stem: &str
             Err(format!("topic {topic} is not in the recording (topics: {})", known.join(", ")))
         }
     };
-    let mut times: HashMap<String, Vec<u64>> = HashMap::new();
-    for source in mapping.features.values() {
+    let mut times: HashMap<&str, Vec<u64>> = HashMap::new();
+    let mut bad_messages = BTreeMap::new();
+    for (name, source) in &mapping.features {
         require(&source.topic)?;
-        if !times.contains_key(&source.topic) {
-            times.insert(source.topic.clone(), sorted_log_times(file, &source.topic)?);
-        }
+        let (feature_times, bad) = feature_times(file, summary, source, skip_bad).map_err(|m| format!("feature {name}: {m}"))?;
+        times.insert(name.as_str(), feature_times);
+        bad_messages.insert(name.clone(), bad);
     }
     let reference = match &mapping.time.reference_topic {
         Some(topic) => {
@@ -100,8 +129,8 @@ pub fn plan(file: &McapFile, summary: &FileSummary, mapping: Mapping, stem: &str
         let mut ticks = Vec::new();
         for tick in candidates {
             let mut fresh = true;
-            for (name, source) in &mapping.features {
-                if latest_fresh(&times[&source.topic], tick, max_age).is_none() {
+            for name in mapping.features.keys() {
+                if latest_fresh(&times[name.as_str()], tick, max_age).is_none() {
                     *gaps.get_mut(name).expect("every feature counted") += 1;
                     fresh = false;
                 }
@@ -118,7 +147,8 @@ pub fn plan(file: &McapFile, summary: &FileSummary, mapping: Mapping, stem: &str
         steps.sort_unstable();
         steps.get(steps.len() / 2).map(|median| 1e9 / *median as f64)
     });
-    let mut recording = MappedRecording { mapping, episodes, gaps, features: Vec::new(), fps };
+    drop(times);
+    let mut recording = MappedRecording { mapping, episodes, gaps, bad_messages, skip_bad, features: Vec::new(), fps };
     recording.features = describe(file, summary, &recording)?;
     Ok(recording)
 }
@@ -161,11 +191,34 @@ struct Extractor {
     decoder: Option<ChannelDecoder>,
     schema: String,
     field: Option<String>,
+    json: bool,
+}
+
+/// A dot path (`a.b.2`) into a JSON value.
+fn json_path<'a>(value: &'a serde_json::Value, path: &str) -> Option<&'a serde_json::Value> {
+    path.split('.').try_fold(value, |v, part| match v {
+        serde_json::Value::Array(items) => items.get(part.parse::<usize>().ok()?),
+        other => other.get(part),
+    })
+}
+
+/// Every number of a JSON value: arrays in order, objects by key.
+fn json_numbers(value: &serde_json::Value, out: &mut Vec<f64>) {
+    match value {
+        serde_json::Value::Number(n) => out.extend(n.as_f64()),
+        serde_json::Value::Bool(b) => out.push(f64::from(u8::from(*b))),
+        serde_json::Value::Array(items) => items.iter().for_each(|v| json_numbers(v, out)),
+        serde_json::Value::Object(map) => map.values().for_each(|v| json_numbers(v, out)),
+        _ => {}
+    }
 }
 
 impl Extractor {
     fn new(channel: &ChannelInfo, field: Option<String>) -> Result<Self, String> {
         let schema = schema_of(channel).to_string();
+        if channel.message_encoding == "json" {
+            return Ok(Extractor { decoder: None, schema, field, json: true });
+        }
         let fast = (schema == IMAGE || schema == COMPRESSED_IMAGE) && field.is_none();
         let decoder = if fast {
             None
@@ -173,10 +226,20 @@ impl Extractor {
             let s = channel.schema.as_ref().ok_or_else(|| format!("topic {} has no schema to decode with", channel.topic))?;
             Some(ChannelDecoder::new(&channel.message_encoding, &s.name, &s.encoding, &s.data).map_err(|e| e.to_string())?)
         };
-        Ok(Extractor { decoder, schema, field })
+        Ok(Extractor { decoder, schema, field, json: false })
     }
 
     fn extract(&self, data: &[u8]) -> Result<Sample, String> {
+        if self.json {
+            let value: serde_json::Value = serde_json::from_slice(data).map_err(|e| format!("not JSON: {e}"))?;
+            let picked = match &self.field {
+                Some(path) => json_path(&value, path).ok_or_else(|| format!("no field {path:?} in the JSON message"))?,
+                None => &value,
+            };
+            let mut out = Vec::new();
+            json_numbers(picked, &mut out);
+            return Ok(Sample::Numbers(out));
+        }
         match (&self.decoder, self.schema.as_str()) {
             (None, COMPRESSED_IMAGE) => {
                 let image = cdr::decode_compressed_image(data).map_err(|e| e.to_string())?;
@@ -229,15 +292,27 @@ fn describe(file: &McapFile, summary: &FileSummary, recording: &MappedRecording)
     for (name, source) in &recording.mapping.features {
         let channel = channel_for(summary, &source.topic)?;
         let extractor = Extractor::new(channel, source.field.clone()).map_err(|m| format!("feature {name}: {m}"))?;
-        let first = file
-            .messages(&MessageFilter::all().topic(source.topic.clone()))
-            .next()
-            .ok_or_else(|| format!("feature {name}: topic {} has no messages", source.topic))?
-            .map_err(|e| e.to_string())?;
-        let (kind, dtype, step_shape) = match extractor.extract(&first.data).map_err(|m| format!("feature {name}: {m}"))? {
-            Sample::Numbers(v) => (FeatureKind::Numeric, Some(DType::F64), if v.len() == 1 { vec![] } else { vec![v.len()] }),
-            Sample::Encoded { .. } => (FeatureKind::EncodedImage, Some(DType::U8), vec![]),
-            Sample::Raw { shape, .. } => (FeatureKind::RawImage, Some(DType::U8), shape.to_vec()),
+        // The first message that decodes (with --skip-bad-messages bad ones are passed over).
+        let mut first = None;
+        for message in file.messages(&MessageFilter::all().topic(source.topic.clone())) {
+            let message = message.map_err(|e| e.to_string())?;
+            match extractor.extract(&message.data) {
+                Ok(sample) => {
+                    first = Some(sample);
+                    break;
+                }
+                Err(m) if !recording.skip_bad => {
+                    return Err(format!("feature {name}: {} at log time {}: {m}", source.topic, message.log_time))
+                }
+                Err(_) => {}
+            }
+        }
+        let (kind, dtype, step_shape) = match first {
+            Some(Sample::Numbers(v)) => (FeatureKind::Numeric, Some(DType::F64), if v.len() == 1 { vec![] } else { vec![v.len()] }),
+            Some(Sample::Encoded { .. }) => (FeatureKind::EncodedImage, Some(DType::U8), vec![]),
+            Some(Sample::Raw { shape, .. }) => (FeatureKind::RawImage, Some(DType::U8), shape.to_vec()),
+            None if recording.skip_bad => (FeatureKind::Numeric, None, vec![]),
+            None => return Err(format!("feature {name}: topic {} has no messages", source.topic)),
         };
         infos.push(FeatureInfo {
             key: name.clone(),
@@ -276,12 +351,17 @@ pub fn read_columns(
             messages.push((message.log_time, message.data.to_vec()));
         }
         messages.sort_by_key(|(t, _)| *t);
+        if recording.skip_bad {
+            messages.retain(|(_, data)| extractor.extract(data).is_ok());
+        }
         let times: Vec<u64> = messages.iter().map(|(t, _)| *t).collect();
         let mut samples = Vec::with_capacity(episode.ticks.len());
         for tick in &episode.ticks {
             let at = latest_fresh(&times, *tick, max_age).ok_or_else(|| fail(format!("no message at or before {tick} ns")))?;
             let (log_time, data) = &messages[at];
-            samples.push(extractor.extract(data).map_err(|m| fail(format!("{} at log time {log_time}: {m}", source.topic)))?);
+            samples.push(extractor.extract(data).map_err(|m| {
+                fail(format!("{} at log time {log_time}: {m} (--skip-bad-messages leaves such messages out)", source.topic))
+            })?);
         }
         columns.insert(name.clone(), to_column(samples).map_err(fail)?);
     }

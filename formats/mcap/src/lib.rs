@@ -72,7 +72,8 @@ impl McapSource {
         let (mapped, entries) = match &options.mapping {
             Some(mapping_path) => {
                 let mapping = Mapping::read(mapping_path).map_err(|m| DriverError::new(mapping_path, m))?;
-                let recording = episodes::plan(&file, &summary, mapping, &stem).map_err(|m| DriverError::new(mapping_path, m))?;
+                let recording = episodes::plan(&file, &summary, mapping, &stem, options.skip_corrupt)
+                    .map_err(|m| DriverError::new(mapping_path, m))?;
                 info.fps = recording.fps;
                 info.fps_source = match (&recording.mapping.time.reference_topic, recording.mapping.time.fps) {
                     (Some(topic), _) => format!("median rate of the reference topic {topic}"),
@@ -86,6 +87,9 @@ impl McapSource {
                     .map(|_| ActionInfo { key: "action".into(), convention: ActionConvention::DeltaEef });
                 for (feature, dropped) in &recording.gaps {
                     info.attributes.push((format!("gaps/{feature}"), scizor_episode::AttrValue::Int(*dropped as i64)));
+                }
+                for (feature, bad) in recording.bad_messages.iter().filter(|(_, n)| **n > 0) {
+                    info.attributes.push((format!("bad_messages/{feature}"), scizor_episode::AttrValue::Int(*bad as i64)));
                 }
                 let entries = recording.episodes.iter().map(|e| EpisodeEntry { key: e.key.clone(), len: e.ticks.len() }).collect();
                 (Some(recording), entries)
