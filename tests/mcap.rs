@@ -212,3 +212,41 @@ fn json_channels_feed_features_and_bad_messages_are_errors_or_skipped() {
     assert!(skipped["attributes"].get("bad_messages/observation/x").is_none());
     assert_eq!(skipped["episode_lengths"], json!([0]), "no tick has the missing field");
 }
+
+#[test]
+fn without_an_action_topic_the_action_comes_from_end_effector_pose_deltas() {
+    let dir = tempfile::tempdir().unwrap();
+    let recording = dir.path().join("poses.mcap");
+    let made = mcap_check(&["make-poses", s(&recording)]);
+    assert_eq!(made.status, 0, "{}", made.stderr);
+    let mapping = dir.path().join("poses.toml");
+    std::fs::write(
+        &mapping,
+        "[time]\nfps = 10.0\nmax_age_ms = 150\n[features]\n\
+         \"observation/eef_pose\" = { topic = \"/eef_pose\", field = \"pose\" }\n\
+         \"observation/gripper\" = { topic = \"/gripper\", field = \"data\" }\n\
+         [action]\nfrom_pose = \"observation/eef_pose\"\ngripper = \"observation/gripper\"\n",
+    )
+    .unwrap();
+    let info = cli(&["info", s(&recording), "--mapping", s(&mapping), "--json"]).ok().json();
+    // The first tick comes before any gripper message, so it is a gap.
+    assert_eq!(info["episode_lengths"], json!([19]));
+    assert_eq!(info["attributes"]["gaps/observation/gripper"], 1);
+    let out = dir.path().join("rlds");
+    cli(&["convert", s(&recording), s(&out), "--mapping", s(&mapping), "--to", "rlds", "--quiet"]).ok();
+    let dump = dir.path().join("dump.json");
+    let ok = Command::new(python()).arg(root().join("tests/interop/check_rlds.py"))
+        .args(["dump", s(&out.join("poses/1.0.0")), s(&dump)]).status().unwrap();
+    assert!(ok.success());
+    let dump: serde_json::Value = serde_json::from_slice(&std::fs::read(&dump).unwrap()).unwrap();
+    let action: Vec<f64> = dump["episodes"][0]["steps"]["action"]["values"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert_eq!(action.len(), 19 * 7);
+    for t in 0..18 {
+        let a = &action[t * 7..t * 7 + 7];
+        assert!((a[0] - 0.01).abs() < 1e-6 && a[1].abs() < 1e-6 && a[2].abs() < 1e-6, "step {t}: {a:?}");
+        assert!(a[3].abs() < 1e-6 && a[4].abs() < 1e-6 && (a[5] - 0.1).abs() < 1e-5, "step {t}: {a:?}");
+        // The gripper observed at t + 1 (ticks 1..19 see gripper messages 0..18).
+        assert_eq!(a[6], if t + 1 < 10 { 1.0 } else { 0.0 }, "step {t}");
+    }
+    assert!(action[18 * 7..18 * 7 + 6].iter().all(|v| *v == 0.0), "the last step holds still");
+}

@@ -17,6 +17,11 @@
       the end of the recording). Checks per-topic message counts and that every kept message,
       schema, channel (empty ones too), metadata record and attachment is there unchanged.
 
+  make-poses OUT.mcap
+      Writes a small ROS 2 recording with mcap_ros2's writer: 20 geometry_msgs/PoseStamped on
+      /eef_pose at 10 Hz moving +1 cm in x and +0.1 rad in yaw per step, and a std_msgs/Float64
+      gripper on /gripper (1.0 for 10 steps, then 0.0), 1 us after each pose.
+
 Exit 1 with one problem per line on stderr when a check fails.
 """
 
@@ -100,6 +105,53 @@ def cmd_check_prune(in_path, out_path, plan_path, reference_topic):
                       "per_topic": counts}))
 
 
+POSE_STAMPED = """std_msgs/Header header
+Pose pose
+================================================================================
+MSG: std_msgs/Header
+builtin_interfaces/Time stamp
+string frame_id
+================================================================================
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+================================================================================
+MSG: geometry_msgs/Pose
+Point position
+Quaternion orientation
+================================================================================
+MSG: geometry_msgs/Point
+float64 x
+float64 y
+float64 z
+================================================================================
+MSG: geometry_msgs/Quaternion
+float64 x
+float64 y
+float64 z
+float64 w"""
+
+
+def cmd_make_poses(out_path):
+    import math
+    from mcap_ros2.writer import Writer
+
+    with open(out_path, "wb") as f:
+        writer = Writer(f)
+        pose = writer.register_msgdef("geometry_msgs/msg/PoseStamped", POSE_STAMPED)
+        grip = writer.register_msgdef("std_msgs/msg/Float64", "float64 data")
+        for i in range(20):
+            t = 1_000_000_000 + i * 100_000_000
+            yaw = 0.1 * i
+            message = {"header": {"stamp": {"sec": 1, "nanosec": i}, "frame_id": "base"},
+                       "pose": {"position": {"x": 0.01 * i, "y": 0.0, "z": 0.5},
+                                "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2), "w": math.cos(yaw / 2)}}}
+            writer.write_message("/eef_pose", pose, message, log_time=t, publish_time=t)
+            writer.write_message("/gripper", grip, {"data": 1.0 if i < 10 else 0.0}, log_time=t + 1000, publish_time=t + 1000)
+        writer.finish()
+    print(json.dumps({"out": out_path}))
+
+
 if __name__ == "__main__":
     command, *rest = sys.argv[1:]
-    {"compare": cmd_compare, "decode": cmd_decode, "check-prune": cmd_check_prune}[command](*rest)
+    {"compare": cmd_compare, "decode": cmd_decode, "check-prune": cmd_check_prune, "make-poses": cmd_make_poses}[command](*rest)

@@ -10,6 +10,7 @@ pub mod driver;
 pub mod dtype;
 pub mod episode;
 pub mod error;
+pub mod normalize;
 pub mod segment;
 
 pub use column::{Column, NumericColumn};

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use scizor_episode::{Column, DType, FeatureInfo, FeatureKind, NumericColumn};
 
 use crate::cdr::{self, ChannelDecoder, Value};
-use crate::mapping::{grid_ticks, latest_fresh, EpisodeRule, FeatureSource, Mapping};
+use crate::mapping::{grid_ticks, latest_fresh, ActionFromPose, EpisodeRule, FeatureSource, Mapping};
 use crate::records::{ChannelInfo, FileSummary, McapFile, MessageFilter};
 
 /// One episode: `[start, end)` in log time and the ticks kept (every feature fresh).
@@ -322,6 +322,15 @@ fn describe(file: &McapFile, summary: &FileSummary, recording: &MappedRecording)
             storage: Some(format!("{} {}{}", source.topic, channel.schema_name(), source.field.as_ref().map(|f| format!(".{f}")).unwrap_or_default())),
         });
     }
+    if let Some(action) = &recording.mapping.action {
+        infos.push(FeatureInfo {
+            key: "action".into(),
+            kind: FeatureKind::Numeric,
+            dtype: Some(DType::F64),
+            step_shape: vec![7],
+            storage: Some(format!("7-DoF delta end effector from the poses of {}", action.from_pose)),
+        });
+    }
     Ok(infos)
 }
 
@@ -334,12 +343,14 @@ pub fn read_columns(
     keep: &dyn Fn(&str) -> bool,
 ) -> Result<BTreeMap<String, Column>, (String, String)> {
     let episode = &recording.episodes[index];
+    let action = recording.mapping.action.as_ref().filter(|_| keep("action"));
+    let needed = |name: &str| keep(name) || action.is_some_and(|a| a.from_pose == name || a.gripper.as_deref() == Some(name));
     let max_age = recording.mapping.max_age_ns();
     let from = episode.ticks.first().map(|t| t.saturating_sub(max_age)).unwrap_or(episode.start_ns);
     let to = episode.ticks.last().map(|t| t + 1).unwrap_or(episode.start_ns);
     let mut columns = BTreeMap::new();
     for (name, source) in &recording.mapping.features {
-        if !keep(name) {
+        if !needed(name) {
             continue;
         }
         let fail = |m: String| (name.clone(), m);
@@ -365,7 +376,41 @@ pub fn read_columns(
         }
         columns.insert(name.clone(), to_column(samples).map_err(fail)?);
     }
+    if let Some(action) = action {
+        let column = action_from_poses(action, &columns).map_err(|m| ("action".to_string(), m))?;
+        columns.insert("action".into(), Column::Numeric(column));
+    }
     Ok(columns)
+}
+
+/// `[action]` of the mapping: pose deltas through the shared normaliser.
+fn action_from_poses(action: &ActionFromPose, columns: &BTreeMap<String, Column>) -> Result<NumericColumn, String> {
+    use scizor_episode::normalize::actions::{oxe_actions_from_pose_buffers, GripperConvention, PoseDeltaOptions, RotationDeltaFrame};
+    let numeric = |name: &str| match columns.get(name) {
+        Some(Column::Numeric(c)) => Ok(c.to_f64()),
+        _ => Err(format!("feature {name} is not numeric")),
+    };
+    let poses = numeric(&action.from_pose)?;
+    if poses.len() % 7 != 0 {
+        return Err(format!("{} holds {} values, not 7 per step (x, y, z, qx, qy, qz, qw)", action.from_pose, poses.len()));
+    }
+    let steps = poses.len() / 7;
+    let positions: Vec<f64> = poses.chunks_exact(7).flat_map(|p| p[..3].to_vec()).collect();
+    let quaternions: Vec<f64> = poses.chunks_exact(7).flat_map(|p| p[3..].to_vec()).collect();
+    let gripper = match &action.gripper {
+        Some(name) => numeric(name)?,
+        None => vec![1.0; steps],
+    };
+    let options = PoseDeltaOptions {
+        rotation_frame: if action.rotation_frame == "body" { RotationDeltaFrame::Body } else { RotationDeltaFrame::Base },
+        gripper: match action.gripper_convention.as_str() {
+            "closed_is_one" => GripperConvention::ClosedIsOne,
+            "robosuite_sign" => GripperConvention::RobosuiteSign,
+            _ => GripperConvention::OpenIsOne,
+        },
+    };
+    let actions = oxe_actions_from_pose_buffers(&positions, &quaternions, &gripper, &options).map_err(|e| e.to_string())?;
+    Ok(NumericColumn::from_f64(vec![7], &actions.concat()))
 }
 
 fn to_column(samples: Vec<Sample>) -> Result<Column, String> {

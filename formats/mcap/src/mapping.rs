@@ -27,6 +27,33 @@ pub struct Mapping {
     pub episodes: EpisodeRule,
     pub time: TimeBase,
     pub features: BTreeMap<String, FeatureSource>,
+    /// The 7-DoF action formed from end-effector poses, for recordings without an action topic.
+    pub action: Option<ActionFromPose>,
+}
+
+/// `[action]`: the 7-DoF delta end-effector action `[dx, dy, dz, droll, dpitch, dyaw,
+/// gripper]` from the pose of step t to that of t + 1 (the last step holds still).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ActionFromPose {
+    /// A mapped feature of 7 values per step: x, y, z, qx, qy, qz, qw (PoseStamped's pose).
+    pub from_pose: String,
+    /// A mapped feature of one value per step; without it the gripper reads as open.
+    pub gripper: Option<String>,
+    /// `open_is_one` (default), `closed_is_one` or `robosuite_sign` (-1 open, +1 closed).
+    #[serde(default = "default_gripper")]
+    pub gripper_convention: String,
+    /// `base` (default: the rotation delta in the base frame, as Open-X) or `body`.
+    #[serde(default = "default_frame")]
+    pub rotation_frame: String,
+}
+
+fn default_gripper() -> String {
+    "open_is_one".into()
+}
+
+fn default_frame() -> String {
+    "base".into()
 }
 
 /// What one episode is.
@@ -88,6 +115,22 @@ impl Mapping {
         }
         if self.features.is_empty() {
             return Err("[features] is empty: map at least one topic".into());
+        }
+        if let Some(action) = &self.action {
+            if self.features.contains_key("action") {
+                return Err("[action] forms `action` from poses, so [features] cannot also map one".into());
+            }
+            for name in std::iter::once(&action.from_pose).chain(&action.gripper) {
+                if !self.features.contains_key(name) {
+                    return Err(format!("[action] names {name:?}, which is not a feature in [features]"));
+                }
+            }
+            if !["open_is_one", "closed_is_one", "robosuite_sign"].contains(&action.gripper_convention.as_str()) {
+                return Err(format!("[action] gripper_convention {:?}: open_is_one, closed_is_one or robosuite_sign", action.gripper_convention));
+            }
+            if !["base", "body"].contains(&action.rotation_frame.as_str()) {
+                return Err(format!("[action] rotation_frame {:?}: base or body", action.rotation_frame));
+            }
         }
         Ok(())
     }

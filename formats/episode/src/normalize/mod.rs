@@ -1,4 +1,5 @@
-//! Shared conventions that every converter in this crate normalizes to.
+//! Shared conventions that every converter of scizor-convert normalizes to (here, beside the
+//! episode model, so drivers use them as the pipeline does).
 //!
 //! Source datasets disagree on almost every convention that matters for
 //! learning from actions, so conversion goes through one fixed target:
