@@ -1,6 +1,7 @@
 //! Read-and-decode throughput of the MCAP reader and the schema-driven CDR decoder: opens a
 //! file, builds one [`ChannelDecoder`] per cdr/ros2msg channel (once, from the summary), decodes
-//! every message of those channels in file order and prints one JSON line
+//! every message of those channels in file order (Image and CompressedImage through the typed
+//! fast paths, which borrow the pixels) and prints one JSON line
 //! `{"messages", "bytes", "seconds"}`: messages decoded, their total payload bytes, and the
 //! seconds the open-read-decode loop took. Used by `bench/run_mcap_bench.sh`.
 //!
@@ -53,13 +54,22 @@ fn run(path: &std::path::Path) -> Result<(), String> {
             skipped += 1;
             continue;
         };
-        let value = decoder.decode(&m.data).map_err(|e| {
-            format!(
-                "message at offset {} on {} (log time {}): {e}",
-                m.offset, m.channel.topic, m.log_time
-            )
-        })?;
-        black_box(&value);
+        let where_ = |e: scizor_mcap::cdr::CdrError| {
+            format!("message at offset {} on {} (log time {}): {e}", m.offset, m.channel.topic, m.log_time)
+        };
+        // Images through the typed paths, which borrow the pixels instead of copying them (what
+        // the driver's mapping does too); everything else through the schema-driven decoder.
+        match m.channel.schema_name() {
+            "sensor_msgs/msg/Image" => {
+                black_box(scizor_mcap::cdr::decode_image(&m.data).map_err(where_)?);
+            }
+            "sensor_msgs/msg/CompressedImage" => {
+                black_box(scizor_mcap::cdr::decode_compressed_image(&m.data).map_err(where_)?);
+            }
+            _ => {
+                black_box(decoder.decode(&m.data).map_err(where_)?);
+            }
+        }
         messages += 1;
         bytes += m.data.len() as u64;
     }
