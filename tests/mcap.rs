@@ -4,18 +4,13 @@
 
 mod common;
 
-use std::process::Command;
 
-use common::{cli, fixture, python, root, s, Run};
+use common::{cli, fixture, s, Run};
 use serde_json::json;
 
+/// tests/interop/check_mcap.py (python mcap, mcap_ros2).
 fn mcap_check(args: &[&str]) -> Run {
-    let output = Command::new(python()).arg(root().join("tests/interop/check_mcap.py")).args(args).output().expect("run python");
-    Run {
-        status: output.status.code().unwrap_or(-1),
-        stdout: String::from_utf8_lossy(&output.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&output.stderr).into_owned(),
-    }
+    common::interop("check_mcap.py", args)
 }
 
 const RECORDINGS: &[&str] = &[
@@ -121,9 +116,7 @@ fn a_mapping_makes_episodes_of_topics_aligned_to_the_reference_ticks() {
     let out = dir.path().join("rlds");
     cli(&["convert", s(&input), s(&out), "--mapping", s(&mapping), "--to", "rlds", "--quiet"]).ok();
     let dump = dir.path().join("dump.json");
-    let check = Command::new(python()).arg(root().join("tests/interop/check_rlds.py"))
-        .args(["dump", s(&out.join("rosbag2_2025_09_10_13_03_56_0/1.0.0")), s(&dump)]).status().unwrap();
-    assert!(check.success());
+    common::interop("check_rlds.py", &["dump", s(&out.join("rosbag2_2025_09_10_13_03_56_0/1.0.0")), s(&dump)]).ok();
     let dump: serde_json::Value = serde_json::from_slice(&std::fs::read(&dump).unwrap()).unwrap();
     let steps = &dump["episodes"][0]["steps"];
     let first = |key: &str| -> Vec<f64> { steps[key]["values"].as_array().unwrap()[..4].iter().map(|v| v.as_f64().unwrap()).collect() };
@@ -235,9 +228,7 @@ fn without_an_action_topic_the_action_comes_from_end_effector_pose_deltas() {
     let out = dir.path().join("rlds");
     cli(&["convert", s(&recording), s(&out), "--mapping", s(&mapping), "--to", "rlds", "--quiet"]).ok();
     let dump = dir.path().join("dump.json");
-    let ok = Command::new(python()).arg(root().join("tests/interop/check_rlds.py"))
-        .args(["dump", s(&out.join("poses/1.0.0")), s(&dump)]).status().unwrap();
-    assert!(ok.success());
+    common::interop("check_rlds.py", &["dump", s(&out.join("poses/1.0.0")), s(&dump)]).ok();
     let dump: serde_json::Value = serde_json::from_slice(&std::fs::read(&dump).unwrap()).unwrap();
     let action: Vec<f64> = dump["episodes"][0]["steps"]["action"]["values"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
     assert_eq!(action.len(), 19 * 7);

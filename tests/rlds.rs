@@ -6,9 +6,8 @@ mod common;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-use common::{cli, fixture, listing, python, python_snippet, root, s, testdata, Run};
+use common::{cli, fixture, listing, python_snippet, s, testdata, Run};
 use scizor_episode::{AttrValue, Column, OpenOptions, Source};
 use scizor_rlds::RldsSource;
 use serde_json::{json, Value};
@@ -16,14 +15,9 @@ use sha2::{Digest, Sha256};
 
 const BRIDGE: &str = "rlds/octo_bridge_debug/bridge_dataset/1.0.0";
 
+/// tests/interop/check_rlds.py (tensorflow-datasets).
 fn tfds_check(args: &[&str]) -> Run {
-    let script = root().join("tests/interop/check_rlds.py");
-    let output = Command::new(python()).arg(script).args(args).output().expect("run python");
-    Run {
-        status: output.status.code().unwrap_or(-1),
-        stdout: String::from_utf8_lossy(&output.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&output.stderr).into_owned(),
-    }
+    common::interop("check_rlds.py", args)
 }
 
 fn sha(bytes: &[u8]) -> String {

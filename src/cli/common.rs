@@ -404,6 +404,11 @@ pub struct FileOutputArgs {
 }
 
 impl FileOutputArgs {
+    /// Where a writing command writes, with these flags (JSON output silences the bar).
+    pub fn destination<'a>(&self, target: &'a Path, verb: &'a str) -> crate::pipeline::Destination<'a> {
+        crate::pipeline::Destination { target, force: self.force, quiet: self.quiet || self.json, verb }
+    }
+
     pub fn open_options(&self) -> OpenOptions {
         OpenOptions { skip_corrupt: self.skip_corrupt, mapping: self.mapping.clone() }
     }

@@ -37,17 +37,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         .episodes()
         .iter()
         .enumerate()
-        .map(|(i, e)| {
-            vec![Segment {
-                source_index: i,
-                source_key: e.key.clone(),
-                start: 0,
-                end: e.len,
-                roles: vec![scizor_episode::FrameRole::Sample; e.len],
-                source_len: e.len,
-                scores: None,
-            }]
-        })
+        .map(|(i, e)| vec![Segment::whole(i, &e.key, e.len)])
         .collect();
     let options = args.write.layout.apply(SinkOptions {
         keep_episode_keys: in_driver.name() == out_driver.name(),
@@ -56,12 +46,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         reference_scores: false,
         ..Default::default()
     });
-    let dest = pipeline::Destination {
-        target: &args.output,
-        force: args.write.file.force,
-        quiet: args.write.file.quiet || args.write.file.json,
-        verb: "converting",
-    };
+    let dest = args.write.file.destination(&args.output, "converting");
     let written = pipeline::write_plan(source.as_ref(), out_driver, &options, &plan, &dest)?;
     let elapsed = started.elapsed().as_secs_f64();
     let bytes_in = source.info().size_bytes;

@@ -151,12 +151,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
             args.input.display()
         )));
     }
-    let dest = pipeline::Destination {
-        target: &args.output,
-        force: args.write.file.force,
-        quiet: args.write.file.quiet || args.write.file.json,
-        verb: "pruning",
-    };
+    let dest = args.write.file.destination(&args.output, "pruning");
     let written = pipeline::write_plan(source.as_ref(), out_driver, &options, &plan, &dest)?;
     if let Some(path) = &args.plan_out {
         let segments: Vec<_> = plan

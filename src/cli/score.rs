@@ -103,7 +103,7 @@ fn write_native(
     force: bool,
 ) -> Result<PathBuf, CliError> {
     use scizor_episode::segment::SegmentScores;
-    use scizor_episode::{FrameRole, Segment, SinkOptions};
+    use scizor_episode::{Segment, SinkOptions};
     let plan: Vec<Vec<Segment>> = source
         .episodes()
         .iter()
@@ -111,18 +111,13 @@ fn write_native(
         .enumerate()
         .map(|(i, (e, s))| {
             vec![Segment {
-                source_index: i,
-                source_key: e.key.clone(),
-                start: 0,
-                end: e.len,
-                roles: vec![FrameRole::Sample; e.len],
-                source_len: e.len,
                 scores: Some(SegmentScores {
                     subop: s.subop.clone(),
                     dedup_max_sim: None,
                     removal_reason: vec![],
                     dedup_chunks: s.dedup_chunks.clone(),
                 }),
+                ..Segment::whole(i, &e.key, e.len)
             }]
         })
         .collect();

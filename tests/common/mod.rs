@@ -72,10 +72,15 @@ pub fn cli(args: &[&str]) -> Run {
     finish(Command::new(env!("CARGO_BIN_EXE_scizor-convert")).args(args).output().expect("run scizor-convert"))
 }
 
-/// Runs tests/interop/check_robomimic.py with the venv's h5py.
-pub fn h5py_check(args: &[&str]) -> Run {
-    let script = root().join("tests/interop/check_robomimic.py");
+/// Runs one of the reference-library checkers in tests/interop with the venv's Python.
+pub fn interop(script: &str, args: &[&str]) -> Run {
+    let script = root().join("tests/interop").join(script);
     finish(Command::new(python()).arg(script).args(args).output().expect("run python"))
+}
+
+/// tests/interop/check_robomimic.py (h5py).
+pub fn h5py_check(args: &[&str]) -> Run {
+    interop("check_robomimic.py", args)
 }
 
 /// Runs a Python snippet with the venv (h5py, numpy, pyarrow) and returns its stdout.

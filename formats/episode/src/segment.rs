@@ -48,6 +48,19 @@ pub struct SegmentScores {
 }
 
 impl Segment {
+    /// A whole source episode, every frame a sample: what `convert` writes.
+    pub fn whole(source_index: usize, source_key: &str, len: usize) -> Segment {
+        Segment {
+            source_index,
+            source_key: source_key.to_string(),
+            start: 0,
+            end: len,
+            roles: vec![FrameRole::Sample; len],
+            source_len: len,
+            scores: None,
+        }
+    }
+
     pub fn len(&self) -> usize {
         self.end - self.start
     }
