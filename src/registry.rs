@@ -4,11 +4,12 @@
 use std::path::Path;
 
 use scizor_episode::{Driver, Probe};
+use scizor_lerobot::LeRobotDriver;
 use scizor_mcap::McapDriver;
 use scizor_rlds::RldsDriver;
 use scizor_robomimic::RobomimicDriver;
 
-static DRIVERS: &[&dyn Driver] = &[&RobomimicDriver, &RldsDriver, &McapDriver];
+static DRIVERS: &[&dyn Driver] = &[&RobomimicDriver, &RldsDriver, &LeRobotDriver, &McapDriver];
 
 pub fn drivers() -> &'static [&'static dyn Driver] {
     DRIVERS

@@ -81,6 +81,20 @@ pub struct OutputLayoutArgs {
     /// kept as `action_native`
     #[arg(long)]
     pub unify_actions: bool,
+    /// LeRobot version to write: v3.0 (lerobot >= 0.4) or v2.1 (lerobot <= 0.3.3)
+    #[arg(long, value_parser = ["v3.0", "v2.1"])]
+    pub lerobot_version: Option<String>,
+    /// Codec for video the output encodes (default lerobot's: libsvtav1 AV1, g=2, crf 30)
+    #[arg(long, value_parser = ["libsvtav1", "av1", "libx264", "h264", "libaom-av1"])]
+    pub vcodec: Option<String>,
+    /// Camera frames as MP4 video or as per-frame PNG image columns (LeRobot)
+    #[arg(long, value_parser = ["video", "image"])]
+    pub images: Option<String>,
+    /// `reuse` (default) keeps the source video of kept frames untouched where the output
+    /// format can point into it (LeRobot v3.0 spans; v2.1 segments starting at frame 0);
+    /// `reencode` re-encodes every cut segment
+    #[arg(long, value_parser = ["reuse", "reencode"])]
+    pub video: Option<String>,
 }
 
 impl OutputLayoutArgs {
@@ -92,6 +106,10 @@ impl OutputLayoutArgs {
             language_instruction: self.language.clone(),
             image_encoding: self.image_format.clone(),
             unify_actions: self.unify_actions,
+            format_version: self.lerobot_version.clone(),
+            video_codec: self.vcodec.clone(),
+            images_as: self.images.clone(),
+            reencode_video: self.video.as_deref() == Some("reencode"),
             ..base
         }
     }

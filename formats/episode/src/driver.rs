@@ -194,6 +194,18 @@ pub struct SinkOptions {
     /// `subop_score`, `max_sim`, `max_sim_idx` per demo), replacing any there, so the
     /// reference trainers read them; nothing else is added.
     pub reference_scores: bool,
+    /// The output format's version where a driver writes several (LeRobot `v3.0`, `v2.1`);
+    /// None takes the driver's default.
+    pub format_version: Option<String>,
+    /// Codec for video a driver encodes (`libsvtav1`, `libx264`); None takes the driver's
+    /// default (lerobot's own).
+    pub video_codec: Option<String>,
+    /// Camera frames as video (`video`) or as per-frame image columns (`image`) where the
+    /// format has both (LeRobot); None takes the driver's default.
+    pub images_as: Option<String>,
+    /// Re-encode the kept part of a cut video instead of reusing the source file where the
+    /// format allows both (LeRobot v2.1 segments).
+    pub reencode_video: bool,
 }
 
 /// What a Sink wrote.

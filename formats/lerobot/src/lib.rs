@@ -1,0 +1,54 @@
+//! The LeRobot driver: dataset roots (the folder holding `meta/`) of versions v2.0, v2.1 and
+//! v3.0, read into neutral episodes, written as v3.0 (default) or v2.1, with pruning inside
+//! episodes that keeps every kept frame's video without re-encoding (reference §13).
+
+pub mod data;
+pub mod meta;
+mod sink;
+mod source;
+pub mod stats;
+mod validate;
+
+use std::path::Path;
+
+use scizor_episode::{Driver, DriverError, OpenOptions, Probe, Sink, SinkOptions, Source, Violation};
+
+pub use meta::{Info, Version};
+pub use sink::{lerobot_name, LeRobotSink, IS_SAMPLE, SOURCE_END, SOURCE_EPISODE, SOURCE_START};
+pub use source::{neutral_key, LeRobotSource, LANGUAGE_COLUMN};
+
+pub struct LeRobotDriver;
+
+impl Driver for LeRobotDriver {
+    fn name(&self) -> &'static str {
+        "lerobot"
+    }
+
+    fn description(&self) -> &'static str {
+        "LeRobot dataset root (meta/info.json, Parquet frames, MP4 video; v2.0, v2.1, v3.0)"
+    }
+
+    fn probe(&self, path: &Path) -> Probe {
+        if path.join(meta::INFO_FILE).is_file() {
+            Probe::Yes
+        } else {
+            Probe::No
+        }
+    }
+
+    fn open(&self, path: &Path) -> Result<Box<dyn Source>, DriverError> {
+        self.open_with(path, &OpenOptions::default())
+    }
+
+    fn open_with(&self, path: &Path, options: &OpenOptions) -> Result<Box<dyn Source>, DriverError> {
+        Ok(Box::new(LeRobotSource::open(path, options)?))
+    }
+
+    fn create(&self, path: &Path, source: &dyn Source, options: &SinkOptions) -> Result<Box<dyn Sink>, DriverError> {
+        Ok(Box::new(LeRobotSink::create(path, source, options)?))
+    }
+
+    fn validate(&self, path: &Path) -> Result<Vec<Violation>, DriverError> {
+        validate::validate(path)
+    }
+}

@@ -1,0 +1,83 @@
+//! Video on the system FFmpeg (through `ffmpeg-next`), for the LeRobot driver and other sinks.
+//!
+//! What this crate guarantees is what lerobot (PyAV backend) checks when it reads our files
+//! (reference `format-lerobot.md` §9–§10):
+//!
+//! * [`probe`] reports the stream the way lerobot's `info.json` describes it (codec `"av1"`, …).
+//! * [`decode_at`] follows lerobot's PyAV rule: seek to the keyframe at or before the first query,
+//!   decode forward, take the frame with the nearest pts, fail if it is `tolerance_s` or more away.
+//! * [`Encoder`] writes frame `i` at exactly `i/fps` with an average frame rate of exactly `fps`
+//!   (packet duration 1 in the encoder time base *before* rescaling; without it PyAV reports
+//!   ~30.5 fps for a 30 fps file).
+//! * [`concat_copy`] appends episodes without re-encoding, like lerobot v3's concat demuxer step.
+//! * [`trim_reencode`] cuts a frame range frame-exactly (re-encoding, since cuts need not fall on
+//!   keyframes).
+//!
+//! Nothing here panics on file contents; every error names the file it is about.
+
+mod decode;
+mod edit;
+mod encode;
+mod error;
+mod probe;
+
+pub use decode::{decode_at, RgbFrame};
+pub use edit::{concat_copy, trim_reencode};
+pub use encode::{Encoder, EncoderSettings};
+pub use error::VideoError;
+pub use probe::{probe, StreamInfo};
+
+use std::path::Path;
+use std::sync::Once;
+
+use ffmpeg_next as ffmpeg;
+
+/// Initialise FFmpeg once and keep its log to errors only (FFmpeg otherwise prints codec banners
+/// and warnings for every file to stderr). Idempotent; every entry point calls it, so callers need
+/// not, but may.
+pub fn init() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // `ffmpeg::init` only registers devices on FFmpeg >= 4; it cannot meaningfully fail here,
+        // and a failure would surface on the first open anyway.
+        let _ = ffmpeg::init();
+        ffmpeg::log::set_level(ffmpeg::log::Level::Error);
+    });
+}
+
+/// `ffmpeg-next` turns paths into C strings with `unwrap()`; reject what would make it panic.
+pub(crate) fn check_path(path: &Path) -> Result<(), VideoError> {
+    match path.to_str() {
+        Some(s) if !s.contains('\0') => Ok(()),
+        _ => Err(VideoError::invalid(
+            path,
+            "path is not valid UTF-8 or contains a NUL byte",
+        )),
+    }
+}
+
+/// Open a container and pick its best video stream.
+pub(crate) fn open_video(
+    path: &Path,
+) -> Result<(ffmpeg::format::context::Input, usize), VideoError> {
+    init();
+    check_path(path)?;
+    let ictx = ffmpeg::format::input(path).map_err(error::ff(path, "cannot open video"))?;
+    let index = ictx
+        .streams()
+        .best(ffmpeg::media::Type::Video)
+        .map(|s| s.index())
+        .ok_or_else(|| VideoError::invalid(path, "no video stream"))?;
+    Ok((ictx, index))
+}
+
+/// Seconds of `ticks` in `tb`.
+pub(crate) fn seconds(ticks: i64, tb: ffmpeg::Rational) -> f64 {
+    ticks as f64 * tb.numerator() as f64 / tb.denominator() as f64
+}
+
+/// `SwsContext` has no thread affinity, but `ffmpeg-next` does not mark its wrapper `Send`; an
+/// [`Encoder`] must be movable to a worker thread, and its scaler is never shared.
+pub(crate) struct Scaler(pub(crate) ffmpeg::software::scaling::Context);
+// SAFETY: the context is owned by exactly one `Scaler` and only used through `&mut`.
+unsafe impl Send for Scaler {}
