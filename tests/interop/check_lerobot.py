@@ -12,17 +12,21 @@ Subcommands:
   check ROOT [--expect-episodes N] [--expect-frames N] [--decode-all]
       Prints one JSON object on stdout,
         {"root", "codebase_version", "episodes", "frames", "videos_checked", "frames_decoded",
-         "violations": [...], "violations_total"}
+         "violations": [...], "violations_total", "notes": [...] (only when there are notes)}
       (episodes: rows of the episode metadata; frames: data rows read; videos_checked: distinct MP4
       files probed; frames_decoded: frames found by lerobot's timestamp rule, --decode-all only)
-      and exits 1 when there is any violation (also listed on stderr, one per line). Checked:
+      and exits 1 when there is any violation (also listed on stderr, one per line). Notes are not
+      violations: a video whose keyframes are more than 2 frames apart (lerobot's g=2) is valid
+      but slow to read at random. Checked:
         info.json   parses; fps, chunks_size and the size fields > 0; the five default features;
                     total_episodes / total_frames / total_tasks equal the episode / data / task rows;
                     splits are "a:b" over episodes and train is "0:total_episodes"; v2: total_videos
                     and total_chunks.
         data        every non-video feature is a column, no video feature is; Arrow types fit the
-                    feature dtype and shape; global `index` equals the row position over the data
-                    files in lerobot's load order (v3: sorted data/*/*.parquet; v2: episode order);
+                    feature dtype and shape the way lerobot casts them (shape [1]: a scalar column,
+                    never a list; [n]: a list or fixed_size_list of n); global `index` equals the
+                    row position over the data files in lerobot's load order (v3: sorted
+                    data/*/*.parquet; v2: episode order);
                     per episode: rows contiguous in the file its metadata names, `index` inside
                     [dataset_from_index, dataset_to_index) (v2: cumulative lengths) and running
                     from..to-1, to - from = length, frame_index 0..length-1, |timestamp -
@@ -142,6 +146,7 @@ class VideoProbe:
     fps: float = 0.0
     pts: np.ndarray = field(default_factory=lambda: np.zeros(0))  # packet pts in seconds, sorted
     end: float = 0.0  # max(pts + duration) in seconds
+    max_keyframe_gap: int = 0  # most packets from one keyframe to the next (or to the end)
     error: str | None = None
 
 
@@ -356,8 +361,8 @@ def check_column_type(name: str, feature: dict, typ: pa.DataType, column: pa.Chu
         return None
     if leaf != want:
         return f"{name}: Arrow type {typ}, feature dtype {dtype}"
-    if shape == [1] and depth in (0, 1):
-        return None
+    if shape == [1]:  # lerobot's Value(dtype): datasets cannot cast a list column to it
+        return None if depth == 0 else f"{name}: Arrow type {typ} for shape [1], expected a scalar {want}"
     if depth != len(shape):
         return f"{name}: Arrow type {typ} has {depth} list levels, feature shape {shape}"
     if depth == 1 and sizes[0] is not None and sizes[0] != shape[0]:
@@ -598,13 +603,16 @@ class Checker:
                 p.width, p.height = cc.width, cc.height
                 p.fps = float(stream.average_rate) if stream.average_rate else 0.0
                 tb = float(stream.time_base)
-                pts, end = [], 0.0
+                pts, end, keys = [], 0.0, []
                 for packet in container.demux(stream):
                     if packet.pts is None or packet.size == 0:
                         continue
+                    if packet.is_keyframe:
+                        keys.append(len(pts))
                     pts.append(packet.pts * tb)
                     end = max(end, (packet.pts + (packet.duration or 0)) * tb)
                 p.pts, p.end = np.sort(np.array(pts)), end
+                p.max_keyframe_gap = int(np.diff(keys + [len(pts)]).max()) if keys else len(pts)
         except Exception as e:  # noqa: BLE001 - any PyAV error: the file does not probe
             p.error = f"{type(e).__name__}: {e}"
         self.probes[rel] = p
@@ -831,6 +839,11 @@ def cmd_check(args: argparse.Namespace) -> int:
         violations = ds.violations
         summary.update(episodes=len(ds.episodes), frames=checker.data_rows, videos_checked=len(checker.probes),
                        frames_decoded=checker.frames_decoded)
+        gaps = {rel: p.max_keyframe_gap for rel, p in checker.probes.items() if not p.error and p.max_keyframe_gap > 2}
+        if gaps:  # not a violation: valid, but slow for lerobot's random access
+            summary["notes"] = [f"{rel}: up to {gap} frames from one keyframe to the next (lerobot encodes g=2; "
+                                f"its readers decode from the keyframe before every frame asked for)"
+                                for rel, gap in sorted(gaps.items())]
         if args.expect_episodes is not None and len(ds.episodes) != args.expect_episodes:
             violations.append(f"{len(ds.episodes)} episodes, expected {args.expect_episodes}")
         if args.expect_frames is not None and checker.data_rows != args.expect_frames:

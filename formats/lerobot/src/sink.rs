@@ -169,10 +169,10 @@ impl LeRobotSink {
             Some("image") => false,
             Some(other) => return Err(DriverError::new(path, format!("--images {other:?}: choose video or image"))),
         };
-        let mut encoder = EncoderSettings::default();
-        if let Some(codec) = &options.video_codec {
-            encoder.codec = codec.clone();
-        }
+        let encoder = match &options.video_codec {
+            Some(codec) => EncoderSettings::for_codec(codec),
+            None => EncoderSettings::default(),
+        };
         let lerobot = source.as_any().downcast_ref::<LeRobotSource>();
         let fps = match lerobot {
             Some(s) => s.info.fps,
@@ -347,8 +347,11 @@ impl LeRobotSink {
                         if part.dtype != *dtype || &part.step_shape != shape {
                             return Err(fail(format!("{} {:?} here, {} {:?} in the first episode", part.dtype.numpy_name(), part.step_shape, dtype.numpy_name(), shape)));
                         }
-                        part.step_shape = shape.clone();
                         stats_map.insert(feature.name.clone(), column_stats(&part));
+                        // LeRobot's shape [1] is a scalar column (HF `Value`), not a list of one.
+                        if part.step_shape == [1] {
+                            part.step_shape.clear();
+                        }
                         let array = numeric_to_arrow(&part);
                         columns.push((Field::new(&feature.name, array.data_type().clone(), true), array));
                     }
@@ -1187,6 +1190,9 @@ pub fn lerobot_name(key: &str, camera: bool) -> String {
     let rest = key.strip_prefix("obs/").or_else(|| key.strip_prefix("observation/"));
     match (key, rest) {
         ("actions", _) | ("action", _) => "action".into(),
+        // lerobot's names for what follows the action (pusht, aloha): `next.reward`, `next.done`.
+        ("rewards", _) | ("reward", _) => "next.reward".into(),
+        ("dones", _) | ("is_terminal", _) => "next.done".into(),
         (_, Some(rest)) => {
             let rest = rest.strip_prefix("images/").unwrap_or(rest).replace('/', ".");
             if camera {
@@ -1225,7 +1231,9 @@ fn foreign_features(source: &dyn Source, images_as_video: bool) -> Result<Vec<Ou
         if is_language_key(&f.key) && f.kind == FeatureKind::Text {
             continue;
         }
-        if ["is_first", "is_last"].contains(&f.key.as_str()) {
+        // RLDS bookkeeping flags are derivable from frame_index; next observations are the
+        // observations one frame later, which LeRobot does not store twice.
+        if ["is_first", "is_last"].contains(&f.key.as_str()) || f.key.starts_with("next_obs/") {
             continue;
         }
         let camera = matches!(f.kind, FeatureKind::RawImage | FeatureKind::EncodedImage | FeatureKind::Video);

@@ -22,9 +22,19 @@ use crate::stats::FeatureStats;
 /// policies condition on); LeRobot stores it as `task_index` into the task table.
 pub const LANGUAGE_COLUMN: &str = "language_instruction";
 
-/// Neutral keys use `/` between levels as the other drivers do; LeRobot uses `.`.
+/// Neutral keys use `/` between levels as the other drivers do; LeRobot uses `.`. Cameras
+/// (`observation.images.<x>`) become `observation/<x>` and lerobot's `next.reward` /
+/// `next.done` the neutral `reward` / `is_terminal`, so robomimic and RLDS outputs get their
+/// usual names; [`crate::lerobot_name`] maps them back.
 pub fn neutral_key(native: &str) -> String {
-    native.replace('.', "/")
+    match native {
+        "next.reward" => "reward".into(),
+        "next.done" => "is_terminal".into(),
+        _ => match native.strip_prefix("observation.images.") {
+            Some(camera) => format!("observation/{}", camera.replace('.', "/")),
+            None => native.replace('.', "/"),
+        },
+    }
 }
 
 pub struct LeRobotSource {
@@ -48,13 +58,38 @@ impl LeRobotSource {
         let mut episodes = Vec::with_capacity(all.len());
         let mut skipped = Vec::new();
         for meta in all {
+            // Episodes without their data file are left out with skip_corrupt; videos below.
             if options.skip_corrupt {
-                if let Some(reason) = missing_files(root, &info, &meta) {
-                    skipped.push(SkippedEpisode { key: meta.episode_index.to_string(), reason });
-                    continue;
+                if let Ok(p) = data_file(root, &info, &meta) {
+                    if !p.is_file() {
+                        skipped.push(SkippedEpisode { key: meta.episode_index.to_string(), reason: format!("missing episode file {}", p.display()) });
+                        continue;
+                    }
                 }
             }
             episodes.push(meta);
+        }
+        let mut info = info;
+        if options.skip_corrupt {
+            // A camera whose video is absent for every episode (datasets shared without their
+            // MP4s) is left out as a feature, so the data columns can still be read.
+            let absent: Vec<String> = info
+                .video_keys()
+                .into_iter()
+                .filter(|key| !episodes.is_empty() && episodes.iter().all(|m| video_file(root, &info, m, key).map_or(true, |p| !p.is_file())))
+                .map(str::to_string)
+                .collect();
+            for key in &absent {
+                skipped.push(SkippedEpisode { key: format!("feature {key}"), reason: "its video file is missing for every episode; left out".into() });
+            }
+            info.features.retain(|f| !absent.contains(&f.name));
+            episodes.retain(|m| {
+                let reason = missing_files(root, &info, m);
+                if let Some(reason) = &reason {
+                    skipped.push(SkippedEpisode { key: m.episode_index.to_string(), reason: reason.clone() });
+                }
+                reason.is_none()
+            });
         }
         let entries = episodes.iter().map(|e| EpisodeEntry { key: e.episode_index.to_string(), len: e.length }).collect();
         let dataset = dataset_info(root, &info, &episodes);
@@ -267,7 +302,11 @@ fn dataset_info(root: &Path, info: &Info, episodes: &[EpisodeMeta]) -> DatasetIn
                 key: neutral_key(&f.name),
                 kind,
                 dtype: dtype_from_name(&f.dtype),
-                step_shape: if f.shape == [1] && !f.is_visual() { Vec::new() } else { f.shape.clone() },
+                step_shape: match f.image_hwc() {
+                    Some((h, w, c)) if f.is_visual() => vec![h, w, c],
+                    _ if f.shape == [1] => Vec::new(),
+                    _ => f.shape.clone(),
+                },
                 storage,
             }
         })

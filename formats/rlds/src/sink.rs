@@ -389,10 +389,8 @@ fn foreign_features(source: &dyn Source, options: &SinkOptions) -> Result<(Featu
             }
             FeatureKind::Text => text_feature(None),
             FeatureKind::Numeric => tensor_feature(feature.dtype.unwrap_or(DType::F32), &feature.step_shape, None),
-            FeatureKind::Video => {
-                return Err(DriverError::new(&info.path, "video features need decoding, not supported for RLDS output yet")
-                    .key(feature.key.clone()))
-            }
+            // Video frames are decoded and stored as encoded images, the RLDS way.
+            FeatureKind::Video => image_feature(&feature.step_shape, options.image_encoding.as_deref().unwrap_or("png"), None),
         };
         insert_nested(&mut steps, &name, node);
         foreign.push(ForeignFeature { source_key: feature.key.clone(), name, kind: feature.kind });
@@ -565,7 +563,13 @@ fn foreign_kind(column: &Column, feature: &ForeignFeature, start: usize, end: us
             Kind::BytesList(BytesList { value: frames[start..end].iter().map(|f| Bytes::from(f.clone())).collect() })
         }
         Column::Text(t) => Kind::BytesList(BytesList { value: t[start..end].iter().map(|s| Bytes::from(s.clone().into_bytes())).collect() }),
-        Column::VideoFrames { .. } => return Err("video frames need decoding, not supported for RLDS output yet".into()),
+        Column::VideoFrames { file, timestamps } => {
+            // RLDS stores encoded images: decode the frames, then encode each as an image.
+            let (shape, pixels) = scizor_video::decode_rgb(file, &timestamps[start..end]).map_err(|e| e.to_string())?;
+            let decoded = NumericColumn::new(scizor_episode::DType::U8, shape, pixels);
+            let frames = (0..end - start).into_par_iter().map(|i| encode_image(&decoded, i, encoding.unwrap_or("png"))).collect::<Result<Vec<_>, _>>()?;
+            Kind::BytesList(BytesList { value: frames })
+        }
     })
 }
 

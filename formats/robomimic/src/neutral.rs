@@ -200,8 +200,11 @@ impl NeutralSink {
                         decode_frames(format, &frames[start..end], start).map_err(|m| at_source(key, m))?;
                     write_array(&parent, &leaf, dtype, &step_dims(rows, &shape), &pixels, true)
                 }
-                Column::VideoFrames { .. } => {
-                    return Err(at_source(key, "video frames need decoding, not supported for robomimic output yet".into()));
+                Column::VideoFrames { file, timestamps } => {
+                    // robomimic stores pixels: the frames are decoded (lerobot's timestamp rule).
+                    let (shape, pixels) =
+                        scizor_video::decode_rgb(file, &timestamps[start..end]).map_err(|e| at_source(key, e.to_string()))?;
+                    write_array(&parent, &leaf, scizor_episode::DType::U8, &step_dims(rows, &shape), &pixels, true)
                 }
                 Column::Text(text) => {
                     let values = text[start..end]

@@ -81,3 +81,19 @@ pub(crate) fn seconds(ticks: i64, tb: ffmpeg::Rational) -> f64 {
 pub(crate) struct Scaler(pub(crate) ffmpeg::software::scaling::Context);
 // SAFETY: the context is owned by exactly one `Scaler` and only used through `&mut`.
 unsafe impl Send for Scaler {}
+
+/// The frames of a video feature as one uint8 `[frames, height, width, 3]` buffer, for
+/// sinks whose format stores pixels (robomimic, RLDS): lerobot's timestamp rule with its
+/// default tolerance of 1e-4 s.
+pub fn decode_rgb(path: &Path, timestamps: &[f64]) -> Result<(Vec<usize>, Vec<u8>), VideoError> {
+    let frames = decode_at(path, timestamps, DEFAULT_TOLERANCE_S)?;
+    let (h, w) = frames.first().map(|f| (f.height as usize, f.width as usize)).unwrap_or((0, 0));
+    let mut data = Vec::with_capacity(frames.len() * h * w * 3);
+    for f in &frames {
+        data.extend_from_slice(&f.data);
+    }
+    Ok((vec![h, w, 3], data))
+}
+
+/// lerobot's `tolerance_s` default.
+pub const DEFAULT_TOLERANCE_S: f64 = 1e-4;

@@ -50,6 +50,13 @@ pub fn read_episode_frames(source: &dyn Source, index: usize, camera: &str, size
         let frames = frames.par_iter().map(decode).collect::<Result<Vec<_>, _>>()?;
         return Ok(EpisodeFrames { size, frames });
     }
+    if let Some(Column::VideoFrames { file, timestamps }) = episode.steps.get(camera) {
+        let (shape, pixels) = scizor_video::decode_rgb(file, timestamps)
+            .map_err(|e| DriverError::new(file, e.to_string()).episode(key.clone()).key(camera))?;
+        let step = shape.iter().product::<usize>();
+        let frames = pixels.par_chunks(step.max(1)).map(|p| resize(p, shape[0], shape[1], 3, size)).collect();
+        return Ok(EpisodeFrames { size, frames });
+    }
     let Some(Column::Numeric(col)) = episode.steps.get(camera) else {
         return Err(DriverError::new(&source.info().path, "not a numeric image column").episode(key.clone()).key(camera));
     };
@@ -74,7 +81,7 @@ pub fn cameras(source: &dyn Source) -> Vec<&str> {
         .info()
         .features
         .iter()
-        .filter(|f| matches!(f.kind, FeatureKind::RawImage | FeatureKind::EncodedImage))
+        .filter(|f| matches!(f.kind, FeatureKind::RawImage | FeatureKind::EncodedImage | FeatureKind::Video))
         .map(|f| f.key.as_str())
         .collect()
 }
