@@ -42,16 +42,16 @@ pq.write_table(pa.table(rows), out)
     .ok();
 }
 
-const PRUNE_FLAGS: &[&str] = &["--subop-threshold", "0.5", "--dedup-threshold", "2", "--history", "0", "--horizon", "1", "--quiet"];
+const PRUNE_FLAGS: &[&str] = &["--subop-threshold", "0.5", "--dedup-threshold", "2", "--history", "1", "--horizon", "1", "--quiet"];
 
 #[test]
 fn v30_fixture_reads_with_pyarrow_values_and_validate_names_its_contradictions() {
     let root = fixture("lerobot/v30_rerun");
     let info = cli(&["info", s(&root), "--json"]).ok().json();
     assert_eq!(info["format"], "lerobot");
-    assert_eq!(info["episodes"].as_array().unwrap().len(), 3);
-    let lengths: Vec<u64> = info["episodes"].as_array().unwrap().iter().map(|e| e["len"].as_u64().unwrap()).collect();
-    assert_eq!(lengths, vec![299, 300, 300]);
+    assert_eq!(info["episodes"], 3);
+    assert_eq!(info["steps"], 899);
+    assert_eq!(info["fps"], 30.0);
 
     // The data columns, read through our driver into robomimic, equal pyarrow's values.
     let dir = tempfile::tempdir().unwrap();
@@ -90,11 +90,12 @@ fn v21_av1_fixture_migrates_to_v30_with_every_frame_decoding_and_the_video_strea
     let run = cli(&["validate", s(&root)]);
     assert_ne!(run.status, 0);
     assert!(run.stdout.contains("missing episode file") || run.stdout.contains("missing video file"), "{}", run.stdout);
-    let refused = cli(&["convert", s(&root), "/nonexistent-dir/out", "--to", "lerobot", "--quiet"]);
-    assert_ne!(refused.status, 0);
-    assert!(refused.stderr.contains("episode_000000.parquet"), "{}", refused.stderr);
-
     let dir = tempfile::tempdir().unwrap();
+    let refused = cli(&["convert", s(&root), s(&dir.path().join("refused")), "--to", "lerobot", "--quiet"]);
+    assert_ne!(refused.status, 0);
+    assert!(refused.stderr.contains("episode_000000.parquet") && refused.stderr.contains("episode 0"), "{}", refused.stderr);
+    assert!(common::listing(dir.path()).is_empty(), "a failed conversion left {:?}", common::listing(dir.path()));
+
     let out = dir.path().join("g1_v30");
     cli(&["convert", s(&root), s(&out), "--to", "lerobot", "--skip-corrupt", "--quiet"]).ok();
     let report = check(&out, &["--expect-episodes", "3", "--expect-frames", "1093"]);

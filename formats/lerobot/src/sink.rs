@@ -474,7 +474,11 @@ impl LeRobotSink {
             Version::V30 => src_meta.videos.get(key).map(|s| s.from_timestamp).unwrap_or(0.0),
             _ => 0.0,
         };
-        let first = ts_src.first().copied().unwrap_or(0.0);
+        // The stored float32 time of the first kept frame; canonical data has it at a / fps,
+        // which is used exactly so later edits by lerobot (round(from * fps)) land on frames.
+        let stored = ts_src.first().copied().unwrap_or(0.0);
+        let exact = a as f64 / fps;
+        let first = if (stored - exact).abs() < 1e-4 { exact } else { stored };
         let _ = b;
         Ok(match (self.version, src.info.version) {
             (Version::V30, Version::V30) => {
