@@ -241,3 +241,37 @@ fn without_an_action_topic_the_action_comes_from_end_effector_pose_deltas() {
     }
     assert!(action[18 * 7..18 * 7 + 6].iter().all(|v| *v == 0.0), "the last step holds still");
 }
+
+#[test]
+fn a_recording_converts_to_lerobot_that_passes_the_lerobot_checks() {
+    let dir = tempfile::tempdir().unwrap();
+    let recording = dir.path().join("poses.mcap");
+    let made = mcap_check(&["make-poses", s(&recording)]);
+    assert_eq!(made.status, 0, "{}", made.stderr);
+    let mapping = dir.path().join("poses.toml");
+    std::fs::write(
+        &mapping,
+        "[time]\nfps = 10.0\nmax_age_ms = 150\n[features]\n\
+         \"observation/eef_pose\" = { topic = \"/eef_pose\", field = \"pose\" }\n\
+         \"observation/gripper\" = { topic = \"/gripper\", field = \"data\" }\n\
+         [action]\nfrom_pose = \"observation/eef_pose\"\ngripper = \"observation/gripper\"\n",
+    )
+    .unwrap();
+    let out = dir.path().join("lerobot");
+    cli(&["convert", s(&recording), s(&out), "--mapping", s(&mapping), "--to", "lerobot", "--language", "pick the cube", "--quiet"]).ok();
+    let run = common::interop("check_lerobot.py", &["check", s(&out), "--expect-episodes", "1", "--expect-frames", "19"]);
+    assert_eq!(run.status, 0, "{}\n{}", run.stdout, run.stderr);
+    let info: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap()).unwrap();
+    assert_eq!(info["fps"], 10);
+    assert_eq!(info["features"]["action"]["shape"], json!([7]));
+    assert!(info["features"]["observation.eef_pose"].is_object(), "{}", info["features"]);
+    let action = common::interop("check_lerobot.py", &["dump", s(&out), "--episode", "0", "--column", "action"]).ok().json();
+    let first = action["values"].as_array().unwrap()[0].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect::<Vec<_>>();
+    assert!((first[0] - 0.01).abs() < 1e-6 && (first[5] - 0.1).abs() < 1e-5, "{first:?}");
+    let tasks = common::python_snippet(
+        "import sys, pyarrow.parquet as pq; print(pq.read_table(sys.argv[1]).column('__index_level_0__').to_pylist())",
+        &[s(&out.join("meta/tasks.parquet"))],
+    )
+    .ok();
+    assert_eq!(tasks.stdout.trim(), "['pick the cube']");
+}
