@@ -10,7 +10,11 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-APT_PACKAGES=(libhdf5-dev pkg-config gcc g++ make python3 python3-venv chromium)
+# FFmpeg's dev libraries (ffmpeg-next links the system FFmpeg: libsvtav1 encodes AV1 as lerobot
+# does, libdav1d decodes it) and libclang (ffmpeg-sys-next generates its bindings with bindgen).
+APT_PACKAGES=(libhdf5-dev pkg-config gcc g++ make python3 python3-venv chromium
+    libavcodec-dev libavformat-dev libavutil-dev libswscale-dev libswresample-dev libavfilter-dev libavdevice-dev
+    clang libclang-dev)
 PY_PACKAGES=(numpy==2.4.6 pyarrow==26.0.1 tensorflow-cpu==2.21.0 tensorflow-datasets==4.9.10 mcap==1.3.0 mcap-ros2-support==0.5.7 av==18.1.1)
 # tensorflow-cpu 2.21.0 declares h5py<3.15 (for Keras model files, which nothing here uses), but the
 # robomimic fixtures are written with h5py 3.16.0 (HDF5 2.0.0, testdata/README.md): pip resolves the
