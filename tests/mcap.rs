@@ -206,13 +206,13 @@ fn json_channels_feed_features_and_bad_messages_are_errors_or_skipped() {
     assert_eq!(skipped["episode_lengths"], json!([0]), "no tick has the missing field");
 }
 
-#[test]
-fn without_an_action_topic_the_action_comes_from_end_effector_pose_deltas() {
-    let dir = tempfile::tempdir().unwrap();
-    let recording = dir.path().join("poses.mcap");
+/// A recording of end-effector poses and a gripper (made by check_mcap.py make-poses) and the
+/// mapping that samples it at 10 Hz and forms the action from pose deltas.
+fn poses_recording(dir: &std::path::Path) -> (std::path::PathBuf, std::path::PathBuf) {
+    let recording = dir.join("poses.mcap");
     let made = mcap_check(&["make-poses", s(&recording)]);
     assert_eq!(made.status, 0, "{}", made.stderr);
-    let mapping = dir.path().join("poses.toml");
+    let mapping = dir.join("poses.toml");
     std::fs::write(
         &mapping,
         "[time]\nfps = 10.0\nmax_age_ms = 150\n[features]\n\
@@ -221,6 +221,13 @@ fn without_an_action_topic_the_action_comes_from_end_effector_pose_deltas() {
          [action]\nfrom_pose = \"observation/eef_pose\"\ngripper = \"observation/gripper\"\n",
     )
     .unwrap();
+    (recording, mapping)
+}
+
+#[test]
+fn without_an_action_topic_the_action_comes_from_end_effector_pose_deltas() {
+    let dir = tempfile::tempdir().unwrap();
+    let (recording, mapping) = poses_recording(dir.path());
     let info = cli(&["info", s(&recording), "--mapping", s(&mapping), "--json"]).ok().json();
     // The first tick comes before any gripper message, so it is a gap.
     assert_eq!(info["episode_lengths"], json!([19]));
@@ -245,18 +252,7 @@ fn without_an_action_topic_the_action_comes_from_end_effector_pose_deltas() {
 #[test]
 fn a_recording_converts_to_lerobot_that_passes_the_lerobot_checks() {
     let dir = tempfile::tempdir().unwrap();
-    let recording = dir.path().join("poses.mcap");
-    let made = mcap_check(&["make-poses", s(&recording)]);
-    assert_eq!(made.status, 0, "{}", made.stderr);
-    let mapping = dir.path().join("poses.toml");
-    std::fs::write(
-        &mapping,
-        "[time]\nfps = 10.0\nmax_age_ms = 150\n[features]\n\
-         \"observation/eef_pose\" = { topic = \"/eef_pose\", field = \"pose\" }\n\
-         \"observation/gripper\" = { topic = \"/gripper\", field = \"data\" }\n\
-         [action]\nfrom_pose = \"observation/eef_pose\"\ngripper = \"observation/gripper\"\n",
-    )
-    .unwrap();
+    let (recording, mapping) = poses_recording(dir.path());
     let out = dir.path().join("lerobot");
     cli(&["convert", s(&recording), s(&out), "--mapping", s(&mapping), "--to", "lerobot", "--language", "pick the cube", "--quiet"]).ok();
     let run = common::interop("check_lerobot.py", &["check", s(&out), "--expect-episodes", "1", "--expect-frames", "19"]);

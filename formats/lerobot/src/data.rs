@@ -155,26 +155,8 @@ fn flatten_numeric(array: &dyn Array) -> Result<(DType, Vec<usize>, Vec<u8>), St
             let l = array.as_fixed_size_list();
             (l.values().slice(l.offset() * *n as usize, rows * *n as usize), Some(*n as usize))
         }
-        DataType::List(_) => {
-            let l = array.as_list::<i32>();
-            let offsets = l.value_offsets();
-            let n = if rows == 0 { 0 } else { (offsets[1] - offsets[0]) as usize };
-            if offsets.windows(2).any(|w| (w[1] - w[0]) as usize != n) {
-                return Err("list rows of different lengths".into());
-            }
-            let start = offsets[0] as usize;
-            (l.values().slice(start, (offsets[rows] as usize) - start), Some(n))
-        }
-        DataType::LargeList(_) => {
-            let l = array.as_list::<i64>();
-            let offsets = l.value_offsets();
-            let n = if rows == 0 { 0 } else { (offsets[1] - offsets[0]) as usize };
-            if offsets.windows(2).any(|w| (w[1] - w[0]) as usize != n) {
-                return Err("list rows of different lengths".into());
-            }
-            let start = offsets[0] as usize;
-            (l.values().slice(start, (offsets[rows] as usize) - start), Some(n))
-        }
+        DataType::List(_) => uniform_list(array.as_list::<i32>())?,
+        DataType::LargeList(_) => uniform_list(array.as_list::<i64>())?,
         t => {
             let dtype = dtype_of_arrow(t).ok_or_else(|| format!("unsupported Arrow type {t}"))?;
             return Ok((dtype, Vec::new(), primitive_bytes(array, dtype)?));
@@ -189,6 +171,17 @@ fn flatten_numeric(array: &dyn Array) -> Result<(DType, Vec<usize>, Vec<u8>), St
     // A nested list's elements are themselves rows: its shape is this row's remaining axes.
     shape.extend(inner_shape);
     Ok((dtype, shape, data))
+}
+
+/// The values of a variable list whose rows all have one length, and that length.
+fn uniform_list<O: arrow::array::OffsetSizeTrait>(l: &arrow::array::GenericListArray<O>) -> Result<(ArrayRef, Option<usize>), String> {
+    let offsets: Vec<usize> = l.value_offsets().iter().map(|o| o.as_usize()).collect();
+    let n = offsets.windows(2).next().map_or(0, |w| w[1] - w[0]);
+    if offsets.windows(2).any(|w| w[1] - w[0] != n) {
+        return Err("list rows of different lengths".into());
+    }
+    let (start, end) = (offsets[0], offsets[offsets.len() - 1]);
+    Ok((l.values().slice(start, end - start), Some(n)))
 }
 
 fn primitive_bytes(array: &dyn Array, dtype: DType) -> Result<Vec<u8>, String> {

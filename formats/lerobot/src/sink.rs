@@ -25,7 +25,7 @@ use scizor_video::{EncoderSettings, Encoder};
 use serde_json::{json, Map, Value};
 
 use crate::data::{arrow_of_dtype, column_from_arrow, images_to_arrow, numeric_to_arrow, text_to_arrow};
-use crate::meta::{self, fill_template, EpisodeMeta, Info, TemplateValue, Version, DEFAULT_FEATURES};
+use crate::meta::{self, fill_template, EpisodeMeta, TemplateValue, Version, DEFAULT_FEATURES};
 use crate::source::LeRobotSource;
 use crate::stats::{self, FeatureStats};
 
@@ -132,7 +132,6 @@ pub struct LeRobotSink {
     features: Vec<OutFeature>,
     /// The source's info.json, the base of ours when the source is LeRobot.
     base_info: Option<Map<String, Value>>,
-    native: bool,
     encoder: EncoderSettings,
     schema: Option<Arc<Schema>>,
     queue: Vec<Pending>,
@@ -200,7 +199,6 @@ impl LeRobotSink {
             fps,
             features,
             base_info: lerobot.map(|s| s.info.raw.clone()),
-            native: lerobot.is_some(),
             encoder,
             schema: None,
             queue: Vec::new(),
@@ -1361,9 +1359,4 @@ impl Sink for LeRobotSink {
         let _ = arrow_of_dtype;
         Ok(self.report.clone())
     }
-}
-
-/// Info of an output dataset, for callers that want to check it without the reader.
-pub fn read_info(root: &Path) -> Result<Info, DriverError> {
-    Info::read(root)
 }

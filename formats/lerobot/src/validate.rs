@@ -59,6 +59,20 @@ pub fn validate(root: &Path) -> Result<Vec<Violation>, DriverError> {
             format!("info.json says {}, {} cameras x {n} episodes = {}", shown(total("total_videos")), info.video_keys().len(), info.video_keys().len() as u64 * n),
         ));
     }
+    // Stats for every non-string feature (§11.9): the global file in v2.0 / v3.0, per episode
+    // in v2.1 (its stats.json is optional).
+    let numeric: Vec<&str> = info.features.iter().filter(|f| f.dtype != "string").map(|f| f.name.as_str()).collect();
+    match (&source.global_stats, info.version) {
+        (None, Version::V21) => {}
+        (None, _) => out.push(violation(None, Some("meta/stats.json"), "missing")),
+        (Some(stats), _) => {
+            for name in &numeric {
+                if !stats.contains_key(*name) {
+                    out.push(violation(None, Some(name), "no entry in meta/stats.json"));
+                }
+            }
+        }
+    }
     let task_texts: BTreeSet<&String> = source.tasks.values().collect();
     let mut expected_from = 0i64;
     let mut last_video_end: BTreeMap<(String, i64, i64), f64> = BTreeMap::new();
