@@ -151,9 +151,15 @@ impl Encoder {
         enc.set_format(pix);
         enc.set_time_base(encoder_tb);
         enc.set_frame_rate(Some(Rational(fps_i, 1)));
+        // Closed GOPs: with FFmpeg 5.1's SVT-AV1 wrapper an open GOP makes forward keyframes
+        // that the container does not flag, so a g=2 file has one seekable frame per episode and
+        // random access (lerobot's loader) decodes from the start. lerobot's own files (PyAV's
+        // FFmpeg) have a flagged keyframe every g frames; closed GOPs give the same.
+        let mut flags = codec::Flags::CLOSED_GOP;
         if global_header {
-            enc.set_flags(codec::Flags::GLOBAL_HEADER);
+            flags |= codec::Flags::GLOBAL_HEADER;
         }
+        enc.set_flags(flags);
         let mut opts = Dictionary::new();
         opts.set("g", &settings.gop.to_string());
         opts.set("crf", &settings.crf.to_string());
