@@ -28,11 +28,12 @@ LPY=target/venv-lerobot/bin/python
 CHECK="$PY tests/interop/check_lerobot.py"
 BUILD_OK=1
 cargo build --release --quiet > bench/out/lerobot_build.log 2>&1 || BUILD_OK=0
+cargo build --release --quiet -p scizor-lerobot --example lerobot_read >> bench/out/lerobot_build.log 2>&1 || BUILD_OK=0
 
-# Our reader, given the dataset root as its last argument. TODO(main developer): set it to the Rust
-# read path once it exists, e.g. RUST_READ_CMD="target/release/examples/lerobot_read" (an examples/
-# binary that opens the dataset, decodes every frame of every camera and prints a JSON line).
-RUST_READ_CMD="${RUST_READ_CMD:-}"
+# Our reader, given the dataset root as its last argument: formats/lerobot/examples/lerobot_read.rs
+# opens the dataset, decodes every frame of every camera (lerobot's timestamp rule), episodes in
+# parallel, and prints a JSON line.
+RUST_READ_CMD="${RUST_READ_CMD:-target/release/examples/lerobot_read}"
 
 OUT=bench/out/lerobot
 mkdir -p "$OUT"
