@@ -851,6 +851,8 @@ fn unnest(value: &Value, depth: usize) -> Result<Nested, String> {
     }
     match value {
         Value::Number(n) => Ok((vec![n.as_f64().ok_or("number out of range")?], vec![])),
+        // lerobot writes the min / max of bool features as bools (`next.done`).
+        Value::Bool(b) => Ok((vec![*b as u8 as f64], vec![])),
         Value::Array(items) => {
             let mut flat = Vec::new();
             let mut inner: Option<Vec<usize>> = None;
@@ -1372,6 +1374,10 @@ mod tests {
         let v20 = json!({"mean": [[[0.5]]], "std": [[[0.2]]], "max": [[[1.0]]], "min": [[[0.0]]]});
         let s = FeatureStats::from_json(&v20).unwrap();
         assert_eq!((s.shape, s.count), (vec![1, 1, 1], 0));
+        // lerobot's bool features (`next.done`) keep min / max as bools.
+        let flags = json!({"min": [false], "max": [true], "mean": [0.25], "std": [0.4], "count": [8]});
+        let s = FeatureStats::from_json(&flags).unwrap();
+        assert_eq!((s.min, s.max), (vec![0.0], vec![1.0]));
 
         let base = json!({"min": [0.0, 1.0], "max": [1.0, 2.0], "mean": [0.5, 1.5], "std": [0.1, 0.1], "count": [4]});
         let broken = |key: &str, value: Value| {
