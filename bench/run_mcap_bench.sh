@@ -3,7 +3,8 @@
 # rerun rosbag2 fixture, 28 sensor_msgs / rcl_interfaces topics, its 194 messages repeated COPIES
 # times with increasing log times, zstd chunks; bench/make_mcap_bench_data.py), side by side in
 # one run with what a Python user would do instead: python mcap + mcap_ros2 decoding every message
-# (bench/mcap_python_decode.py). Ours is the scizor-mcap reader with one schema-driven CDR decoder
+# (bench/mcap_python_decode.py). Ours is the scizor-mcap reader (its lending message cursor: chunks
+# decompressed into one reused buffer, messages borrowed in place) with one schema-driven CDR decoder
 # per channel (formats/mcap/examples/mcap_decode.rs). `cat` is the floor. Both must decode the
 # same number of messages and bytes. Results: bench/out/mcap_results.md (copy them into
 # docs/benchmarks.md).
@@ -60,7 +61,7 @@ json() {   # file, key: the key of the last JSON line of file
 measure cat "cat > /dev/null (floor)" 0 cat "$SRC"
 measure python "python mcap 1.3 + mcap_ros2: iter_decoded_messages (bench/mcap_python_decode.py)" 1 \
     "$PY" bench/mcap_python_decode.py "$SRC"
-measure scizor "scizor-mcap: McapFile::messages + ChannelDecoder per channel (examples/mcap_decode.rs)" 1 \
+measure scizor "scizor-mcap: McapFile::message_cursor + ChannelDecoder per channel (examples/mcap_decode.rs)" 1 \
     "$DECODE" "$SRC"
 
 NOTES=()

@@ -271,3 +271,84 @@ fn a_recording_converts_to_lerobot_that_passes_the_lerobot_checks() {
     .ok();
     assert_eq!(tasks.stdout.trim(), "['pick the cube']");
 }
+
+#[test]
+fn episodes_of_any_format_export_to_a_ros2_recording_foxglove_can_show() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = common::testdata("robomimic_small.hdf5");
+    let out = dir.path().join("out.mcap");
+    cli(&["convert", s(&input), s(&out), "--quiet"]).ok();
+    let summary = mcap_check(&["summary", s(&out)]).ok().json();
+    assert_eq!(summary["profile"], "ros2");
+    assert_eq!(summary["failure_count"], 0, "{}", summary["failures"]);
+    assert_eq!(summary["stamp_mismatches"], 0);
+    assert_eq!(summary["out_of_order"], 0);
+    assert_eq!(summary["statistics"]["compression"], json!(["zstd"]));
+    let topics = summary["topics"].as_object().unwrap();
+    let total: u64 = topics.values().map(|t| t["count"].as_u64().unwrap()).sum();
+    assert_eq!(summary["decoded"].as_u64().unwrap(), total);
+    assert_eq!(summary["statistics"]["message_count"].as_u64().unwrap(), total);
+    let image_topics: Vec<&String> = topics.keys().filter(|t| t.ends_with("_image")).collect();
+    assert!(image_topics.iter().any(|t| t.ends_with("/agentview_image")), "{topics:?}");
+    for topic in &image_topics {
+        let t = &topics[topic.as_str()];
+        assert_eq!(t["schema"], "sensor_msgs/msg/CompressedImage", "{topic}");
+        assert_eq!((t["schema_encoding"].as_str(), t["message_encoding"].as_str()), (Some("ros2msg"), Some("cdr")));
+        assert_eq!(t["count"], 557, "{topic}");
+        let images = &summary["images"][topic.as_str()];
+        assert_eq!(images["bad"], 0, "{topic}");
+        assert_eq!(images["formats"], json!(["jpeg"]), "{topic}");
+        assert_eq!(images["sizes"], json!([[84, 84]]), "{topic}");
+    }
+    let actions = &topics["/actions"];
+    assert_eq!(actions["schema"], "sensor_msgs/msg/JointState");
+    assert_eq!(actions["count"], 557);
+    for (topic, t) in topics.iter().filter(|(t, _)| !t.ends_with("_image")) {
+        assert_eq!(t["schema"], "sensor_msgs/msg/JointState", "{topic}");
+        assert_eq!(t["count"], 557, "{topic}");
+    }
+    let first = &summary["first_joint_states"]["/actions"];
+    assert_eq!(first["log_time"], 0);
+    assert_eq!(first["name"], json!(["actions/0", "actions/1", "actions/2", "actions/3", "actions/4", "actions/5", "actions/6"]));
+    assert_eq!(first["velocity"], json!([]));
+    let expected = common::python_snippet(
+        "import h5py, json, sys; print(json.dumps([float(v) for v in h5py.File(sys.argv[1], 'r')['data/demo_0/actions'][0]]))",
+        &[s(&input)],
+    )
+    .ok()
+    .json();
+    assert_eq!(first["position"], expected);
+    let metadata = summary["metadata"].as_array().unwrap();
+    let episodes: Vec<&serde_json::Value> = metadata.iter().filter(|m| m["name"] == "scizor_episode").map(|m| &m["metadata"]).collect();
+    assert_eq!(episodes.len(), 12);
+    assert_eq!(metadata.iter().filter(|m| m["name"] == "scizor_dataset").count(), 1);
+    // episodes follow one another with a 1 s gap, frames over the whole of each source episode
+    let mut frames = 0;
+    let mut previous_end: Option<u64> = None;
+    for (i, e) in episodes.iter().enumerate() {
+        assert_eq!(e["index"], i.to_string());
+        let (start, end): (u64, u64) = (e["start_ns"].as_str().unwrap().parse().unwrap(), e["end_ns"].as_str().unwrap().parse().unwrap());
+        assert_eq!(start, previous_end.map_or(0, |p| p + 1_000_000_000));
+        assert!(end > start);
+        assert_eq!(e["source_start"], "0");
+        frames += e["source_end"].as_str().unwrap().parse::<u64>().unwrap();
+        previous_end = Some(end);
+    }
+    assert_eq!(frames, 557);
+
+    // LeRobot (video) in: frames decoded from the videos, encoded as JPEG
+    let lerobot = dir.path().join("lerobot");
+    cli(&["convert", s(&input), s(&lerobot), "--to", "lerobot", "--vcodec", "libx264", "--quiet"]).ok();
+    let out2 = dir.path().join("out2.mcap");
+    cli(&["convert", s(&lerobot), s(&out2), "--quiet"]).ok();
+    let summary = mcap_check(&["summary", s(&out2)]).ok().json();
+    assert_eq!(summary["failure_count"], 0, "{}", summary["failures"]);
+    let images = summary["images"].as_object().unwrap();
+    assert!(!images.is_empty(), "{}", summary["topics"]);
+    for (topic, info) in images {
+        assert_eq!(summary["topics"][topic]["count"], 557, "{topic}");
+        assert_eq!(info["bad"], 0, "{topic}");
+        assert_eq!(info["sizes"], json!([[84, 84]]), "{topic}");
+    }
+    assert_eq!(summary["metadata"].as_array().unwrap().iter().filter(|m| m["name"] == "scizor_episode").count(), 12);
+}

@@ -17,6 +17,12 @@
       the end of the recording). Checks per-topic message counts and that every kept message,
       schema, channel (empty ones too), metadata record and attachment is there unchanged.
 
+  summary FILE.mcap
+      What a viewer sees in a recording scizor-convert exported from episodes: the header
+      profile; per topic the message count, schema name and encodings; every message decoded
+      with mcap_ros2 (count of failures), header stamps against log times; per image topic the
+      formats and the sizes the JPEG SOF (or PNG IHDR) headers give; the first JointState
+      position of each JointState topic; the metadata records. Prints one JSON object.
   make-poses OUT.mcap
       Writes a small ROS 2 recording with mcap_ros2's writer: 20 geometry_msgs/PoseStamped on
       /eef_pose at 10 Hz moving +1 cm in x and +0.1 rad in yaw per step, and a std_msgs/Float64
@@ -105,6 +111,83 @@ def cmd_check_prune(in_path, out_path, plan_path, reference_topic):
                       "per_topic": counts}))
 
 
+def image_size(data):
+    """(format, height, width) from a JPEG's SOF segment or a PNG's IHDR; None if neither."""
+    if data[:8] == b"\x89PNG\r\n\x1a\n":
+        return ("png", int.from_bytes(data[20:24], "big"), int.from_bytes(data[16:20], "big"))
+    if data[:2] != b"\xff\xd8":
+        return None
+    at = 2
+    while at + 4 <= len(data):
+        if data[at] != 0xFF:
+            return None
+        marker = data[at + 1]
+        if marker == 0xFF:
+            at += 1
+            continue
+        length = int.from_bytes(data[at + 2:at + 4], "big")
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            return ("jpeg", int.from_bytes(data[at + 5:at + 7], "big"), int.from_bytes(data[at + 7:at + 9], "big"))
+        at += 2 + length
+    return None
+
+
+def cmd_summary(path):
+    topics, first_joints, images = {}, {}, {}
+    decoded, failures, stamp_mismatches, out_of_order = 0, [], 0, 0
+    last_time = -1
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        header = reader.get_header()
+        summary = reader.get_summary()
+        factory = DecoderFactory()
+        decoders = {}
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
+            t = topics.setdefault(channel.topic, {"count": 0, "schema": schema.name if schema else None,
+                                                  "schema_encoding": schema.encoding if schema else None,
+                                                  "message_encoding": channel.message_encoding})
+            t["count"] += 1
+            if message.log_time < last_time:
+                out_of_order += 1
+            last_time = message.log_time
+            if channel.id not in decoders:
+                decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
+            try:
+                msg = decoders[channel.id](message.data)
+            except Exception as e:  # noqa: BLE001 - every failure is reported
+                failures.append(f"{channel.topic} at {message.log_time}: {e}")
+                continue
+            decoded += 1
+            if message.publish_time != message.log_time:
+                stamp_mismatches += 1
+            if hasattr(msg, "header"):
+                if msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec != message.log_time:
+                    stamp_mismatches += 1
+            if schema.name == "sensor_msgs/msg/JointState" and channel.topic not in first_joints:
+                first_joints[channel.topic] = {"name": list(msg.name), "position": list(msg.position),
+                                               "velocity": list(msg.velocity), "effort": list(msg.effort),
+                                               "log_time": message.log_time}
+            if schema.name == "sensor_msgs/msg/CompressedImage":
+                info = images.setdefault(channel.topic, {"formats": [], "sizes": [], "bad": 0})
+                size = image_size(bytes(msg.data))
+                if size is None or size[0] != msg.format:
+                    info["bad"] += 1
+                else:
+                    if msg.format not in info["formats"]:
+                        info["formats"].append(msg.format)
+                    if [size[1], size[2]] not in info["sizes"]:
+                        info["sizes"].append([size[1], size[2]])
+        metadata = [{"name": m.name, "metadata": dict(m.metadata)} for m in reader.iter_metadata()]
+    print(json.dumps({
+        "profile": header.profile, "topics": topics, "decoded": decoded, "failures": failures[:20],
+        "failure_count": len(failures), "stamp_mismatches": stamp_mismatches, "out_of_order": out_of_order,
+        "first_joint_states": first_joints, "images": images, "metadata": metadata,
+        "statistics": {"message_count": summary.statistics.message_count if summary and summary.statistics else None,
+                       "chunks": len(summary.chunk_indexes) if summary else 0,
+                       "compression": sorted({c.compression for c in summary.chunk_indexes}) if summary else []},
+    }))
+
+
 POSE_STAMPED = """std_msgs/Header header
 Pose pose
 ================================================================================
@@ -154,4 +237,5 @@ def cmd_make_poses(out_path):
 
 if __name__ == "__main__":
     command, *rest = sys.argv[1:]
-    {"compare": cmd_compare, "decode": cmd_decode, "check-prune": cmd_check_prune, "make-poses": cmd_make_poses}[command](*rest)
+    {"compare": cmd_compare, "decode": cmd_decode, "check-prune": cmd_check_prune, "make-poses": cmd_make_poses,
+     "summary": cmd_summary}[command](*rest)

@@ -1,5 +1,6 @@
 //! Read-and-decode throughput of the MCAP reader and the schema-driven CDR decoder: opens a
-//! file, builds one [`ChannelDecoder`] per cdr/ros2msg channel (once, from the summary), decodes
+//! file, reads its messages through [`McapFile::message_cursor`] (each chunk decompressed into
+//! one reused buffer, messages framed in place and borrowed, not copied), builds one [`ChannelDecoder`] per cdr/ros2msg channel (once, from the summary), decodes
 //! every message of those channels in file order (Image and CompressedImage through the typed
 //! fast paths, which borrow the pixels) and prints one JSON line
 //! `{"messages", "bytes", "seconds"}`: messages decoded, their total payload bytes, and the
@@ -42,7 +43,9 @@ fn run(path: &std::path::Path) -> Result<(), String> {
         decoders.insert(c.channel.id, decoder_for(&c.channel)?);
     }
     let (mut messages, mut bytes, mut skipped) = (0u64, 0u64, 0u64);
-    for m in file.messages(&MessageFilter::all()) {
+    // The lending cursor: message data borrowed from the map or the reused chunk buffer.
+    let mut cursor = file.message_cursor(&MessageFilter::all());
+    while let Some(m) = cursor.next() {
         let m = m.map_err(|e| e.to_string())?;
         let id = m.channel.id;
         let decoder = match decoders.get(&id) {
@@ -55,7 +58,10 @@ fn run(path: &std::path::Path) -> Result<(), String> {
             continue;
         };
         let where_ = |e: scizor_mcap::cdr::CdrError| {
-            format!("message at offset {} on {} (log time {}): {e}", m.offset, m.channel.topic, m.log_time)
+            format!(
+                "message at offset {} on {} (log time {}): {e}",
+                m.offset, m.channel.topic, m.log_time
+            )
         };
         // Images through the typed paths, which borrow the pixels instead of copying them (what
         // the driver's mapping does too); everything else through the schema-driven decoder.

@@ -1,13 +1,15 @@
 //! The MCAP driver: ROS 2 recordings (and any MCAP) read through the `mcap` crate over a
 //! memory map, ROS 2 CDR messages decoded from the schema text in the file.
 //!
-//! Today a recording is one item: `info` lists its topics, `convert in.mcap out.mcap` rewrites
-//! it losslessly and `validate` reads every record. Turning topics into episodes (a mapping
-//! of topics to features and a time base) is not built yet, so conversions to other formats
-//! and pruning inside a recording refuse with a message saying so.
+//! Without a mapping a recording is one item: `info` lists its topics, `convert in.mcap
+//! out.mcap` rewrites it losslessly and `validate` reads every record. With `--mapping` its
+//! topics become episodes (features, a time base, what an episode is), which convert to the
+//! episode formats and prune back into MCAP as a filtered rewrite. Episodes of any other
+//! format export to a ROS 2 recording for viewing (`export.rs`).
 
 pub mod cdr;
 pub mod episodes;
+pub mod export;
 pub mod mapping;
 pub mod records;
 pub mod rewrite;
@@ -256,9 +258,10 @@ impl Driver for McapDriver {
         Ok(Box::new(McapSource::open(path, options)?))
     }
 
-    fn create(&self, path: &Path, source: &dyn Source, _options: &SinkOptions) -> Result<Box<dyn Sink>, DriverError> {
+    fn create(&self, path: &Path, source: &dyn Source, options: &SinkOptions) -> Result<Box<dyn Sink>, DriverError> {
         if source.as_any().downcast_ref::<McapSource>().is_none() {
-            return Err(DriverError::new(path, format!("writing MCAP from {} input: {NO_MAPPING}", source.info().format)));
+            // Episodes of another format: a ROS 2 recording for viewing (export.rs).
+            return Ok(Box::new(export::ExportSink::create(path, source, options)?));
         }
         Ok(Box::new(McapSink { target: path.to_path_buf(), kept: Vec::new(), report: SinkReport::default() }))
     }

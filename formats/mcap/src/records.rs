@@ -457,6 +457,23 @@ impl McapFile {
         }
     }
 
+    /// The same messages as [`McapFile::messages`], in the same order with the same checks,
+    /// through a lending cursor: each [`MessageView`] borrows its data from the memory map or
+    /// from the cursor's decompression buffer (reused from chunk to chunk) instead of owning a
+    /// copy, so it lives until the next [`MessageCursor::next`]. zstd and lz4 chunks are
+    /// decompressed whole into that buffer and their CRC checked before their first message
+    /// is yielded (a damaged chunk fails before any of its messages, where
+    /// [`McapFile::messages`] yields the messages before the damage first).
+    pub fn message_cursor(&self, filter: &MessageFilter) -> MessageCursor<'_> {
+        let inner = match self.index() {
+            Ok(index) => CursorInner::Indexed(IndexedCursor::new(self, index, filter.clone())),
+            Err(_) => {
+                CursorInner::Other(Messages::Linear(LinearMessages::new(self, filter.clone())))
+            }
+        };
+        MessageCursor { inner }
+    }
+
     /// Like [`McapFile::messages`], but always by a linear scan.
     pub fn messages_linear(
         &self,
@@ -878,6 +895,7 @@ fn frame(buf: &[u8], pos: usize) -> Result<(u8, &[u8], usize), FrameError> {
     Ok((opcode, &buf[start..end], end))
 }
 
+#[cfg(test)]
 const CRC_TABLE: [[u32; 256]; 8] = {
     let mut t = [[0u32; 256]; 8];
     let mut i = 0;
@@ -907,25 +925,10 @@ const CRC_TABLE: [[u32; 256]; 8] = {
     t
 };
 
-/// CRC-32 (IEEE, the zlib polynomial), slicing-by-8.
+/// CRC-32 (IEEE, the zlib polynomial), through crc32fast (PCLMULQDQ / ARMv8 CRC where the CPU
+/// has them).
 pub(crate) fn crc32(data: &[u8]) -> u32 {
-    let mut c = !0u32;
-    let mut chunks = data.chunks_exact(8);
-    for b in &mut chunks {
-        let lo = c ^ u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-        c = CRC_TABLE[7][(lo & 0xff) as usize]
-            ^ CRC_TABLE[6][((lo >> 8) & 0xff) as usize]
-            ^ CRC_TABLE[5][((lo >> 16) & 0xff) as usize]
-            ^ CRC_TABLE[4][(lo >> 24) as usize]
-            ^ CRC_TABLE[3][b[4] as usize]
-            ^ CRC_TABLE[2][b[5] as usize]
-            ^ CRC_TABLE[1][b[6] as usize]
-            ^ CRC_TABLE[0][b[7] as usize];
-    }
-    for &b in chunks.remainder() {
-        c = CRC_TABLE[0][((c ^ b as u32) & 0xff) as usize] ^ (c >> 8);
-    }
-    !c
+    crc32fast::hash(data)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1643,6 +1646,334 @@ impl<'a> Iterator for LinearMessages<'a> {
     }
 }
 
+// ---------------------------------------------------------------------------------------------
+// Message cursor
+
+/// A lending iterator over messages; see [`McapFile::message_cursor`].
+pub struct MessageCursor<'a> {
+    inner: CursorInner<'a>,
+}
+
+enum CursorInner<'a> {
+    Indexed(IndexedCursor<'a>),
+    /// No usable summary: the linear scan of [`McapFile::messages`] (owned data).
+    Other(Messages<'a>),
+}
+
+impl MessageCursor<'_> {
+    /// The next message; its data borrows from the cursor until the next call.
+    #[allow(clippy::should_implement_trait)]
+    pub fn next(&mut self) -> Option<Result<MessageView<'_>, McapError>> {
+        match &mut self.inner {
+            CursorInner::Indexed(c) => c.next(),
+            CursorInner::Other(m) => m.next(),
+        }
+    }
+}
+
+/// Largest chunk decompressed into the cursor's own buffer; bigger (or unknown compression)
+/// goes through the crate's streaming chunk reader.
+const CURSOR_MAX_CHUNK: u64 = 1 << 32;
+
+enum CursorChunk<'a> {
+    /// Records framed in place: in the map (`base` = file offset of `bytes`) or, for
+    /// `base: None`, in the cursor's buffer.
+    InPlace {
+        chunk_offset: u64,
+        map_bytes: Option<(&'a [u8], u64)>,
+        pos: usize,
+    },
+    /// The crate's chunk reader (owned records), for what the buffer path does not handle.
+    Streamed(ChunkRecords<'a>),
+}
+
+struct IndexedCursor<'a> {
+    file: &'a McapFile,
+    index: Arc<Index>,
+    filter: MessageFilter,
+    wanted: HashSet<u16>,
+    chunks: std::vec::IntoIter<usize>,
+    current: Option<CursorChunk<'a>>,
+    /// The decompressed contents of the current compressed chunk; reused.
+    buf: Vec<u8>,
+    zstd: Option<zstd::bulk::Decompressor<'static>>,
+    done: bool,
+}
+
+/// What one framing step inside a chunk found.
+enum Step {
+    Yield {
+        offset: u64,
+        header: mcap::records::MessageHeader,
+        /// Range of the message data in the chunk bytes.
+        start: usize,
+        end: usize,
+    },
+    Skip,
+    EndOfChunk,
+}
+
+impl<'a> IndexedCursor<'a> {
+    fn new(file: &'a McapFile, index: Arc<Index>, filter: MessageFilter) -> Self {
+        let m = IndexedMessages::new(file, index, filter);
+        Self {
+            file,
+            index: m.index,
+            filter: m.filter,
+            wanted: m.wanted,
+            chunks: m.chunks,
+            current: None,
+            buf: Vec::new(),
+            zstd: None,
+            done: false,
+        }
+    }
+
+    fn fail(&mut self, e: McapError) -> Option<Result<MessageView<'_>, McapError>> {
+        self.done = true;
+        self.current = None;
+        Some(Err(e))
+    }
+
+    fn next(&mut self) -> Option<Result<MessageView<'_>, McapError>> {
+        loop {
+            if self.done {
+                return None;
+            }
+            let file = self.file;
+            match &mut self.current {
+                None => {
+                    let i = self.chunks.next()?;
+                    if let Err(e) = self.load(i) {
+                        return self.fail(e);
+                    }
+                }
+                Some(CursorChunk::Streamed(chunk)) => match chunk.next() {
+                    None => self.current = None,
+                    Some(Err(e)) => return self.fail(e),
+                    Some(Ok((offset, Record::Message { header, data }))) => {
+                        if !self.wanted.contains(&header.channel_id)
+                            || !self.filter.time_ok(header.log_time)
+                        {
+                            continue;
+                        }
+                        let Some(channel) = self.index.channels.get(&header.channel_id) else {
+                            return self.fail(unknown_channel(file, offset, &header));
+                        };
+                        return Some(Ok(MessageView {
+                            channel: channel.clone(),
+                            sequence: header.sequence,
+                            log_time: header.log_time,
+                            publish_time: header.publish_time,
+                            data,
+                            offset,
+                        }));
+                    }
+                    Some(Ok(_)) => {}
+                },
+                Some(CursorChunk::InPlace {
+                    chunk_offset,
+                    map_bytes,
+                    pos,
+                }) => {
+                    let chunk_offset = *chunk_offset;
+                    let (bytes, base) = match map_bytes {
+                        Some((b, base)) => (*b, Some(*base)),
+                        None => (&self.buf[..], None),
+                    };
+                    let step = match frame_step(file, bytes, base, chunk_offset, pos) {
+                        Ok(s) => s,
+                        Err(e) => return self.fail(e),
+                    };
+                    match step {
+                        Step::EndOfChunk => self.current = None,
+                        Step::Skip => {}
+                        Step::Yield {
+                            offset,
+                            header,
+                            start,
+                            end,
+                        } => {
+                            if !self.wanted.contains(&header.channel_id)
+                                || !self.filter.time_ok(header.log_time)
+                            {
+                                continue;
+                            }
+                            let Some(channel) = self.index.channels.get(&header.channel_id) else {
+                                return self.fail(unknown_channel(file, offset, &header));
+                            };
+                            let data: &[u8] = match &self.current {
+                                Some(CursorChunk::InPlace {
+                                    map_bytes: Some((b, _)),
+                                    ..
+                                }) => &b[start..end],
+                                _ => &self.buf[start..end],
+                            };
+                            return Some(Ok(MessageView {
+                                channel: channel.clone(),
+                                sequence: header.sequence,
+                                log_time: header.log_time,
+                                publish_time: header.publish_time,
+                                data: Cow::Borrowed(data),
+                                offset,
+                            }));
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Makes chunk `i` (a position in the chunk indexes) the current one: the checks of
+    /// [`McapFile::chunk_at`] and [`ChunkRecords::new`], compressed data decompressed into
+    /// `self.buf`.
+    fn load(&mut self, i: usize) -> Result<(), McapError> {
+        let file = self.file;
+        let ci = &self.index.chunk_indexes[i];
+        let at = ci.chunk_start_offset;
+        let limit = at
+            .saturating_add(ci.chunk_length)
+            .min(file.map.len() as u64) as usize;
+        let (opcode, body, _) = file.frame_at(at as usize, limit)?;
+        if opcode != op::CHUNK {
+            return Err(file.malformed(
+                at,
+                format!("ChunkIndex points to a {} record", opcode_name(opcode)),
+            ));
+        }
+        let (header, data) = match file.parse(opcode, body, at)? {
+            Record::Chunk {
+                header,
+                data: Cow::Borrowed(data),
+            } => (header, data),
+            _ => return Err(file.malformed(at, "ChunkIndex points to no Chunk record".into())),
+        };
+        let in_buffer = matches!(header.compression.as_str(), "zstd" | "lz4")
+            && header.uncompressed_size <= CURSOR_MAX_CHUNK;
+        if !in_buffer {
+            let chunk = ChunkRecords::new(file, at, header, data)?;
+            self.current = Some(match chunk {
+                ChunkRecords::Plain {
+                    chunk_offset,
+                    buf,
+                    base,
+                    ..
+                } => CursorChunk::InPlace {
+                    chunk_offset,
+                    map_bytes: Some((buf, base)),
+                    pos: 0,
+                },
+                other => CursorChunk::Streamed(other),
+            });
+            return Ok(());
+        }
+        let size = header.uncompressed_size as usize;
+        let bad = |detail: String| {
+            file.malformed(
+                at,
+                format!("chunk with compression {:?}: {detail}", header.compression),
+            )
+        };
+        self.buf.clear();
+        self.buf.reserve(size);
+        if header.compression == "zstd" {
+            if self.zstd.is_none() {
+                self.zstd = Some(
+                    zstd::bulk::Decompressor::new()
+                        .map_err(|e| bad(format!("zstd decoder: {e}")))?,
+                );
+            }
+            let dec = self.zstd.as_mut().unwrap();
+            dec.decompress_to_buffer(data, &mut self.buf)
+                .map_err(|e| bad(format!("decompressing: {e}")))?;
+        } else {
+            use std::io::Read;
+            let decoder = lz4::Decoder::new(data).map_err(|e| bad(format!("lz4 decoder: {e}")))?;
+            decoder
+                .take(size as u64 + 1)
+                .read_to_end(&mut self.buf)
+                .map_err(|e| bad(format!("decompressing: {e}")))?;
+        }
+        if self.buf.len() != size {
+            return Err(bad(format!(
+                "decompressed to {} bytes, header says uncompressed_size {size}",
+                self.buf.len()
+            )));
+        }
+        if header.uncompressed_crc != 0 {
+            let crc = crc32(&self.buf);
+            if crc != header.uncompressed_crc {
+                return Err(file.malformed(
+                    at,
+                    format!(
+                        "chunk CRC mismatch: stored {:08x}, computed {crc:08x}",
+                        header.uncompressed_crc
+                    ),
+                ));
+            }
+        }
+        self.current = Some(CursorChunk::InPlace {
+            chunk_offset: at,
+            map_bytes: None,
+            pos: 0,
+        });
+        Ok(())
+    }
+}
+
+/// Frames and parses the record at `*pos` of a chunk's bytes (as [`ChunkRecords`] does) and
+/// advances `*pos`. `base`: the file offset of `bytes`, `None` for decompressed bytes (whose
+/// records are reported at the chunk's offset).
+fn frame_step(
+    file: &McapFile,
+    bytes: &[u8],
+    base: Option<u64>,
+    chunk_offset: u64,
+    pos: &mut usize,
+) -> Result<Step, McapError> {
+    if *pos >= bytes.len() {
+        return Ok(Step::EndOfChunk);
+    }
+    let offset = base.map_or(chunk_offset, |b| b + *pos as u64);
+    let (opcode, body, next) = match frame(bytes, *pos) {
+        Ok(f) => f,
+        Err(FrameError::Short(d) | FrameError::Bad(d)) => {
+            *pos = bytes.len();
+            return Err(file.malformed(offset, format!("in chunk at byte {chunk_offset}: {d}")));
+        }
+    };
+    *pos = next;
+    match file.parse(opcode, body, offset)? {
+        Record::Message { header, data } => {
+            let start = data.as_ptr() as usize - bytes.as_ptr() as usize;
+            Ok(Step::Yield {
+                offset,
+                header,
+                start,
+                end: start + data.len(),
+            })
+        }
+        Record::Chunk { .. } => Err(file.malformed(
+            offset,
+            format!("Chunk record inside the chunk at byte {chunk_offset}"),
+        )),
+        _ => Ok(Step::Skip),
+    }
+}
+
+fn unknown_channel(
+    file: &McapFile,
+    offset: u64,
+    header: &mcap::records::MessageHeader,
+) -> McapError {
+    McapError::UnknownChannel {
+        path: file.path.clone(),
+        offset,
+        channel_id: header.channel_id,
+        sequence: header.sequence,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1657,6 +1988,94 @@ mod tests {
             slow = CRC_TABLE[0][((slow ^ b as u32) & 0xff) as usize] ^ (slow >> 8);
         }
         assert_eq!(crc32(&long), !slow);
+    }
+
+    /// `message_cursor` yields what `messages` yields, on every MCAP fixture; where `messages`
+    /// fails, the cursor fails too (maybe earlier: it checks a chunk's CRC before its first
+    /// message).
+    #[test]
+    fn cursor_matches_messages_on_fixtures() {
+        let root = match std::env::var_os("SCIZOR_FIXTURES") {
+            Some(p) => PathBuf::from(p),
+            None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures"),
+        }
+        .join("mcap");
+        let mut files = Vec::new();
+        let mut dirs = vec![root.clone()];
+        while let Some(d) = dirs.pop() {
+            let Ok(rd) = std::fs::read_dir(&d) else {
+                continue;
+            };
+            for e in rd.flatten() {
+                let p = e.path();
+                if p.is_dir() {
+                    dirs.push(p);
+                } else if p.extension().is_some_and(|x| x == "mcap") {
+                    files.push(p);
+                }
+            }
+        }
+        assert!(
+            !files.is_empty(),
+            "no MCAP fixtures under {}",
+            root.display()
+        );
+        type Row = (u16, u32, u64, u64, Vec<u8>, u64);
+        let row = |m: &MessageView| -> Row {
+            (
+                m.channel.id,
+                m.sequence,
+                m.log_time,
+                m.publish_time,
+                m.data.to_vec(),
+                m.offset,
+            )
+        };
+        for path in &files {
+            let Ok(file) = McapFile::open(path) else {
+                continue;
+            };
+            let filters = [
+                MessageFilter::all(),
+                MessageFilter::all().time_range(Some(1), Some(u64::MAX / 2)),
+            ];
+            for filter in &filters {
+                let (mut want, mut want_err) = (Vec::new(), false);
+                for m in file.messages(filter) {
+                    match m {
+                        Ok(m) => want.push(row(&m)),
+                        Err(_) => {
+                            want_err = true;
+                            break;
+                        }
+                    }
+                }
+                let (mut got, mut got_err) = (Vec::new(), false);
+                let mut cursor = file.message_cursor(filter);
+                while let Some(m) = cursor.next() {
+                    match m {
+                        Ok(m) => got.push(row(&m)),
+                        Err(_) => {
+                            got_err = true;
+                            break;
+                        }
+                    }
+                }
+                let p = path.display();
+                assert_eq!(
+                    want_err, got_err,
+                    "{p}: error from messages {want_err}, cursor {got_err}"
+                );
+                if want_err {
+                    assert!(
+                        want.starts_with(&got),
+                        "{p}: cursor is not a prefix of messages"
+                    );
+                } else {
+                    assert!(want == got, "{p}: cursor and messages differ");
+                }
+            }
+        }
     }
 
     #[test]

@@ -109,9 +109,23 @@ impl DatasetInfoFile {
                 })
                 .collect(),
         );
-        let mut text = serde_json::to_string_pretty(&json).expect("a JSON value serialises");
+        // TFDS writes this file with sorted keys (protobuf's MessageToJson, sort_keys=True);
+        // sorting here keeps a rewrite byte-identical whatever order the map keeps.
+        let mut text = serde_json::to_string_pretty(&sorted_keys(json)).expect("a JSON value serialises");
         text.push('\n');
         text
+    }
+}
+
+fn sorted_keys(value: Value) -> Value {
+    match value {
+        Value::Object(map) => {
+            let mut entries: Vec<(String, Value)> = map.into_iter().collect();
+            entries.sort_by(|a, b| a.0.cmp(&b.0));
+            Value::Object(entries.into_iter().map(|(k, v)| (k, sorted_keys(v))).collect())
+        }
+        Value::Array(items) => Value::Array(items.into_iter().map(sorted_keys).collect()),
+        other => other,
     }
 }
 
