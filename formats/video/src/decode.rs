@@ -212,7 +212,7 @@ impl ToRgb {
                 w,
                 h,
                 Scaler(ctx),
-                frame::Video::new(Pixel::RGB24, w, h),
+                crate::allocated_frame(path, Pixel::RGB24, w, h)?,
             ));
         }
         let Some((_, _, _, scaler, out)) = &mut self.state else {

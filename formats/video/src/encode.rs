@@ -201,7 +201,7 @@ impl Encoder {
             octx,
             encoder,
             scaler: Scaler(scaler),
-            rgb: frame::Video::new(Pixel::RGB24, width, height),
+            rgb: crate::allocated_frame(path, Pixel::RGB24, width, height)?,
             pix,
             width,
             height,
@@ -233,7 +233,7 @@ impl Encoder {
             plane[y * stride..y * stride + row].copy_from_slice(src);
         }
         // A fresh yuv frame each time: the encoder may keep a reference to the one it was sent.
-        let mut yuv = frame::Video::new(self.pix, self.width, self.height);
+        let mut yuv = crate::allocated_frame(&self.path, self.pix, self.width, self.height)?;
         self.scaler
             .0
             .run(&self.rgb, &mut yuv)

@@ -72,6 +72,25 @@ pub(crate) fn open_video(
 }
 
 /// Seconds of `ticks` in `tb`.
+/// A frame with its pixel buffer allocated. `ffmpeg-next`'s `Video::new` ignores the result of
+/// `av_frame_get_buffer`, so a failed allocation would leave null planes that a later copy
+/// writes through; this makes it an error instead.
+pub(crate) fn allocated_frame(
+    path: &Path,
+    format: ffmpeg::format::Pixel,
+    width: u32,
+    height: u32,
+) -> Result<ffmpeg::frame::Video, VideoError> {
+    let frame = ffmpeg::frame::Video::new(format, width, height);
+    // SAFETY: the pointer is the frame's own AVFrame, alive for this borrow.
+    let planes_ok = unsafe { !(*frame.as_ptr()).data[0].is_null() };
+    if planes_ok {
+        Ok(frame)
+    } else {
+        Err(VideoError::invalid(path, format!("cannot allocate a {width}x{height} frame (out of memory?)")))
+    }
+}
+
 pub(crate) fn seconds(ticks: i64, tb: ffmpeg::Rational) -> f64 {
     ticks as f64 * tb.numerator() as f64 / tb.denominator() as f64
 }
