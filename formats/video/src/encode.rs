@@ -72,7 +72,7 @@ fn resolve_codec(name: &str) -> &str {
 pub struct Encoder {
     path: PathBuf,
     octx: ffmpeg::format::context::Output,
-    encoder: encoder::Video,
+    encoder: Lifecycle<encoder::Video>,
     scaler: Scaler,
     rgb: frame::Video,
     pix: Pixel,
@@ -172,12 +172,12 @@ impl Encoder {
         } else {
             String::new()
         };
-        let encoder = open_encoder(enc, codec, opts, path, name, &hint)?;
+        let encoder = Lifecycle(Some(open_encoder(enc, codec, opts, path, name, &hint)?));
 
         let mut ost = octx
             .add_stream(codec)
             .map_err(ff(path, "cannot add video stream"))?;
-        ost.set_parameters(&encoder);
+        ost.set_parameters(&*encoder);
         ost.set_time_base(encoder_tb);
         ost.set_avg_frame_rate(Rational(fps_i, 1));
         ost.set_rate(Rational(fps_i, 1));
@@ -290,6 +290,41 @@ impl Encoder {
 
 /// `avcodec_open2` with an options dictionary, failing on options the encoder left unused
 /// (`ffmpeg-next`'s `open_with` drops them silently).
+/// SVT-AV1 (Debian's 1.4 and later releases up to 2026) keeps process-global state, a CPU
+/// topology pointer and shared tables, that one encoder's set-up writes and another's teardown
+/// frees without synchronisation; concurrent instances then crash now and then (a memset
+/// through a null pointer, seen here once under load; syntalos issue 193, SVT-AV1 merge request
+/// 2605). Opening and closing encoders is therefore serialised; encoding itself runs in
+/// parallel.
+static CODEC_LIFECYCLE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn lifecycle_lock() -> std::sync::MutexGuard<'static, ()> {
+    CODEC_LIFECYCLE.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// An opened codec context whose teardown takes [`CODEC_LIFECYCLE`].
+struct Lifecycle<T>(Option<T>);
+
+impl<T> std::ops::Deref for Lifecycle<T> {
+    type Target = T;
+    fn deref(&self) -> &T {
+        self.0.as_ref().expect("present until drop")
+    }
+}
+
+impl<T> std::ops::DerefMut for Lifecycle<T> {
+    fn deref_mut(&mut self) -> &mut T {
+        self.0.as_mut().expect("present until drop")
+    }
+}
+
+impl<T> Drop for Lifecycle<T> {
+    fn drop(&mut self) {
+        let _guard = lifecycle_lock();
+        drop(self.0.take());
+    }
+}
+
 fn open_encoder(
     mut enc: encoder::video::Video,
     codec: ffmpeg::Codec,
@@ -298,6 +333,7 @@ fn open_encoder(
     name: &str,
     hint: &str,
 ) -> Result<encoder::video::Encoder, VideoError> {
+    let guard = lifecycle_lock();
     let described: Vec<String> = opts.iter().map(|(k, v)| format!("{k}={v}")).collect();
     // SAFETY: `enc` owns a valid, unopened AVCodecContext and `codec` is an encoder; the
     // dictionary is handed to FFmpeg and taken back (with what it did not consume) right after.
@@ -307,6 +343,8 @@ fn open_encoder(
         (res, Dictionary::own(raw))
     };
     if res < 0 {
+        drop(enc);
+        drop(guard);
         return Err(ff(
             path,
             &format!(
@@ -317,6 +355,8 @@ fn open_encoder(
     }
     let unused: Vec<String> = left.iter().map(|(k, v)| format!("{k}={v}")).collect();
     if !unused.is_empty() {
+        drop(enc);
+        drop(guard);
         return Err(VideoError::invalid(
             path,
             format!(
