@@ -352,3 +352,33 @@ fn episodes_of_any_format_export_to_a_ros2_recording_foxglove_can_show() {
     }
     assert_eq!(summary["metadata"].as_array().unwrap().iter().filter(|m| m["name"] == "scizor_episode").count(), 12);
 }
+
+#[test]
+fn mapping_flags_make_episodes_alone_or_over_a_mapping_file() {
+    let input = fixture(RERUN);
+    // Flags alone: the same episodes as the joints mapping file of the test above.
+    let info = cli(&[
+        "info", s(&input), "--map", "observation/state=/joint_state:position", "--map-reference-topic", "/joint_state", "--json",
+    ])
+    .ok()
+    .json();
+    assert_eq!(info["episode_lengths"], json!([15]));
+    let keys: Vec<&str> = info["features"].as_array().unwrap().iter().map(|f| f["key"].as_str().unwrap()).collect();
+    assert_eq!(keys, vec!["observation/state"]);
+    // Over a file: the flag's time base replaces the file's, the flag's feature is added.
+    let dir = tempfile::tempdir().unwrap();
+    let mapping = dir.path().join("fixed.toml");
+    std::fs::write(&mapping, "[time]\nfps = 2.0\n[features]\n\"observation/state\" = { topic = \"/joint_state\", field = \"position\" }\n").unwrap();
+    let over = cli(&[
+        "info", s(&input), "--mapping", s(&mapping), "--map-reference-topic", "/joint_state", "--map", "observation/effort=/joint_state:effort",
+        "--json",
+    ])
+    .ok()
+    .json();
+    assert_eq!(over["episode_lengths"], json!([15]));
+    assert_eq!(over["features"].as_array().unwrap().len(), 2);
+    // Flags without a time base are refused, naming what is missing.
+    let run = cli(&["info", s(&input), "--map", "observation/state=/joint_state:position"]);
+    assert_eq!(run.status, 1);
+    assert!(run.stderr.contains("--map flags") && run.stderr.contains("reference_topic or fps"), "{}", run.stderr);
+}

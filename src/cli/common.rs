@@ -149,9 +149,8 @@ pub struct ReadArgs {
     /// Print one JSON object
     #[arg(long)]
     pub json: bool,
-    /// How a recording becomes episodes (MCAP topic mapping, TOML)
-    #[arg(long, value_name = "FILE")]
-    pub mapping: Option<PathBuf>,
+    #[command(flatten)]
+    pub mapping: MappingArgs,
     /// Leave out and count what is corrupt (MCAP: messages that do not match their schema)
     #[arg(long, alias = "skip-bad-messages")]
     pub skip_corrupt: bool,
@@ -159,7 +158,7 @@ pub struct ReadArgs {
 
 impl ReadArgs {
     pub fn open_options(&self) -> OpenOptions {
-        OpenOptions { mapping: self.mapping.clone(), skip_corrupt: self.skip_corrupt }
+        OpenOptions { skip_corrupt: self.skip_corrupt, ..self.mapping.open_options() }
     }
 }
 
@@ -415,10 +414,58 @@ pub struct FileOutputArgs {
     /// with a bad CRC or a malformed record, MCAP messages that do not match their schema
     #[arg(long, alias = "skip-bad-messages")]
     pub skip_corrupt: bool,
+    #[command(flatten)]
+    pub mapping: MappingArgs,
+}
+
+/// How a recording becomes episodes: a mapping file, flags over it, or flags alone.
+#[derive(Args, Clone, Debug, Default)]
+pub struct MappingArgs {
     /// How a recording becomes episodes (MCAP: a TOML file mapping topics to features, the
     /// episode rule and the time base; docs/formats/mcap.md)
     #[arg(long, value_name = "FILE")]
     pub mapping: Option<PathBuf>,
+    /// Feed a feature from a topic (and a field path), over the mapping file; repeatable:
+    /// `--map observation/state=/joint_state:position`
+    #[arg(long = "map", value_name = "FEATURE=TOPIC[:FIELD]", value_parser = parse_feature_map)]
+    pub features: Vec<(String, String, Option<String>)>,
+    /// Ticks at a fixed rate (instead of the mapping's time base)
+    #[arg(long = "map-fps", value_name = "HZ")]
+    pub fps: Option<f64>,
+    /// Ticks at the log times of this topic's messages (instead of the mapping's time base)
+    #[arg(long = "map-reference-topic", value_name = "TOPIC")]
+    pub reference_topic: Option<String>,
+    /// How old a feature's latest message may be at a tick (default 100)
+    #[arg(long = "map-max-age-ms", value_name = "MS")]
+    pub max_age_ms: Option<f64>,
+}
+
+impl MappingArgs {
+    pub fn open_options(&self) -> OpenOptions {
+        OpenOptions {
+            mapping: self.mapping.clone(),
+            mapping_flags: scizor_episode::MappingFlags {
+                features: self.features.clone(),
+                fps: self.fps,
+                reference_topic: self.reference_topic.clone(),
+                max_age_ms: self.max_age_ms,
+            },
+            ..Default::default()
+        }
+    }
+}
+
+/// `feature=topic` or `feature=topic:field`.
+fn parse_feature_map(text: &str) -> Result<(String, String, Option<String>), String> {
+    let (feature, source) = text.split_once('=').ok_or_else(|| format!("{text:?}: expected FEATURE=TOPIC[:FIELD]"))?;
+    let (topic, field) = match source.split_once(':') {
+        Some((topic, field)) => (topic, Some(field.to_string())),
+        None => (source, None),
+    };
+    if feature.is_empty() || !topic.starts_with('/') {
+        return Err(format!("{text:?}: expected FEATURE=TOPIC[:FIELD] with a topic starting with /"));
+    }
+    Ok((feature.to_string(), topic.to_string(), field))
 }
 
 impl FileOutputArgs {
@@ -428,7 +475,7 @@ impl FileOutputArgs {
     }
 
     pub fn open_options(&self) -> OpenOptions {
-        OpenOptions { skip_corrupt: self.skip_corrupt, mapping: self.mapping.clone() }
+        OpenOptions { skip_corrupt: self.skip_corrupt, ..self.mapping.open_options() }
     }
 }
 

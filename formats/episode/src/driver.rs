@@ -158,6 +158,27 @@ pub struct OpenOptions {
     /// A mapping file that says how a recording becomes episodes (MCAP: topics to features,
     /// what an episode is, the time base).
     pub mapping: Option<PathBuf>,
+    /// Mapping settings given as flags, over (or instead of) the mapping file.
+    pub mapping_flags: MappingFlags,
+}
+
+/// A recording's mapping as command-line flags (`--map`, `--map-fps`, ...): each set field
+/// overrides the mapping file's, and with no file they are the whole mapping.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct MappingFlags {
+    /// `(feature, topic, field)`: the feature is fed by the topic (and field path).
+    pub features: Vec<(String, String, Option<String>)>,
+    /// A fixed tick rate (replaces a reference topic).
+    pub fps: Option<f64>,
+    /// Ticks at this topic's messages (replaces a fixed rate).
+    pub reference_topic: Option<String>,
+    pub max_age_ms: Option<f64>,
+}
+
+impl MappingFlags {
+    pub fn is_empty(&self) -> bool {
+        *self == MappingFlags::default()
+    }
 }
 
 /// An episode a Source left out, and why.

@@ -15,7 +15,7 @@ pub mod segment;
 
 pub use column::{Column, NumericColumn};
 pub use driver::{
-    ActionConvention, ActionInfo, DatasetInfo, Driver, EpisodeEntry, EpisodeScores, FeatureInfo, FeatureKind, OpenOptions, Probe,
+    ActionConvention, ActionInfo, DatasetInfo, Driver, EpisodeEntry, EpisodeScores, FeatureInfo, FeatureKind, MappingFlags, OpenOptions, Probe,
     Sink, SinkOptions, SinkReport, SkippedEpisode, Source, TopicInfo, Violation,
 };
 pub use dtype::DType;

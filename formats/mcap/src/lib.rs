@@ -71,9 +71,13 @@ impl McapSource {
             topics,
         };
         let mut info = info;
-        let (mapped, entries) = match &options.mapping {
-            Some(mapping_path) => {
-                let mapping = Mapping::read(mapping_path).map_err(|m| DriverError::new(mapping_path, m))?;
+        let wants_mapping = options.mapping.is_some() || !options.mapping_flags.is_empty();
+        let (mapped, entries) = match wants_mapping {
+            true => {
+                // Errors about the mapping name its file, or the recording when flags made it.
+                let mapping_path = options.mapping.as_deref().unwrap_or(path);
+                let mapping = Mapping::resolve(options.mapping.as_deref(), &options.mapping_flags)
+                    .map_err(|m| DriverError::new(mapping_path, m))?;
                 let recording = episodes::plan(&file, &summary, mapping, &stem, options.skip_corrupt)
                     .map_err(|m| DriverError::new(mapping_path, m))?;
                 info.fps = recording.fps;
@@ -98,7 +102,7 @@ impl McapSource {
             }
             // The whole recording is one item until a mapping cuts it into episodes; its
             // length counts messages.
-            None => (None, vec![EpisodeEntry { key: stem, len: summary.message_count as usize }]),
+            false => (None, vec![EpisodeEntry { key: stem, len: summary.message_count as usize }]),
         };
         Ok(McapSource { file, summary, mapped, entries, info })
     }

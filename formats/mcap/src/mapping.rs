@@ -97,9 +97,39 @@ pub struct FeatureSource {
 
 impl Mapping {
     pub fn read(path: &Path) -> Result<Mapping, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
-        let mapping: Mapping = toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-        mapping.check().map_err(|m| format!("{}: {m}", path.display()))?;
+        Mapping::resolve(Some(path), &scizor_episode::MappingFlags::default())
+    }
+
+    /// The mapping file (if any) with the command-line flags over it, checked.
+    pub fn resolve(path: Option<&Path>, flags: &scizor_episode::MappingFlags) -> Result<Mapping, String> {
+        let mut mapping = match path {
+            Some(path) => {
+                let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+                toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?
+            }
+            None => Mapping {
+                episodes: EpisodeRule::File,
+                time: TimeBase { reference_topic: None, fps: None, max_age_ms: default_max_age() },
+                features: BTreeMap::new(),
+                action: None,
+            },
+        };
+        if let Some(fps) = flags.fps {
+            mapping.time.fps = Some(fps);
+            mapping.time.reference_topic = None;
+        }
+        if let Some(topic) = &flags.reference_topic {
+            mapping.time.reference_topic = Some(topic.clone());
+            mapping.time.fps = None;
+        }
+        if let Some(age) = flags.max_age_ms {
+            mapping.time.max_age_ms = age;
+        }
+        for (feature, topic, field) in &flags.features {
+            mapping.features.insert(feature.clone(), FeatureSource { topic: topic.clone(), field: field.clone() });
+        }
+        let origin = path.map(|p| p.display().to_string()).unwrap_or_else(|| "the --map flags".into());
+        mapping.check().map_err(|m| format!("{origin}: {m}"))?;
         Ok(mapping)
     }
 
