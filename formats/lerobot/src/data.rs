@@ -98,23 +98,6 @@ fn dtype_of_arrow(t: &DataType) -> Option<DType> {
     })
 }
 
-pub fn arrow_of_dtype(d: DType) -> DataType {
-    match d {
-        DType::Bool => DataType::Boolean,
-        DType::U8 => DataType::UInt8,
-        DType::U16 => DataType::UInt16,
-        DType::U32 => DataType::UInt32,
-        DType::U64 => DataType::UInt64,
-        DType::I8 => DataType::Int8,
-        DType::I16 => DataType::Int16,
-        DType::I32 => DataType::Int32,
-        DType::I64 => DataType::Int64,
-        DType::F16 => DataType::Float16,
-        DType::F32 => DataType::Float32,
-        DType::F64 => DataType::Float64,
-    }
-}
-
 /// One Arrow column of `rows` steps as a neutral column. Lists become a step shape; every
 /// row must have the same shape, which is what LeRobot's `shape` promises.
 pub fn column_from_arrow(array: &dyn Array) -> Result<Column, String> {

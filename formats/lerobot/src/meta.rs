@@ -179,7 +179,7 @@ impl Info {
     }
 
     /// The video block of a feature (`info`, or `video_info` in files converted from v1).
-    pub fn video_info<'a>(feature: &'a Feature) -> Option<&'a Map<String, Value>> {
+    pub fn video_info(feature: &Feature) -> Option<&Map<String, Value>> {
         feature.raw.get("info").or_else(|| feature.raw.get("video_info")).and_then(Value::as_object)
     }
 }

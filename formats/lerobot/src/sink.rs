@@ -24,7 +24,7 @@ use scizor_episode::{Column, DType, DriverError, Episode, FeatureKind, FrameRole
 use scizor_video::{EncoderSettings, Encoder};
 use serde_json::{json, Map, Value};
 
-use crate::data::{arrow_of_dtype, column_from_arrow, images_to_arrow, numeric_to_arrow, text_to_arrow};
+use crate::data::{column_from_arrow, images_to_arrow, numeric_to_arrow, text_to_arrow};
 use crate::meta::{self, fill_template, EpisodeMeta, TemplateValue, Version, DEFAULT_FEATURES};
 use crate::source::LeRobotSource;
 use crate::stats::{self, FeatureStats};
@@ -477,7 +477,6 @@ impl LeRobotSink {
         let stored = ts_src.first().copied().unwrap_or(0.0);
         let exact = a as f64 / fps;
         let first = if (stored - exact).abs() < 1e-4 { exact } else { stored };
-        let _ = b;
         Ok(match (self.version, src.info.version) {
             (Version::V30, Version::V30) => {
                 let span = &src_meta.videos[key];
@@ -487,9 +486,9 @@ impl LeRobotSink {
             (Version::V30, _) => VideoPlan::Append { mp4: file, start: first, temporary: false },
             (Version::V21, Version::V30) => {
                 let start_frame = ((src_from + first) * fps).round() as u64;
-                VideoPlan::Trim { source_file: file, start_frame, end_frame: start_frame + (ts_src.len() - 0) as u64 }
+                VideoPlan::Trim { source_file: file, start_frame, end_frame: start_frame + ts_src.len() as u64 }
             }
-            (Version::V21, _) if a > 0 || (self.options.reencode_video && b < ts_src.len() + a && src_meta.length != b - a) => {
+            (Version::V21, _) if a > 0 || (self.options.reencode_video && src_meta.length != b - a) => {
                 let start_frame = (first * fps).round() as u64;
                 VideoPlan::Trim { source_file: file, start_frame, end_frame: start_frame + ts_src.len() as u64 }
             }
@@ -1211,7 +1210,7 @@ fn native_features(src: &LeRobotSource, options: &SinkOptions) -> Vec<OutFeature
     src.info
         .features
         .iter()
-        .filter(|f| !f.is_default() && !(f.name == IS_SAMPLE && options.record_provenance))
+        .filter(|f| !f.is_default() && (f.name != IS_SAMPLE || !options.record_provenance))
         .map(|f| OutFeature {
             name: f.name.clone(),
             source_key: f.name.clone(),
@@ -1351,12 +1350,8 @@ impl Sink for LeRobotSink {
         for key in keys {
             self.close_video(&key)?;
         }
-        if self.version == Version::V30 && self.episodes.is_empty() {
-            // An empty dataset still gets a readable (empty) data file.
-        }
         self.write_meta()?;
         let _ = fs::remove_dir_all(&self.staging);
-        let _ = arrow_of_dtype;
         Ok(self.report.clone())
     }
 }
