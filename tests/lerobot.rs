@@ -231,10 +231,11 @@ fn v21_output_and_its_pruning_pass_the_checks_with_per_episode_videos() {
     let scores = dir.path().join("scores.parquet");
     cut_scores(&v30, &scores);
     let pruned = dir.path().join("pruned");
-    let mut args = vec!["prune", s(&full), s(&pruned), "--scores", s(&scores), "--vcodec", "libx264"];
+    let mut args = vec!["prune", s(&full), s(&pruned), "--scores", s(&scores), "--lerobot-version", "v2.1", "--vcodec", "libx264"];
     args.extend_from_slice(PRUNE_FLAGS);
     cli(&args).ok();
     let report = check(&pruned, &[]);
+    assert_eq!(report["codebase_version"], "v2.1");
     assert_eq!(report["episodes"], 14);
     assert_eq!(report["frames"], 557 - 16);
 }

@@ -90,11 +90,6 @@ pub struct OutputLayoutArgs {
     /// Camera frames as MP4 video or as per-frame PNG image columns (LeRobot)
     #[arg(long, value_parser = ["video", "image"])]
     pub images: Option<String>,
-    /// `reuse` (default) keeps the source video of kept frames untouched where the output
-    /// format can point into it (LeRobot v3.0 spans; v2.1 segments starting at frame 0);
-    /// `reencode` re-encodes every cut segment
-    #[arg(long, value_parser = ["reuse", "reencode"])]
-    pub video: Option<String>,
 }
 
 impl OutputLayoutArgs {
@@ -109,7 +104,6 @@ impl OutputLayoutArgs {
             format_version: self.lerobot_version.clone(),
             video_codec: self.vcodec.clone(),
             images_as: self.images.clone(),
-            reencode_video: self.video.as_deref() == Some("reencode"),
             ..base
         }
     }

@@ -224,9 +224,6 @@ pub struct SinkOptions {
     /// Camera frames as video (`video`) or as per-frame image columns (`image`) where the
     /// format has both (LeRobot); None takes the driver's default.
     pub images_as: Option<String>,
-    /// Re-encode the kept part of a cut video instead of reusing the source file where the
-    /// format allows both (LeRobot v2.1 segments).
-    pub reencode_video: bool,
 }
 
 /// What a Sink wrote.

@@ -4,8 +4,8 @@
 //! gap in `index`, `frame_index` or `timestamp` (reference §13). From a LeRobot source the
 //! stored rows are sliced as they are (types and schema metadata kept) and video is reused:
 //! in v3.0 an output episode points into the source MP4 by from/to timestamps, so no frame is
-//! re-encoded; in v2.1 each episode gets its source MP4 (hard link or copy, timestamps kept
-//! so they agree with it) or, with `reencode_video`, an exact re-encode of its frames.
+//! re-encoded; in v2.1 a whole episode gets its source MP4 (hard link or copy) and a cut one
+//! an exact re-encode of its frames (a v2.x MP4 must hold exactly the episode's frames).
 //! From other formats frames are encoded with lerobot's settings, episodes in parallel.
 
 use std::collections::BTreeMap;
@@ -488,7 +488,7 @@ impl LeRobotSink {
                 let start_frame = ((src_from + first) * fps).round() as u64;
                 VideoPlan::Trim { source_file: file, start_frame, end_frame: start_frame + ts_src.len() as u64 }
             }
-            (Version::V21, _) if a > 0 || (self.options.reencode_video && src_meta.length != b - a) => {
+            (Version::V21, _) if a > 0 || src_meta.length != b - a => {
                 let start_frame = (first * fps).round() as u64;
                 VideoPlan::Trim { source_file: file, start_frame, end_frame: start_frame + ts_src.len() as u64 }
             }
