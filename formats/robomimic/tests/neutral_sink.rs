@@ -283,7 +283,7 @@ fn frames_of_two_sizes_are_an_error_naming_the_key() {
 }
 
 #[test]
-fn video_frames_are_refused_with_the_key() {
+fn video_frames_are_decoded_and_a_missing_video_is_an_error_naming_key_and_file() {
     let dir = tempfile::tempdir().unwrap();
     let mut src = source();
     let len = src.episodes[0].len;
@@ -293,7 +293,9 @@ fn video_frames_are_refused_with_the_key() {
     );
     let err = write(&dir.path().join("video.hdf5"), &src, &[vec![whole(&src, 0)]], &SinkOptions::default()).unwrap_err();
     assert_eq!(err.location.key.as_deref(), Some("observation/wrist"));
-    assert!(err.message.contains("video frames need decoding, not supported for robomimic output yet"), "{err}");
+    // Frames are decoded from the video (tests/lerobot.rs writes real ones back to robomimic);
+    // a video that is not there fails with the key and the file.
+    assert!(err.message.contains("videos/wrist.mp4") && err.message.contains("cannot open video"), "{err}");
 }
 
 #[test]
