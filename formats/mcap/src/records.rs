@@ -341,7 +341,18 @@ pub struct MessageView<'a> {
     pub offset: u64,
 }
 
-impl MessageView<'_> {
+impl<'a> MessageView<'a> {
+    fn new(channel: &Arc<ChannelInfo>, header: &mcap::records::MessageHeader, data: Cow<'a, [u8]>, offset: u64) -> Self {
+        MessageView {
+            channel: channel.clone(),
+            sequence: header.sequence,
+            log_time: header.log_time,
+            publish_time: header.publish_time,
+            data,
+            offset,
+        }
+    }
+
     pub fn channel_id(&self) -> u16 {
         self.channel.id
     }
@@ -1533,21 +1544,9 @@ impl<'a> Iterator for IndexedMessages<'a> {
                         }
                         let Some(channel) = self.index.channels.get(&header.channel_id) else {
                             self.done = true;
-                            return Some(Err(McapError::UnknownChannel {
-                                path: self.file.path.clone(),
-                                offset,
-                                channel_id: header.channel_id,
-                                sequence: header.sequence,
-                            }));
+                            return Some(Err(unknown_channel(self.file, offset, &header)));
                         };
-                        return Some(Ok(MessageView {
-                            channel: channel.clone(),
-                            sequence: header.sequence,
-                            log_time: header.log_time,
-                            publish_time: header.publish_time,
-                            data,
-                            offset,
-                        }));
+                        return Some(Ok(MessageView::new(channel, &header, data, offset)));
                     }
                     Some(Ok(_)) => {}
                 }
@@ -1616,23 +1615,11 @@ impl<'a> Iterator for LinearMessages<'a> {
                 Record::Message { header, data } => {
                     let Some(channel) = self.channels.get(&header.channel_id) else {
                         self.done = true;
-                        return Some(Err(McapError::UnknownChannel {
-                            path: self.records.file.path.clone(),
-                            offset,
-                            channel_id: header.channel_id,
-                            sequence: header.sequence,
-                        }));
+                        return Some(Err(unknown_channel(self.records.file, offset, &header)));
                     };
                     if self.filter.topic_ok(&channel.topic) && self.filter.time_ok(header.log_time)
                     {
-                        return Some(Ok(MessageView {
-                            channel: channel.clone(),
-                            sequence: header.sequence,
-                            log_time: header.log_time,
-                            publish_time: header.publish_time,
-                            data,
-                            offset,
-                        }));
+                        return Some(Ok(MessageView::new(channel, &header, data, offset)));
                     }
                 }
                 // The data section ends here; what follows (a summary, maybe damaged) holds no
@@ -1760,14 +1747,7 @@ impl<'a> IndexedCursor<'a> {
                         let Some(channel) = self.index.channels.get(&header.channel_id) else {
                             return self.fail(unknown_channel(file, offset, &header));
                         };
-                        return Some(Ok(MessageView {
-                            channel: channel.clone(),
-                            sequence: header.sequence,
-                            log_time: header.log_time,
-                            publish_time: header.publish_time,
-                            data,
-                            offset,
-                        }));
+                        return Some(Ok(MessageView::new(channel, &header, data, offset)));
                     }
                     Some(Ok(_)) => {}
                 },
@@ -1809,14 +1789,7 @@ impl<'a> IndexedCursor<'a> {
                                 }) => &b[start..end],
                                 _ => &self.buf[start..end],
                             };
-                            return Some(Ok(MessageView {
-                                channel: channel.clone(),
-                                sequence: header.sequence,
-                                log_time: header.log_time,
-                                publish_time: header.publish_time,
-                                data: Cow::Borrowed(data),
-                                offset,
-                            }));
+                            return Some(Ok(MessageView::new(channel, &header, Cow::Borrowed(data), offset)));
                         }
                     }
                 }
