@@ -35,7 +35,9 @@ if [ ${#missing[@]} -gt 0 ]; then
     SUDO=""
     [ "$(id -u)" -ne 0 ] && SUDO="sudo"
     $SUDO apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${missing[@]}" >/dev/null
+    # The downloaded .debs are not kept: CI's disk is small (see .ci/run).
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq -o APT::Keep-Downloaded-Packages=false \
+        "${missing[@]}" >/dev/null
 fi
 
 if ! command -v cargo >/dev/null; then
@@ -55,7 +57,7 @@ EOF
 then
     echo "creating or updating the interop venv in $VENV ($H5PY ${PY_PACKAGES[*]})"
     python3 -m venv "$VENV"
-    "$VENV/bin/pip" install -q --disable-pip-version-check "${PY_PACKAGES[@]}"
-    "$VENV/bin/pip" install -q --disable-pip-version-check --no-deps "$H5PY" 2>&1 \
+    "$VENV/bin/pip" install -q --disable-pip-version-check --no-cache-dir "${PY_PACKAGES[@]}"
+    "$VENV/bin/pip" install -q --disable-pip-version-check --no-cache-dir --no-deps "$H5PY" 2>&1 \
         | { grep -v -e "dependency resolver does not currently" -e "requires h5py<" || true; } >&2
 fi
