@@ -10,7 +10,7 @@ use super::CliError;
 use crate::curation::plan::Chunking;
 use crate::curation::progress::TrainSettings;
 use crate::curation::scores::{self, DatasetScores};
-use crate::curation::scoring::{self, EmbeddingSource, ProgressSource, ScoringSettings};
+use crate::curation::scoring::{self, EmbeddingSource, ProgressSource, ScoringProgress, ScoringSettings};
 use crate::curation::subopt::{ScoreVariant, SuboptSettings, REFERENCE_BIN_EDGES};
 use crate::progress;
 use crate::curation::thresholds::{Preset, Rule, Thresholds};
@@ -287,6 +287,17 @@ pub struct ScoringArgs {
     /// first camera)
     #[arg(long, value_name = "KEY")]
     pub camera: Option<String>,
+    /// Frozen frame encoder for the progress model and the chunk embedding: dinov2-small,
+    /// dinov2-base or dinov2-large (from the Hugging Face cache), a hub id, or a model folder
+    /// with config.json and model.safetensors. Default: the built-in patch embedding
+    #[arg(long, value_name = "NAME|DIR")]
+    pub encoder: Option<String>,
+    /// Frames are resized to this square before the frozen encoder
+    #[arg(long, default_value_t = 224, requires = "encoder")]
+    pub encoder_image_size: usize,
+    /// The encoder's patch grid is average-pooled to N x N tokens for the progress model
+    #[arg(long, default_value_t = 4, requires = "encoder", value_parser = clap::value_parser!(u16).range(1..=64))]
+    pub encoder_pool: u16,
     /// Which reference computation of the subop score to reproduce
     #[arg(long, value_enum, default_value = "reference")]
     pub score_variant: ScoreVariant,
@@ -329,13 +340,20 @@ impl ScoringArgs {
         };
         let embeddings = match &self.embeddings {
             Some(e) => Some(EmbeddingSource::Table(e.clone())),
-            None if self.builtin_embeddings || !stored_dedup => Some(EmbeddingSource::Thumbnails),
+            None if self.builtin_embeddings => Some(EmbeddingSource::Thumbnails),
+            None if self.encoder.is_some() => Some(EmbeddingSource::FrameEncoder),
+            None if !stored_dedup => Some(EmbeddingSource::Thumbnails),
             None => None,
         };
         let settings = ScoringSettings {
             progress,
             embeddings,
             camera: self.camera.clone(),
+            encoder: self.encoder.as_ref().map(|name| scoring::EncoderSettings {
+                name: name.clone(),
+                image_size: self.encoder_image_size,
+                pool: self.encoder_pool as usize,
+            }),
             training: TrainSettings { steps: self.train_steps, seed: self.seed, ..Default::default() },
             subopt: SuboptSettings {
                 variant: self.score_variant,
@@ -354,10 +372,18 @@ impl ScoringArgs {
         }
         let training = matches!(settings.progress, Some(ProgressSource::Train { .. }));
         let bar = progress::steps_bar(settings.training.steps, quiet || !training, "training the progress model");
-        let mut computed = scoring::score_dataset(source, &settings, |step, loss| {
-            bar.set_position(step as u64 + 1);
-            bar.set_message(format!("loss {loss:.3}"));
+        let encoding = progress::episodes_bar(source.episodes().len(), quiet || settings.encoder.is_none(), "encoding frames");
+        let mut computed = scoring::score_dataset(source, &settings, |event| match event {
+            ScoringProgress::Encoding { done, .. } => {
+                encoding.set_position(done as u64);
+            }
+            ScoringProgress::Training { step, loss } => {
+                encoding.finish_and_clear();
+                bar.set_position(step as u64 + 1);
+                bar.set_message(format!("loss {loss:.3}"));
+            }
         })?;
+        encoding.finish_and_clear();
         bar.finish_and_clear();
         for (c, s) in computed.episodes.iter_mut().zip(stored.episodes) {
             if settings.progress.is_none() {

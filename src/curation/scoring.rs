@@ -10,7 +10,8 @@ use scizor_episode::{ActionConvention, Column, Source};
 use super::dedup;
 use super::external;
 use super::progress::frames::{self, resize};
-use super::progress::{self as progress_model, FrameStore, ProgressConfig, ProgressModel, TrainSettings};
+use super::progress::dinov2::{self, Dinov2};
+use super::progress::{self as progress_model, FrameStore, FrozenEncoder, ProgressConfig, ProgressModel, TrainSettings};
 use super::scores::{DatasetScores, EpisodeScoreSet, ScoreError};
 use super::subopt::{self, SuboptSettings};
 use crate::normalize::{actions, timeline};
@@ -35,6 +36,25 @@ pub enum EmbeddingSource {
     Table(PathBuf),
     /// The built-in embedding: the chunk's 8 frames as 8 x 8 colour thumbnails.
     Thumbnails,
+    /// The frozen frame encoder's CLS tokens of the chunk's 8 frames, concatenated.
+    FrameEncoder,
+}
+
+/// A frozen frame encoder for the progress model and the chunk embedding.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct EncoderSettings {
+    /// `dinov2-small|base|large`, a hub id, or a model folder (see `dinov2::locate`).
+    pub name: String,
+    /// Frames are resized to this square first (224: the DINOv2 processor's crop size).
+    pub image_size: usize,
+    /// The patch grid is average-pooled to pool x pool tokens.
+    pub pool: usize,
+}
+
+/// What `score_dataset` reports while it works.
+pub enum ScoringProgress {
+    Encoding { done: usize, total: usize },
+    Training { step: usize, loss: f32 },
 }
 
 /// Everything `score` needs besides the dataset.
@@ -44,6 +64,8 @@ pub struct ScoringSettings {
     pub embeddings: Option<EmbeddingSource>,
     /// The camera the built-in model and embedding watch (default: `frames::default_camera`).
     pub camera: Option<String>,
+    /// None: the built-in patch embedding, learned with the predictor.
+    pub encoder: Option<EncoderSettings>,
     pub training: TrainSettings,
     pub subopt: SuboptSettings,
     /// Dedup chunk length in seconds (2 s for robomimic files, the reference OXE run used 3).
@@ -88,21 +110,62 @@ fn delta_eef_actions(source: &dyn Source, index: usize) -> Result<Vec<[f64; 7]>,
     converted.map_err(|e| error(source, format!("episode {key}: key {}: {e}", info.key)))
 }
 
+fn scoring_camera(source: &dyn Source, settings: &ScoringSettings) -> Result<String, ScoreError> {
+    match &settings.camera {
+        Some(c) => Ok(c.clone()),
+        None => frames::default_camera(source).ok_or_else(|| error(source, "the dataset has no camera images to score".into())),
+    }
+}
+
 /// Frames of the scoring camera, read once for training, prediction and thumbnails.
 fn frame_store(source: &dyn Source, settings: &ScoringSettings, size: usize) -> Result<(FrameStore, String), ScoreError> {
-    let camera = match &settings.camera {
-        Some(c) => c.clone(),
-        None => frames::default_camera(source).ok_or_else(|| error(source, "the dataset has no camera images to score".into()))?,
-    };
+    let camera = scoring_camera(source, settings)?;
     Ok((FrameStore::read(source, &camera, size)?, camera))
 }
 
-/// Scores the dataset from the inputs named in `settings`; `report(step, loss)` follows
-/// training of the built-in model.
+/// Loads the frozen encoder `name` (for a saved model, checked against the one it was
+/// trained on).
+fn load_encoder(source: &dyn Source, name: &str, expected: Option<&FrozenEncoder>) -> Result<Dinov2, ScoreError> {
+    let folder = dinov2::locate(name).map_err(|e| error(source, format!("--encoder {e}")))?;
+    let encoder = Dinov2::load(&folder).map_err(|e| error(source, e))?;
+    if let Some(expected) = expected {
+        if expected.dinov2 != encoder.config {
+            return Err(error(
+                source,
+                format!("the progress model was trained on the encoder in {}, and {} has another shape", expected.folder, folder.display()),
+            ));
+        }
+    }
+    Ok(encoder)
+}
+
+/// Frames of the scoring camera with the encoder's tokens of each, and 32 px thumbnails.
+fn encoded_store(
+    source: &dyn Source,
+    settings: &ScoringSettings,
+    encoder: &Dinov2,
+    setup: &FrozenEncoder,
+    report: &mut impl FnMut(ScoringProgress),
+) -> Result<(FrameStore, String), ScoreError> {
+    let camera = scoring_camera(source, settings)?;
+    let store = FrameStore::read_encoded(source, &camera, 32, encoder, setup, |done, total| report(ScoringProgress::Encoding { done, total }))?;
+    Ok((store, camera))
+}
+
+fn describe(setup: &FrozenEncoder) -> String {
+    let d = &setup.dinov2;
+    format!(
+        "frozen DINOv2 from {} ({} layers, hidden {}, {} px frames, CLS + {}x{} pooled tokens)",
+        setup.folder, d.num_hidden_layers, d.hidden_size, setup.image_size, setup.pool, setup.pool
+    )
+}
+
+/// Scores the dataset from the inputs named in `settings`; `report` follows the encoding of
+/// frames and the training of the progress model.
 pub fn score_dataset(
     source: &dyn Source,
     settings: &ScoringSettings,
-    mut report: impl FnMut(usize, f32),
+    mut report: impl FnMut(ScoringProgress),
 ) -> Result<DatasetScores, ScoreError> {
     let n = source.episodes().len();
     let mut episodes = vec![EpisodeScoreSet::default(); n];
@@ -112,7 +175,14 @@ pub fn score_dataset(
     let model_probs = match &settings.progress {
         Some(ProgressSource::Model(dir)) => {
             let model = ProgressModel::load(dir).map_err(|e| error(source, e))?;
-            let (frames, _) = frame_store(source, settings, model.config.image_size)?;
+            let (frames, _) = match &model.config.frozen_encoder {
+                Some(setup) => {
+                    let name = settings.encoder.as_ref().map(|e| e.name.clone()).unwrap_or_else(|| setup.folder.clone());
+                    let encoder = load_encoder(source, &name, Some(setup))?;
+                    encoded_store(source, settings, &encoder, setup, &mut report)?
+                }
+                None => frame_store(source, settings, model.config.image_size)?,
+            };
             let window = timeline::steps_for_seconds(settings.subopt.window_seconds, fps).map_err(|e| error(source, e.to_string()))?;
             let probs = progress_model::predict_probabilities(&model, &frames, window).map_err(|e| error(source, e))?;
             origin.push(format!("progress model {} ({})", dir.display(), model.config.encoder));
@@ -120,21 +190,37 @@ pub fn score_dataset(
             Some(probs.into_iter().map(Some).collect::<Vec<_>>())
         }
         Some(ProgressSource::Train { save }) => {
-            let config = ProgressConfig::small(settings.subopt.bin_edges.clone());
-            let (frames, camera) = frame_store(source, settings, config.image_size)?;
+            let mut config = ProgressConfig::small(settings.subopt.bin_edges.clone());
+            let (frames, camera) = match &settings.encoder {
+                Some(choice) => {
+                    let encoder = load_encoder(source, &choice.name, None)?;
+                    let setup = FrozenEncoder {
+                        folder: encoder.folder.display().to_string(),
+                        dinov2: encoder.config.clone(),
+                        image_size: choice.image_size,
+                        pool: choice.pool,
+                    };
+                    let read = encoded_store(source, settings, &encoder, &setup, &mut report)?;
+                    config.encoder = describe(&setup);
+                    config.frozen_encoder = Some(setup);
+                    read
+                }
+                None => frame_store(source, settings, config.image_size)?,
+            };
             let config = ProgressConfig {
                 trained_on: source.info().path.display().to_string(),
                 camera: camera.clone(),
                 ..config
             };
-            let model = progress_model::train(&frames, config, &settings.training, &mut report).map_err(|e| error(source, e))?;
+            let model = progress_model::train(&frames, config, &settings.training, |step, loss| report(ScoringProgress::Training { step, loss }))
+                .map_err(|e| error(source, e))?;
             if let Some(dir) = save {
                 model.save(dir).map_err(|e| error(source, e))?;
             }
             let window = timeline::steps_for_seconds(settings.subopt.window_seconds, fps).map_err(|e| error(source, e.to_string()))?;
             let probs = progress_model::predict_probabilities(&model, &frames, window).map_err(|e| error(source, e))?;
             origin.push(format!(
-                "built-in progress model trained here ({} steps, {}, camera {camera})",
+                "progress model trained here ({} steps, {}, camera {camera})",
                 settings.training.steps, model.config.encoder
             ));
             store = Some((frames, camera));
@@ -159,6 +245,18 @@ pub fn score_dataset(
     if thumbnails && store.is_none() {
         store = Some(frame_store(source, settings, 32)?);
     }
+    let by_encoder = matches!(settings.embeddings, Some(EmbeddingSource::FrameEncoder));
+    if by_encoder && !store.as_ref().is_some_and(|(s, _)| s.features.is_some()) {
+        let choice = settings.encoder.as_ref().ok_or_else(|| error(source, "the frame-encoder chunk embedding needs --encoder".into()))?;
+        let encoder = load_encoder(source, &choice.name, None)?;
+        let setup = FrozenEncoder {
+            folder: encoder.folder.display().to_string(),
+            dinov2: encoder.config.clone(),
+            image_size: choice.image_size,
+            pool: choice.pool,
+        };
+        store = Some(encoded_store(source, settings, &encoder, &setup, &mut report)?);
+    }
     if let Some(embedding_source) = &settings.embeddings {
         let (path, embeddings) = match embedding_source {
             EmbeddingSource::Table(path) => (path.display().to_string(), external::read_embeddings(path, source)?),
@@ -166,6 +264,11 @@ pub fn score_dataset(
                 let steps = timeline::steps_for_seconds(settings.chunk_seconds, fps).map_err(|e| error(source, e.to_string()))?;
                 let (frames, camera) = store.as_ref().expect("frames read above");
                 (format!("built-in thumbnails of {camera}"), thumbnail_embeddings(frames, steps).map_err(|e| error(source, e))?)
+            }
+            EmbeddingSource::FrameEncoder => {
+                let steps = timeline::steps_for_seconds(settings.chunk_seconds, fps).map_err(|e| error(source, e.to_string()))?;
+                let (frames, camera) = store.as_ref().expect("frames read above");
+                (format!("frame-encoder CLS tokens of {camera}"), encoder_embeddings(frames, steps).map_err(|e| error(source, e))?)
             }
         };
         let steps = timeline::steps_for_seconds(settings.chunk_seconds, fps).map_err(|e| error(source, e.to_string()))?;
@@ -214,6 +317,27 @@ pub fn score_dataset(
         ));
     }
     Ok(DatasetScores { origin: origin.join("; "), episodes })
+}
+
+/// The frame-encoder chunk embedding: the CLS tokens (the first token of each frame) of the 8 frames the reference samples from each chunk, concatenated.
+fn encoder_embeddings(store: &FrameStore, steps: usize) -> Result<Vec<std::collections::HashMap<usize, Vec<f64>>>, String> {
+    let features = store.features.as_ref().ok_or("no encoder tokens were computed")?;
+    features
+        .iter()
+        .map(|episode| {
+            let mut out = std::collections::HashMap::new();
+            for range in timeline::dedup_chunks(episode.len(), steps).map_err(|e| e.to_string())? {
+                let picks = timeline::chunk_frame_indices(range.len()).map_err(|e| e.to_string())?;
+                let vector: Vec<f64> = picks
+                    .iter()
+                    .flat_map(|i| episode[range.start + i][..store.token_width].iter().copied())
+                    .map(f64::from)
+                    .collect();
+                out.insert(range.start, vector);
+            }
+            Ok(out)
+        })
+        .collect()
 }
 
 /// The built-in chunk embedding: the 8 frames the reference samples from each chunk, as

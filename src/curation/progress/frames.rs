@@ -37,25 +37,42 @@ pub fn resize(image: &[u8], height: usize, width: usize, channels: usize, size: 
 
 /// Reads one camera of one episode and resizes every frame.
 pub fn read_episode_frames(source: &dyn Source, index: usize, camera: &str, size: usize) -> Result<EpisodeFrames, DriverError> {
+    let mut sized = read_episode_frames_sized(source, index, camera, &[size])?;
+    Ok(sized.remove(0))
+}
+
+/// Reads one camera of one episode once and resizes every frame to each of `sizes` (the
+/// progress model's input and the thumbnails), decoding each frame only once.
+pub fn read_episode_frames_sized(source: &dyn Source, index: usize, camera: &str, sizes: &[usize]) -> Result<Vec<EpisodeFrames>, DriverError> {
+    let split = |per_frame: Vec<Vec<Vec<u8>>>| -> Vec<EpisodeFrames> {
+        let mut out: Vec<EpisodeFrames> = sizes.iter().map(|s| EpisodeFrames { size: *s, frames: Vec::with_capacity(per_frame.len()) }).collect();
+        for frame in per_frame {
+            for (slot, resized) in out.iter_mut().zip(frame) {
+                slot.frames.push(resized);
+            }
+        }
+        out
+    };
+    let all_sizes = |image: &[u8], h: usize, w: usize, c: usize| -> Vec<Vec<u8>> { sizes.iter().map(|s| resize(image, h, w, c, *s)).collect() };
     let episode = source.read_columns(index, &[camera])?;
     let key = &source.episodes()[index].key;
     if let Some(Column::EncodedImages { frames, .. }) = episode.steps.get(camera) {
-        let decode = |bytes: &Vec<u8>| -> Result<Vec<u8>, DriverError> {
+        let decode = |bytes: &Vec<u8>| -> Result<Vec<Vec<u8>>, DriverError> {
             let image = image::load_from_memory(bytes)
                 .map_err(|e| DriverError::new(&source.info().path, format!("cannot decode image: {e}")).episode(key.clone()).key(camera))?
                 .to_rgb8();
             let (w, h) = image.dimensions();
-            Ok(resize(image.as_raw(), h as usize, w as usize, 3, size))
+            Ok(all_sizes(image.as_raw(), h as usize, w as usize, 3))
         };
         let frames = frames.par_iter().map(decode).collect::<Result<Vec<_>, _>>()?;
-        return Ok(EpisodeFrames { size, frames });
+        return Ok(split(frames));
     }
     if let Some(Column::VideoFrames { file, timestamps }) = episode.steps.get(camera) {
         let (shape, pixels) = scizor_video::decode_rgb(file, timestamps)
             .map_err(|e| DriverError::new(file, e.to_string()).episode(key.clone()).key(camera))?;
         let step = shape.iter().product::<usize>();
-        let frames = pixels.par_chunks(step.max(1)).map(|p| resize(p, shape[0], shape[1], 3, size)).collect();
-        return Ok(EpisodeFrames { size, frames });
+        let frames = pixels.par_chunks(step.max(1)).map(|p| all_sizes(p, shape[0], shape[1], 3)).collect();
+        return Ok(split(frames));
     }
     let Some(Column::Numeric(col)) = episode.steps.get(camera) else {
         return Err(DriverError::new(&source.info().path, "not a numeric image column").episode(key.clone()).key(camera));
@@ -70,8 +87,8 @@ pub fn read_episode_frames(source: &dyn Source, index: usize, camera: &str, size
             .episode(key.clone())
             .key(camera));
     }
-    let frames = (0..col.len()).map(|t| resize(col.step(t).unwrap(), h, w, c, size)).collect();
-    Ok(EpisodeFrames { size, frames })
+    let frames = (0..col.len()).map(|t| all_sizes(col.step(t).unwrap(), h, w, c)).collect();
+    Ok(split(frames))
 }
 
 /// Every camera feature of the dataset (raw or encoded frames), in `info` order.

@@ -10,9 +10,10 @@
 //! so nothing has to be downloaded. The reference's frozen DINOv2 encoder is not in this
 //! version.
 
+pub mod dinov2;
 pub mod frames;
 pub mod model;
 pub mod train;
 
-pub use model::{ProgressConfig, ProgressModel};
+pub use model::{FrozenEncoder, ProgressConfig, ProgressModel};
 pub use train::{predict_probabilities, train, FrameStore, TrainSettings};

@@ -6,7 +6,8 @@
 //! head on CLS gives one logit per time bin.
 //!
 //! Deliberate differences from the reference: the frame encoder is a built-in learned patch
-//! embedding rather than frozen DINOv2, the model is small enough for a CPU, the difference
+//! embedding, or frozen DINOv2 with its patch grid pooled to a few tokens (the reference keeps
+//! every token) and projected to the model width, the model is small enough for a CPU, the difference
 //! of the two frames' tokens is part of the context (the paper's input; the reference
 //! computes it and drops it), and the loss is a plain cross-entropy on logits (the reference
 //! applies it to softmaxed outputs).
@@ -34,6 +35,23 @@ pub struct ProgressConfig {
     pub camera: String,
     pub fps: f64,
     pub steps: usize,
+    /// A frozen encoder in front of the predictor (DINOv2); None: the built-in patch embedding
+    /// of `image_size` frames, learned with the predictor.
+    #[serde(default)]
+    pub frozen_encoder: Option<FrozenEncoder>,
+}
+
+/// Which frozen encoder made the predictor's input tokens, so that a saved model scores other
+/// datasets on the same features.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FrozenEncoder {
+    /// The model folder the weights were read from at training time.
+    pub folder: String,
+    pub dinov2: super::dinov2::Dinov2Config,
+    /// Frames are resized to this square before the encoder.
+    pub image_size: usize,
+    /// The patch grid is average-pooled to pool x pool tokens (after CLS).
+    pub pool: usize,
 }
 
 impl ProgressConfig {
@@ -51,6 +69,7 @@ impl ProgressConfig {
             camera: String::new(),
             fps: 0.0,
             steps: 0,
+            frozen_encoder: None,
         }
     }
 
@@ -58,12 +77,20 @@ impl ProgressConfig {
         self.bin_edges.len() - 1
     }
 
-    pub fn patches(&self) -> usize {
-        (self.image_size / self.patch).pow(2)
+    /// Input tokens per frame: patches of the built-in embedding, or CLS plus the pooled grid.
+    pub fn tokens(&self) -> usize {
+        match &self.frozen_encoder {
+            Some(e) => 1 + e.pool * e.pool,
+            None => (self.image_size / self.patch).pow(2),
+        }
     }
 
-    pub fn patch_dim(&self) -> usize {
-        self.patch * self.patch * 3
+    /// Values per input token: a patch's pixels, or the encoder's hidden size.
+    pub fn token_dim(&self) -> usize {
+        match &self.frozen_encoder {
+            Some(e) => e.dinov2.hidden_size,
+            None => self.patch * self.patch * 3,
+        }
     }
 }
 
@@ -76,7 +103,7 @@ const STD: [f32; 3] = [0.229, 0.224, 0.225];
 pub fn patchify(frames: &[&[u8]], cfg: &ProgressConfig) -> Vec<f32> {
     let (s, p) = (cfg.image_size, cfg.patch);
     let per_side = s / p;
-    let mut out = Vec::with_capacity(frames.len() * cfg.patches() * cfg.patch_dim());
+    let mut out = Vec::with_capacity(frames.len() * cfg.tokens() * cfg.token_dim());
     for frame in frames {
         for py in 0..per_side {
             for px in 0..per_side {
@@ -192,8 +219,8 @@ impl ProgressModel {
         let vb = VarBuilder::from_varmap(&vars, DType::F32, &device);
         let d = config.d_model;
         let small = Init::Randn { mean: 0.0, stdev: 0.02 };
-        let patch_embed = linear(config.patch_dim(), d, vb.pp("patch_embed"))?;
-        let patch_pos = vb.get_with_hints((config.patches(), d), "patch_pos", small)?;
+        let patch_embed = linear(config.token_dim(), d, vb.pp("patch_embed"))?;
+        let patch_pos = vb.get_with_hints((config.tokens(), d), "patch_pos", small)?;
         let frame_pos = vb.get_with_hints((2, d), "frame_pos", small)?;
         let queries = vb.get_with_hints((2, d), "queries", small)?;
         let blocks = (0..config.blocks).map(|i| Block::new(&config, vb.pp(format!("block{i}")))).collect::<candle_core::Result<_>>()?;
@@ -225,9 +252,10 @@ impl ProgressModel {
         self.patch_embed.forward(patches)?.broadcast_add(&position)
     }
 
-    /// Logits [B, bins] for frame pairs given as patch rows (see `patchify`).
+    /// Logits [B, bins] for frame pairs given as input tokens: patch rows (see `patchify`) or
+    /// the frozen encoder's pooled tokens.
     pub fn logits(&self, current: &[f32], goal: &[f32], batch: usize) -> candle_core::Result<Tensor> {
-        let shape = (batch, self.config.patches(), self.config.patch_dim());
+        let shape = (batch, self.config.tokens(), self.config.token_dim());
         let a = Tensor::from_slice(current, shape, &self.device)?;
         let b = Tensor::from_slice(goal, shape, &self.device)?;
         let (ta, tb) = (self.tokens(&a, 0)?, self.tokens(&b, 1)?);

@@ -4,13 +4,21 @@ use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use scizor_episode::{DriverError, Source};
 
 use super::frames::{self, EpisodeFrames};
-use super::model::{patchify, ProgressConfig, ProgressModel};
+use super::dinov2::{self, Dinov2};
+use super::model::{patchify, FrozenEncoder, ProgressConfig, ProgressModel};
+use candle_core::Tensor;
 use crate::curation::dedup::SplitMix64;
 use crate::curation::subopt::goal_distances;
 
-/// Every episode's frames of one camera, resized, in memory (bytes: 3 KB a frame at 32 px).
+/// Every episode's frames of one camera, resized, in memory (bytes: 3 KB a frame at 32 px),
+/// and with a frozen encoder each frame's pooled tokens (17 x 384 floats, 26 KB a frame, for
+/// DINOv2-small with a 4 x 4 pool).
 pub struct FrameStore {
     pub episodes: Vec<EpisodeFrames>,
+    /// [episode][frame] -> tokens x hidden values, when a frozen encoder made the inputs.
+    pub features: Option<Vec<Vec<Vec<f32>>>>,
+    /// Values per token of `features` (the encoder's hidden size); 0 without features.
+    pub token_width: usize,
     pub fps: f64,
 }
 
@@ -20,8 +28,59 @@ impl FrameStore {
         let episodes = (0..source.episodes().len())
             .map(|i| frames::read_episode_frames(source, i, camera, size))
             .collect::<Result<_, _>>()?;
-        Ok(Self { episodes, fps })
+        Ok(Self { episodes, features: None, token_width: 0, fps })
     }
+
+    /// Reads every episode once: frames at `thumb_size` for the built-in embedding and the
+    /// report, and the encoder's pooled tokens of each frame at the encoder's size. Memory
+    /// holds one episode's full-size frames at a time. `report(done, total)` counts episodes.
+    pub fn read_encoded(
+        source: &dyn Source,
+        camera: &str,
+        thumb_size: usize,
+        encoder: &Dinov2,
+        setup: &FrozenEncoder,
+        mut report: impl FnMut(usize, usize),
+    ) -> Result<Self, DriverError> {
+        let fps = source.info().fps.unwrap_or(20.0);
+        let n = source.episodes().len();
+        let (mut episodes, mut features) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for i in 0..n {
+            let mut sized = frames::read_episode_frames_sized(source, i, camera, &[thumb_size, setup.image_size])?;
+            let full = sized.pop().expect("two sizes");
+            let tokens = encode_frames(encoder, &full.frames, setup).map_err(|e| {
+                DriverError::new(&source.info().path, format!("DINOv2 encoder: {e}")).episode(source.episodes()[i].key.clone()).key(camera)
+            })?;
+            episodes.push(sized.pop().expect("two sizes"));
+            features.push(tokens);
+            report(i + 1, n);
+        }
+        Ok(Self { episodes, features: Some(features), token_width: setup.dinov2.hidden_size, fps })
+    }
+
+    /// The model's input for the frames `picks` (episode, frame), batch-major.
+    fn inputs(&self, picks: &[(usize, usize)], config: &ProgressConfig) -> Vec<f32> {
+        match &self.features {
+            Some(features) => picks.iter().flat_map(|(e, f)| features[*e][*f].iter().copied()).collect(),
+            None => {
+                let frames: Vec<&[u8]> = picks.iter().map(|(e, f)| self.episodes[*e].frames[*f].as_slice()).collect();
+                patchify(&frames, config)
+            }
+        }
+    }
+}
+
+/// Frames through the frozen encoder, in batches, to pooled tokens per frame.
+pub fn encode_frames(encoder: &Dinov2, frames: &[Vec<u8>], setup: &FrozenEncoder) -> candle_core::Result<Vec<Vec<f32>>> {
+    const BATCH: usize = 16;
+    let size = setup.image_size;
+    let mut out = Vec::with_capacity(frames.len());
+    for batch in frames.chunks(BATCH) {
+        let refs: Vec<&[u8]> = batch.iter().map(Vec::as_slice).collect();
+        let pixels = Tensor::from_vec(dinov2::pixel_values(&refs, size), (refs.len(), 3, size, size), encoder.device())?;
+        out.extend(dinov2::pooled_tokens(&encoder.forward(&pixels)?, setup.pool)?);
+    }
+    Ok(out)
 }
 
 #[derive(Clone, Debug, serde::Serialize)]
@@ -114,12 +173,12 @@ pub fn train(
             });
             let ep = ep.unwrap_or(0);
             let (s, e, class) = sample_pair(&mut rng, lengths[ep], store.fps, &edges);
-            current.push(store.episodes[ep].frames[s].as_slice());
-            goal.push(store.episodes[ep].frames[e].as_slice());
+            current.push((ep, s));
+            goal.push((ep, e));
             classes.push(class as u32);
         }
-        let a = patchify(&current, &model.config);
-        let b = patchify(&goal, &model.config);
+        let a = store.inputs(&current, &model.config);
+        let b = store.inputs(&goal, &model.config);
         let mut run = || -> candle_core::Result<f32> {
             let logits = model.logits(&a, &b, settings.batch)?;
             let targets = candle_core::Tensor::from_slice(&classes, settings.batch, &candle_core::Device::Cpu)?;
@@ -142,16 +201,17 @@ pub fn predict_probabilities(model: &ProgressModel, store: &FrameStore, window: 
     store
         .episodes
         .iter()
-        .map(|episode| {
+        .enumerate()
+        .map(|(ep, episode)| {
             let len = episode.frames.len();
             let goals = goal_distances(len, window);
             let mut out = Vec::with_capacity(len);
             for start in (0..len).step_by(BATCH) {
                 let end = (start + BATCH).min(len);
-                let current: Vec<&[u8]> = (start..end).map(|i| episode.frames[i].as_slice()).collect();
-                let goal: Vec<&[u8]> = (start..end).map(|i| episode.frames[i + goals[i]].as_slice()).collect();
+                let current: Vec<(usize, usize)> = (start..end).map(|i| (ep, i)).collect();
+                let goal: Vec<(usize, usize)> = (start..end).map(|i| (ep, i + goals[i])).collect();
                 let probs = model
-                    .probabilities(&patchify(&current, &model.config), &patchify(&goal, &model.config), end - start)
+                    .probabilities(&store.inputs(&current, &model.config), &store.inputs(&goal, &model.config), end - start)
                     .map_err(|e| e.to_string())?;
                 out.extend(probs.into_iter().map(|p| p.into_iter().map(f64::from).collect()));
             }
@@ -208,7 +268,7 @@ mod tests {
     fn a_trained_model_sees_a_pause_as_suboptimal() {
         let size = 16;
         let steady: Vec<Vec<u8>> = (0..160).map(|t| bar_frame(t as f64 / 159.0, size)).collect();
-        let mut store = FrameStore { episodes: vec![], fps: 20.0 };
+        let mut store = FrameStore { episodes: vec![], features: None, token_width: 0, fps: 20.0 };
         for _ in 0..6 {
             store.episodes.push(EpisodeFrames { size, frames: steady.clone() });
         }
@@ -224,6 +284,8 @@ mod tests {
         // The same frames of a paused and of a steady episode: the pause must score higher.
         let test = FrameStore {
             episodes: vec![EpisodeFrames { size, frames: paused }, EpisodeFrames { size, frames: steady }],
+            features: None,
+            token_width: 0,
             fps: 20.0,
         };
         let probs = predict_probabilities(&model, &test, 40).unwrap();
