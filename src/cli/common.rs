@@ -335,7 +335,10 @@ impl ScoringArgs {
         let progress = match (&self.probs, &self.model) {
             (Some(p), _) => Some(ProgressSource::Table(p.clone())),
             (None, Some(m)) => Some(ProgressSource::Model(m.clone())),
-            _ if self.train || !stored_subop => Some(ProgressSource::Train { save: self.save_model.clone() }),
+            // Asking for an encoder or for the model to be saved asks for a model to be trained.
+            _ if self.train || self.save_model.is_some() || self.encoder.is_some() || !stored_subop => {
+                Some(ProgressSource::Train { save: self.save_model.clone() })
+            }
             _ => None,
         };
         let embeddings = match &self.embeddings {

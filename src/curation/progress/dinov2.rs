@@ -133,7 +133,8 @@ pub const HUB_NAMES: [(&str, &str); 4] = [
 pub fn locate(name: &str) -> Result<PathBuf, String> {
     let as_folder = Path::new(name);
     if as_folder.join("config.json").is_file() {
-        return Ok(as_folder.to_path_buf());
+        // Absolute, so that a saved progress model finds its encoder from any directory.
+        return as_folder.canonicalize().map_err(|e| format!("{name}: {e}"));
     }
     let hub_id = HUB_NAMES.iter().find(|(short, id)| *short == name || *id == name).map(|(_, id)| *id);
     let Some(hub_id) = hub_id.or_else(|| name.contains('/').then_some(name)).filter(|_| !as_folder.exists()) else {
