@@ -10,6 +10,7 @@ use super::CliError;
 use crate::curation::plan::Chunking;
 use crate::curation::progress::TrainSettings;
 use crate::curation::scores::{self, DatasetScores};
+use crate::curation::progress::ComputeDevice;
 use crate::curation::scoring::{self, EmbeddingSource, ProgressSource, ScoringProgress, ScoringSettings};
 use crate::curation::subopt::{ScoreVariant, SuboptSettings, REFERENCE_BIN_EDGES};
 use crate::progress;
@@ -258,6 +259,18 @@ impl ChunkingArgs {
     }
 }
 
+fn parse_device(text: &str) -> Result<ComputeDevice, String> {
+    match text {
+        "cpu" => Ok(ComputeDevice::Cpu),
+        "cuda" => Ok(ComputeDevice::Cuda(0)),
+        _ => text
+            .strip_prefix("cuda:")
+            .and_then(|n| n.parse().ok())
+            .map(ComputeDevice::Cuda)
+            .ok_or_else(|| format!("{text:?}: expected cpu, cuda or cuda:N")),
+    }
+}
+
 /// Where scores are computed from, shared by `score` and `prune`.
 #[derive(Args, Clone, Debug)]
 pub struct ScoringArgs {
@@ -298,6 +311,10 @@ pub struct ScoringArgs {
     /// The encoder's patch grid is average-pooled to N x N tokens for the progress model
     #[arg(long, default_value_t = 4, requires = "encoder", value_parser = clap::value_parser!(u16).range(1..=64))]
     pub encoder_pool: u16,
+    /// Where the encoder and the progress model run: cpu, or cuda / cuda:N in a build with
+    /// `--features cuda`
+    #[arg(long, default_value = "cpu", value_parser = parse_device)]
+    pub device: ComputeDevice,
     /// Which reference computation of the subop score to reproduce
     #[arg(long, value_enum, default_value = "reference")]
     pub score_variant: ScoreVariant,
@@ -357,7 +374,7 @@ impl ScoringArgs {
                 image_size: self.encoder_image_size,
                 pool: self.encoder_pool as usize,
             }),
-            training: TrainSettings { steps: self.train_steps, seed: self.seed, ..Default::default() },
+            training: TrainSettings { steps: self.train_steps, seed: self.seed, device: self.device, ..Default::default() },
             subopt: SuboptSettings {
                 variant: self.score_variant,
                 gamma: self.gamma,

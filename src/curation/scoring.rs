@@ -125,9 +125,10 @@ fn frame_store(source: &dyn Source, settings: &ScoringSettings, size: usize) -> 
 
 /// Loads the frozen encoder `name` (for a saved model, checked against the one it was
 /// trained on).
-fn load_encoder(source: &dyn Source, name: &str, expected: Option<&FrozenEncoder>) -> Result<Dinov2, ScoreError> {
+fn load_encoder(source: &dyn Source, settings: &ScoringSettings, name: &str, expected: Option<&FrozenEncoder>) -> Result<Dinov2, ScoreError> {
     let folder = dinov2::locate(name).map_err(|e| error(source, format!("--encoder {e}")))?;
-    let encoder = Dinov2::load(&folder).map_err(|e| error(source, e))?;
+    let device = settings.training.device.candle().map_err(|e| error(source, e))?;
+    let encoder = Dinov2::load(&folder, &device).map_err(|e| error(source, e))?;
     if let Some(expected) = expected {
         if expected.dinov2 != encoder.config {
             return Err(error(
@@ -174,11 +175,12 @@ pub fn score_dataset(
     let mut store: Option<(FrameStore, String)> = None;
     let model_probs = match &settings.progress {
         Some(ProgressSource::Model(dir)) => {
-            let model = ProgressModel::load(dir).map_err(|e| error(source, e))?;
+            let device = settings.training.device.candle().map_err(|e| error(source, e))?;
+            let model = ProgressModel::load(dir, &device).map_err(|e| error(source, e))?;
             let (frames, _) = match &model.config.frozen_encoder {
                 Some(setup) => {
                     let name = settings.encoder.as_ref().map(|e| e.name.clone()).unwrap_or_else(|| setup.folder.clone());
-                    let encoder = load_encoder(source, &name, Some(setup))?;
+                    let encoder = load_encoder(source, settings, &name, Some(setup))?;
                     encoded_store(source, settings, &encoder, setup, &mut report)?
                 }
                 None => frame_store(source, settings, model.config.image_size)?,
@@ -193,7 +195,7 @@ pub fn score_dataset(
             let mut config = ProgressConfig::small(settings.subopt.bin_edges.clone());
             let (frames, camera) = match &settings.encoder {
                 Some(choice) => {
-                    let encoder = load_encoder(source, &choice.name, None)?;
+                    let encoder = load_encoder(source, settings, &choice.name, None)?;
                     let setup = FrozenEncoder {
                         folder: encoder.folder.display().to_string(),
                         dinov2: encoder.config.clone(),
@@ -248,7 +250,7 @@ pub fn score_dataset(
     let by_encoder = matches!(settings.embeddings, Some(EmbeddingSource::FrameEncoder));
     if by_encoder && !store.as_ref().is_some_and(|(s, _)| s.features.is_some()) {
         let choice = settings.encoder.as_ref().ok_or_else(|| error(source, "the frame-encoder chunk embedding needs --encoder".into()))?;
-        let encoder = load_encoder(source, &choice.name, None)?;
+        let encoder = load_encoder(source, settings, &choice.name, None)?;
         let setup = FrozenEncoder {
             folder: encoder.folder.display().to_string(),
             dinov2: encoder.config.clone(),

@@ -169,7 +169,7 @@ pub fn locate(name: &str) -> Result<PathBuf, String> {
 impl Dinov2 {
     /// Loads `folder/config.json` and `folder/model.safetensors` (float32, float16 or bfloat16
     /// weights, computed in float32).
-    pub fn load(folder: &Path) -> Result<Self, String> {
+    pub fn load(folder: &Path, device: &Device) -> Result<Self, String> {
         let config_path = folder.join("config.json");
         let text = std::fs::read_to_string(&config_path).map_err(|e| format!("{}: {e}", config_path.display()))?;
         let config: Dinov2Config = serde_json::from_str(&text).map_err(|e| format!("{}: not a DINOv2 config: {e}", config_path.display()))?;
@@ -183,7 +183,7 @@ impl Dinov2 {
             return Err(format!("{}: hidden_size is not a multiple of num_attention_heads", config_path.display()));
         }
         let weights = folder.join("model.safetensors");
-        let device = Device::Cpu;
+        let device = device.clone();
         // SAFETY: the file is mapped read-only and not modified while the model lives (the
         // documented requirement of memory-mapped safetensors).
         let vb = unsafe { VarBuilder::from_mmaped_safetensors(&[&weights], DType::F32, &device) }
@@ -339,7 +339,7 @@ mod tests {
     /// and down to 3 x 3.
     #[test]
     fn last_hidden_state_matches_transformers() {
-        let model = Dinov2::load(&fixture()).unwrap();
+        let model = Dinov2::load(&fixture(), &Device::Cpu).unwrap();
         let expected = candle_core::safetensors::load(fixture().join("expected.safetensors"), &Device::Cpu).unwrap();
         let mut checked = 0;
         for case in ["trained_grid_56", "interpolated_84", "downsampled_42"] {

@@ -17,3 +17,28 @@ pub mod train;
 
 pub use model::{FrozenEncoder, ProgressConfig, ProgressModel};
 pub use train::{predict_probabilities, train, FrameStore, TrainSettings};
+
+/// Where the encoder and the progress model run. CUDA needs a build with `--features cuda`
+/// (candle's CUDA kernels, compiled with nvcc); without it, asking for CUDA is an error.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ComputeDevice {
+    #[default]
+    Cpu,
+    Cuda(usize),
+}
+
+impl ComputeDevice {
+    pub fn candle(&self) -> Result<candle_core::Device, String> {
+        match self {
+            Self::Cpu => Ok(candle_core::Device::Cpu),
+            Self::Cuda(ordinal) => candle_core::Device::new_cuda(*ordinal).map_err(|e| {
+                if cfg!(feature = "cuda") {
+                    format!("CUDA device {ordinal}: {e}")
+                } else {
+                    format!("CUDA device {ordinal}: this build has no CUDA support; build with `cargo build --release --features cuda`")
+                }
+            }),
+        }
+    }
+}

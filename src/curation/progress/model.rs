@@ -182,8 +182,8 @@ pub struct ProgressModel {
 impl ProgressModel {
     /// A freshly initialised model, its weights drawn from `seed` (candle's CPU generator
     /// cannot be seeded, and a model must be reproducible).
-    pub fn seeded(config: ProgressConfig, seed: u64) -> candle_core::Result<Self> {
-        let model = Self::new(config)?;
+    pub fn seeded(config: ProgressConfig, seed: u64, device: &Device) -> candle_core::Result<Self> {
+        let model = Self::new(config, device)?;
         let mut rng = crate::curation::dedup::SplitMix64::new(seed ^ 0x0005_EED5_0F5E_ED00);
         let vars = model.vars.data().lock().unwrap_or_else(|e| e.into_inner());
         let mut names: Vec<&String> = vars.keys().collect();
@@ -213,9 +213,9 @@ impl ProgressModel {
     }
 
     /// A model with candle's default initialisation (used before loading weights).
-    pub fn new(config: ProgressConfig) -> candle_core::Result<Self> {
+    pub fn new(config: ProgressConfig, device: &Device) -> candle_core::Result<Self> {
         let vars = VarMap::new();
-        let device = Device::Cpu;
+        let device = device.clone();
         let vb = VarBuilder::from_varmap(&vars, DType::F32, &device);
         let d = config.d_model;
         let small = Init::Randn { mean: 0.0, stdev: 0.02 };
@@ -229,11 +229,11 @@ impl ProgressModel {
     }
 
     /// Loads `dir/model.safetensors` with `dir/config.json`.
-    pub fn load(dir: &Path) -> Result<Self, String> {
+    pub fn load(dir: &Path, device: &Device) -> Result<Self, String> {
         let config_path = dir.join("config.json");
         let text = std::fs::read_to_string(&config_path).map_err(|e| format!("{}: {e}", config_path.display()))?;
         let config: ProgressConfig = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", config_path.display()))?;
-        let mut model = Self::new(config).map_err(|e| e.to_string())?;
+        let mut model = Self::new(config, device).map_err(|e| e.to_string())?;
         let weights = dir.join("model.safetensors");
         model.vars.load(&weights).map_err(|e| format!("{}: {e}", weights.display()))?;
         Ok(model)
@@ -245,6 +245,10 @@ impl ProgressModel {
         self.vars.save(dir.join("model.safetensors")).map_err(|e| e.to_string())?;
         let text = serde_json::to_string_pretty(&self.config).map_err(|e| e.to_string())?;
         std::fs::write(dir.join("config.json"), text).map_err(|e| format!("{}: {e}", dir.display()))
+    }
+
+    pub fn device(&self) -> &Device {
+        &self.device
     }
 
     fn tokens(&self, patches: &Tensor, frame: usize) -> candle_core::Result<Tensor> {

@@ -91,12 +91,13 @@ pub struct TrainSettings {
     pub learning_rate: f64,
     pub weight_decay: f64,
     pub seed: u64,
+    pub device: super::ComputeDevice,
 }
 
 impl Default for TrainSettings {
     fn default() -> Self {
         // Tuned on synthetic progress videos: smaller or shorter runs stall near chance.
-        Self { steps: 3000, batch: 32, learning_rate: 3e-3, weight_decay: 1e-3, seed: 0 }
+        Self { steps: 3000, batch: 32, learning_rate: 3e-3, weight_decay: 1e-3, seed: 0, device: super::ComputeDevice::Cpu }
     }
 }
 
@@ -148,7 +149,8 @@ pub fn train(
     }
     config.fps = store.fps;
     config.steps = settings.steps;
-    let model = ProgressModel::seeded(config, settings.seed).map_err(|e| e.to_string())?;
+    let device = settings.device.candle()?;
+    let model = ProgressModel::seeded(config, settings.seed, &device).map_err(|e| e.to_string())?;
     let mut optimizer = AdamW::new(
         model.vars.all_vars(),
         ParamsAdamW { lr: settings.learning_rate, weight_decay: settings.weight_decay, ..Default::default() },
@@ -181,7 +183,7 @@ pub fn train(
         let b = store.inputs(&goal, &model.config);
         let mut run = || -> candle_core::Result<f32> {
             let logits = model.logits(&a, &b, settings.batch)?;
-            let targets = candle_core::Tensor::from_slice(&classes, settings.batch, &candle_core::Device::Cpu)?;
+            let targets = candle_core::Tensor::from_slice(&classes, settings.batch, &device)?;
             let loss = candle_nn::loss::cross_entropy(&logits, &targets)?;
             optimizer.set_learning_rate(one_cycle(step, settings.steps, settings.learning_rate));
             optimizer.backward_step(&loss)?;
@@ -296,7 +298,7 @@ mod tests {
         // Saved and loaded, the model predicts the same.
         let dir = tempfile::tempdir().unwrap();
         model.save(dir.path()).unwrap();
-        let loaded = ProgressModel::load(dir.path()).unwrap();
+        let loaded = ProgressModel::load(dir.path(), &candle_core::Device::Cpu).unwrap();
         assert_eq!(predict_probabilities(&loaded, &test, 40).unwrap(), probs);
     }
 }
