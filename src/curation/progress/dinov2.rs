@@ -87,17 +87,19 @@ impl Layer {
         })
     }
 
-    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        let (b, n, h) = x.dims3()?;
+    /// `x` is [batch * tokens, hidden]: every linear layer is then one large matrix product
+    /// rather than one per frame.
+    fn forward(&self, x: &Tensor, b: usize, n: usize) -> candle_core::Result<Tensor> {
+        let h = x.dim(1)?;
         let dh = h / self.heads;
         let y = self.norm1.forward(x)?;
         let split = |t: Tensor| t.reshape((b, n, self.heads, dh))?.transpose(1, 2)?.contiguous();
-        let q = split(self.query.forward(&y)?)?;
+        let q = split((self.query.forward(&y)? / (dh as f64).sqrt())?)?;
         let k = split(self.key.forward(&y)?)?;
         let v = split(self.value.forward(&y)?)?;
-        let scores = (q.matmul(&k.transpose(2, 3)?.contiguous()?)? / (dh as f64).sqrt())?;
+        let scores = q.matmul(&k.transpose(2, 3)?.contiguous()?)?;
         let attended = candle_nn::ops::softmax_last_dim(&scores)?.matmul(&v)?;
-        let attended = attended.transpose(1, 2)?.contiguous()?.reshape((b, n, h))?;
+        let attended = attended.transpose(1, 2)?.contiguous()?.reshape((b * n, h))?;
         let x = (x + self.output.forward(&attended)?.broadcast_mul(&self.scale1)?)?;
         let y = self.fc2.forward(&self.fc1.forward(&self.norm2.forward(&x)?)?.gelu_erf()?)?;
         x + y.broadcast_mul(&self.scale2)?
@@ -226,11 +228,13 @@ impl Dinov2 {
         let (gh, gw) = (patches.dim(2)?, patches.dim(3)?);
         let patches = patches.flatten_from(2)?.transpose(1, 2)?; // [B, P, hidden]
         let cls = self.cls_token.broadcast_as((b, 1, self.config.hidden_size))?;
-        let mut x = Tensor::cat(&[&cls, &patches], 1)?.broadcast_add(&self.position_embeddings(gh, gw, height == width)?)?;
+        let x = Tensor::cat(&[&cls, &patches], 1)?.broadcast_add(&self.position_embeddings(gh, gw, height == width)?)?;
+        let n = x.dim(1)?;
+        let mut x = x.reshape((b * n, self.config.hidden_size))?;
         for layer in &self.layers {
-            x = layer.forward(&x)?;
+            x = layer.forward(&x, b, n)?;
         }
-        self.norm.forward(&x)
+        self.norm.forward(&x)?.reshape((b, n, self.config.hidden_size))
     }
 
     pub fn device(&self) -> &Device {
