@@ -248,7 +248,7 @@ pub fn score_dataset(
         store = Some(frame_store(source, settings, 32)?);
     }
     let by_encoder = matches!(settings.embeddings, Some(EmbeddingSource::FrameEncoder));
-    if by_encoder && !store.as_ref().is_some_and(|(s, _)| s.features.is_some()) {
+    if by_encoder && store.as_ref().is_none_or(|(s, _)| s.features.is_none()) {
         let choice = settings.encoder.as_ref().ok_or_else(|| error(source, "the frame-encoder chunk embedding needs --encoder".into()))?;
         let encoder = load_encoder(source, settings, &choice.name, None)?;
         let setup = FrozenEncoder {

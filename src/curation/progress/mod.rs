@@ -6,9 +6,10 @@
 //! the per-transition score. A model is saved as safetensors plus a JSON config, so one
 //! trained model can score other datasets.
 //!
-//! The frame encoder here is built in (a learned patch embedding trained with the predictor),
-//! so nothing has to be downloaded. The reference's frozen DINOv2 encoder is not in this
-//! version.
+//! The frame encoder is built in (a learned patch embedding trained with the predictor), so
+//! nothing has to be downloaded, or the reference's frozen DINOv2 (`dinov2`), read from a
+//! Hugging Face model folder; its frames are encoded once and the predictor trains on the
+//! pooled tokens.
 
 pub mod dinov2;
 pub mod frames;
