@@ -140,6 +140,18 @@ fn load_encoder(source: &dyn Source, settings: &ScoringSettings, name: &str, exp
     Ok(encoder)
 }
 
+/// The encoder `choice` names, with the setup a model trained on its tokens records.
+fn new_encoder(source: &dyn Source, settings: &ScoringSettings, choice: &EncoderSettings) -> Result<(Dinov2, FrozenEncoder), ScoreError> {
+    let encoder = load_encoder(source, settings, &choice.name, None)?;
+    let setup = FrozenEncoder {
+        folder: encoder.folder.display().to_string(),
+        dinov2: encoder.config.clone(),
+        image_size: choice.image_size,
+        pool: choice.pool,
+    };
+    Ok((encoder, setup))
+}
+
 /// Frames of the scoring camera with the encoder's tokens of each, and 32 px thumbnails.
 fn encoded_store(
     source: &dyn Source,
@@ -195,13 +207,7 @@ pub fn score_dataset(
             let mut config = ProgressConfig::small(settings.subopt.bin_edges.clone());
             let (frames, camera) = match &settings.encoder {
                 Some(choice) => {
-                    let encoder = load_encoder(source, settings, &choice.name, None)?;
-                    let setup = FrozenEncoder {
-                        folder: encoder.folder.display().to_string(),
-                        dinov2: encoder.config.clone(),
-                        image_size: choice.image_size,
-                        pool: choice.pool,
-                    };
+                    let (encoder, setup) = new_encoder(source, settings, choice)?;
                     let read = encoded_store(source, settings, &encoder, &setup, &mut report)?;
                     config.encoder = describe(&setup);
                     config.frozen_encoder = Some(setup);
@@ -250,13 +256,7 @@ pub fn score_dataset(
     let by_encoder = matches!(settings.embeddings, Some(EmbeddingSource::FrameEncoder));
     if by_encoder && store.as_ref().is_none_or(|(s, _)| s.features.is_none()) {
         let choice = settings.encoder.as_ref().ok_or_else(|| error(source, "the frame-encoder chunk embedding needs --encoder".into()))?;
-        let encoder = load_encoder(source, settings, &choice.name, None)?;
-        let setup = FrozenEncoder {
-            folder: encoder.folder.display().to_string(),
-            dinov2: encoder.config.clone(),
-            image_size: choice.image_size,
-            pool: choice.pool,
-        };
+        let (encoder, setup) = new_encoder(source, settings, choice)?;
         store = Some(encoded_store(source, settings, &encoder, &setup, &mut report)?);
     }
     if let Some(embedding_source) = &settings.embeddings {
