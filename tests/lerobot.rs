@@ -205,6 +205,22 @@ key = "videos/observation.images.agentview_image/from_timestamp"
 assert abs(m[key][1] - (src[key][0] + (n0 // 3 + 8) / 20)) < 1e-9
 data = pq.read_table(pruned + "/data/chunk-000/file-000.parquet").to_pydict()
 assert "scizor_is_sample" in data
+# A cut segment's image stats are its own frames' (all of them: lerobot samples every frame of
+# an episode under 100), not the source episode's.
+cam = "observation.images.agentview_image"
+with av.open(full + "/videos/" + cam + "/chunk-000/file-000.mp4") as c:
+    frames = np.stack([f.to_ndarray(format="rgb24") for f in c.decode(video=0)])
+start = round(src[key][0] * 20)
+# As lerobot 0.6 reduces a uint8 batch: NCHW, promoted to float32, then / 255.
+seg = frames[start:start + n0 // 3].transpose(0, 3, 1, 2).astype(np.float32)
+assert m["length"][0] == n0 // 3
+for stat, fn in (("mean", np.mean), ("std", np.std), ("min", np.min), ("max", np.max)):
+    want = fn(seg, axis=(0, 2, 3)) / np.float32(255)
+    got = np.array(m[f"stats/{cam}/{stat}"][0], dtype=np.float64).reshape(3)
+    # lerobot 0.6 takes std as sqrt(E[x^2] - E[x]^2) of float32 running sums: up to 1% off numpy here.
+    assert np.allclose(got, want, atol=1e-6, rtol=2e-2 if stat == "std" else 0), (stat, got, want)
+whole = np.array(src[f"stats/{cam}/mean"][0], dtype=np.float64).reshape(3)
+assert np.abs(whole - seg.mean(axis=(0, 2, 3)) / 255).max() > 1e-4, "the source episode's stats would pass too"
 print("ok")
 "#,
         &[s(&full), s(&pruned)],

@@ -287,9 +287,12 @@ impl LeRobotSink {
                     Storage::Video => {
                         let plan = self.plan_native_video(src, &src_meta, &feature.name, &ts_src, a, b)?;
                         videos.push((feature.name.clone(), plan));
-                        if let Some(s) = src_meta.stats.get(&feature.name) {
-                            // Visual stats are sampled frames; a cut keeps the source episode's
-                            // (documented approximation) rather than decoding every camera.
+                        if !whole {
+                            // A cut segment's visual stats are its own: lerobot's frame sample of
+                            // the segment, decoded from the source video.
+                            let feature_stats = segment_visual_stats(src, &src_meta, &feature.name, &ts_src)?;
+                            stats_map.insert(feature.name.clone(), feature_stats);
+                        } else if let Some(s) = src_meta.stats.get(&feature.name) {
                             stats_map.insert(feature.name.clone(), s.clone());
                         }
                     }
@@ -1038,6 +1041,22 @@ fn link_or_copy(from: &Path, to: &Path) -> Result<(), DriverError> {
         return Ok(());
     }
     fs::copy(from, to).map(|_| ()).map_err(|e| io_error(to, &format!("cannot copy {}", from.display()), e))
+}
+
+/// lerobot's image stats of one camera over a segment of a LeRobot source episode (rows with
+/// timestamps `ts_src`): its sampled frames decoded from the source video at lerobot's times.
+fn segment_visual_stats(src: &LeRobotSource, src_meta: &EpisodeMeta, key: &str, ts_src: &[f64]) -> Result<FeatureStats, DriverError> {
+    let file = src.video_file(src_meta, key)?;
+    let from = match src.info.version {
+        Version::V30 => src_meta.videos.get(key).map(|s| s.from_timestamp).unwrap_or(0.0),
+        _ => 0.0,
+    };
+    let times: Vec<f64> = stats::image_sample_indices(ts_src.len()).into_iter().map(|i| from + ts_src[i]).collect();
+    let frames = scizor_video::decode_at(&file, &times, 1e-4)
+        .map_err(|e| DriverError::new(&file, e.to_string()).episode(src_meta.episode_index.to_string()).key(key.to_string()))?;
+    let (height, width) = frames.first().map(|f| (f.height as usize, f.width as usize)).unwrap_or((0, 0));
+    let refs: Vec<&[u8]> = frames.iter().map(|f| f.data.as_slice()).collect();
+    Ok(stats::image_stats(&refs, height, width, 3))
 }
 
 /// Encodes or trims one camera of one episode; None when the plan needs no new file.
