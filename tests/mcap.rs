@@ -382,3 +382,39 @@ fn mapping_flags_make_episodes_alone_or_over_a_mapping_file() {
     assert_eq!(run.status, 1);
     assert!(run.stderr.contains("--map flags") && run.stderr.contains("reference_topic or fps"), "{}", run.stderr);
 }
+
+#[test]
+fn pruning_robomimic_into_mcap_writes_the_kept_segments_as_episodes() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = common::testdata("robomimic_small.hdf5");
+    let (out, plan) = (dir.path().join("pruned.mcap"), dir.path().join("plan.json"));
+    let report = cli(&["prune", s(&input), s(&out), "--plan-out", s(&plan), "--json"]).ok().json();
+    assert_eq!(report["to"], "mcap");
+    let kept = report["transitions_kept"].as_u64().unwrap();
+    assert!(kept > 0 && kept < 557, "{report}");
+    let summary = mcap_check(&["summary", s(&out)]).ok().json();
+    assert_eq!(summary["failure_count"], 0, "{}", summary["failures"]);
+    for (topic, t) in summary["topics"].as_object().unwrap() {
+        assert_eq!(t["count"].as_u64(), Some(kept), "{topic}");
+    }
+    let episodes = summary["metadata"].as_array().unwrap().iter().filter(|m| m["name"] == "scizor_episode").count();
+    assert_eq!(Some(episodes as u64), report["episodes_out"].as_u64());
+    // Every /actions message is the source action of the frame the plan keeps there.
+    common::python_snippet(
+        r#"
+import sys, json, h5py, numpy as np
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+src, out, plan = sys.argv[1:4]
+f = h5py.File(src, "r")
+want = np.concatenate([f["data"][s["source"]]["actions"][s["start"]:s["end"]] for s in json.load(open(plan))["segments"]])
+with open(out, "rb") as stream:
+    got = np.array([m.position for _, _, _, m in make_reader(stream, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=["/actions"])])
+assert got.shape == want.shape, (got.shape, want.shape)
+assert np.array_equal(got, want.astype(np.float64)), np.abs(got - want).max()
+print(len(got))
+"#,
+        &[s(&input), s(&out), s(&plan)],
+    )
+    .ok();
+}
