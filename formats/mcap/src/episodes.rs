@@ -43,7 +43,8 @@ fn schema_of(channel: &ChannelInfo) -> &str {
 
 fn sorted_log_times(file: &McapFile, topic: &str) -> Result<Vec<u64>, String> {
     let mut times = Vec::new();
-    for message in file.messages(&MessageFilter::all().topic(topic)) {
+    let mut cursor = file.message_cursor(&MessageFilter::all().topic(topic));
+    while let Some(message) = cursor.next() {
         times.push(message.map_err(|e| e.to_string())?.log_time);
     }
     times.sort_unstable();
@@ -59,7 +60,8 @@ fn feature_times(file: &McapFile, summary: &FileSummary, source: &FeatureSource,
     }
     let extractor = Extractor::new(channel_for(summary, &source.topic)?, source.field.clone())?;
     let (mut times, mut bad) = (Vec::new(), 0);
-    for message in file.messages(&MessageFilter::all().topic(source.topic.clone())) {
+    let mut cursor = file.message_cursor(&MessageFilter::all().topic(source.topic.clone()));
+    while let Some(message) = cursor.next() {
         let message = message.map_err(|e| e.to_string())?;
         match extractor.extract(&message.data) {
             Ok(_) => times.push(message.log_time),
@@ -294,7 +296,8 @@ fn describe(file: &McapFile, summary: &FileSummary, recording: &MappedRecording)
         let extractor = Extractor::new(channel, source.field.clone()).map_err(|m| format!("feature {name}: {m}"))?;
         // The first message that decodes (with --skip-bad-messages bad ones are passed over).
         let mut first = None;
-        for message in file.messages(&MessageFilter::all().topic(source.topic.clone())) {
+        let mut cursor = file.message_cursor(&MessageFilter::all().topic(source.topic.clone()));
+        while let Some(message) = cursor.next() {
             let message = message.map_err(|e| e.to_string())?;
             match extractor.extract(&message.data) {
                 Ok(sample) => {
@@ -357,7 +360,8 @@ pub fn read_columns(
         let channel = channel_for(summary, &source.topic).map_err(fail)?;
         let extractor = Extractor::new(channel, source.field.clone()).map_err(fail)?;
         let mut messages: Vec<(u64, Vec<u8>)> = Vec::new();
-        for message in file.messages(&MessageFilter::all().topic(source.topic.clone()).time_range(Some(from), Some(to))) {
+        let mut cursor = file.message_cursor(&MessageFilter::all().topic(source.topic.clone()).time_range(Some(from), Some(to)));
+        while let Some(message) = cursor.next() {
             let message = message.map_err(|e| fail(e.to_string()))?;
             messages.push((message.log_time, message.data.to_vec()));
         }
