@@ -27,7 +27,7 @@ print('| $1 | ' + ' | '.join(f\"{b[l]['recall']:.2f}\" for l in ('pause', 'back_
 }
 {
     echo "Command: bench/run_defect_bench.sh; machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); $(date -u +%F)"
-    echo "Default pipeline scoring time (train 3000 steps + predict + dedup): $(cat "$OUT/defects_time.txt") s"
+    echo "Default pipeline scoring time (train 6000 steps + predict + dedup): $(cat "$OUT/defects_time.txt") s"
     echo
     echo "| scores | recall pause | recall back-and-forth | recall retry | recall slow | recall all defects | precision | removed |"
     echo "|---|---|---|---|---|---|---|---|"

@@ -8,7 +8,7 @@
 //! (small, base, large) with random weights, written once under `--models` in Hugging Face
 //! layout. Measured: the DINOv2 forward pass and pooling of `encode_frames`, the progress
 //! predictor on those pooled tokens, and the built-in model (patch embedding + predictor) on
-//! 32 px frames, each after one warm-up batch.
+//! its 64 px frames, each after one warm-up batch.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -95,11 +95,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // The built-in model: patch embedding and predictor on 32 px frames.
     let config = ProgressConfig::small(REFERENCE_BIN_EDGES.to_vec());
     let builtin = ProgressModel::seeded(config.clone(), 0, &Device::Cpu)?;
-    let store = FrameStore { episodes: vec![EpisodeFrames { size: 32, frames: frames(count * 8, 32, 1) }], features: None, token_width: 0, fps: 20.0 };
+    let side = config.image_size;
+    let store = FrameStore { episodes: vec![EpisodeFrames { size: side, frames: frames(count * 8, side, 1) }], features: None, token_width: 0, fps: 20.0 };
     predict_probabilities(&builtin, &store, window)?;
     let start = Instant::now();
     predict_probabilities(&builtin, &store, window)?;
-    line("built-in", "predictor (patch embedding + predictor)", 32, count * 8, start.elapsed().as_secs_f64());
+    line("built-in", "predictor (patch embedding + predictor)", side, count * 8, start.elapsed().as_secs_f64());
 
     let input = frames(count, size, 2);
     for (name, hidden, layers, heads) in SHAPES.iter().filter(|s| variants.split(',').any(|v| v == s.0)) {

@@ -119,7 +119,7 @@ fn unscored_files_are_scored_by_the_built_in_model_or_say_why_not() {
     let run = cli(&["prune", s(&path), s(&out), "--train-steps", "300", "--json"]).ok();
     let summary = run.json();
     let origin = summary["scores"].as_str().unwrap();
-    assert!(origin.contains("built-in progress model trained here") && origin.contains("built-in thumbnails"), "{origin}");
+    assert!(origin.contains("progress model trained here (300 steps, built-in patch embedding") && origin.contains("built-in thumbnails"), "{origin}");
     assert!(summary["transitions_kept"].as_u64().unwrap() < 557);
     h5py_check(&["check-prune", s(&path), s(&out), "--history", "1", "--horizon", "1"]).ok();
     // Without scores and without a camera there is nothing to score from.

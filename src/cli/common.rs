@@ -289,8 +289,8 @@ pub struct ScoringArgs {
     /// Save the model trained here (a folder), to score other datasets with --model
     #[arg(long, value_name = "DIR")]
     pub save_model: Option<PathBuf>,
-    /// Training steps of the built-in model
-    #[arg(long, default_value_t = 3000)]
+    /// Training steps of the progress model
+    #[arg(long, default_value_t = 6000)]
     pub train_steps: usize,
     /// Use the built-in chunk embedding (8 x 8 thumbnails of the chunk's 8 frames) even if
     /// the dataset carries dedup scores

@@ -7,10 +7,11 @@
 //!
 //! Deliberate differences from the reference: the frame encoder is a built-in learned patch
 //! embedding, or frozen DINOv2 with its patch grid pooled to a few tokens (the reference keeps
-//! every token) and projected to the model width, the model is small enough for a CPU, the difference
-//! of the two frames' tokens is part of the context (the paper's input; the reference
-//! computes it and drops it), and the loss is a plain cross-entropy on logits (the reference
-//! applies it to softmaxed outputs).
+//! every token) and projected to the model width, the model is small enough for a CPU, the
+//! change between the two frames is part of the context (the paper's delta input; the
+//! reference computes a difference and drops it): per token, the absolute difference of the
+//! inputs, embedded and passed through a GELU MLP (see `ProgressConfig::delta_mlp`), and the
+//! loss is a plain cross-entropy on logits (the reference applies it to softmaxed outputs).
 
 use std::path::Path;
 
@@ -39,6 +40,14 @@ pub struct ProgressConfig {
     /// of `image_size` frames, learned with the predictor.
     #[serde(default)]
     pub frozen_encoder: Option<FrozenEncoder>,
+    /// The change tokens embed |b - a| of each token's inputs and pass through a GELU MLP
+    /// (d -> ffn -> d), with a residual. Without it a change token is linear in b - a, and
+    /// attention's weighted average of changes that cancel (an arm leaving one patch and
+    /// entering the next) cannot tell how far it moved: on the defect benchmark such a model
+    /// stayed at chance (loss 1.56-1.60, ln 5 = 1.61), with it the loss fell to 1.17. False for
+    /// models saved before it existed.
+    #[serde(default)]
+    pub delta_mlp: bool,
 }
 
 /// Which frozen encoder made the predictor's input tokens, so that a saved model scores other
@@ -57,7 +66,9 @@ pub struct FrozenEncoder {
 impl ProgressConfig {
     pub fn small(bin_edges: Vec<f64>) -> Self {
         Self {
-            image_size: 32,
+            // 64 px frames in 8 px patches (64 tokens): on the defect benchmark 32 px frames
+            // gave pause recall 0.42-0.48, 64 px 0.64-0.75 (docs/benchmarks.md).
+            image_size: 64,
             patch: 8,
             d_model: 64,
             heads: 2,
@@ -70,6 +81,7 @@ impl ProgressConfig {
             fps: 0.0,
             steps: 0,
             frozen_encoder: None,
+            delta_mlp: true,
         }
     }
 
@@ -171,6 +183,7 @@ pub struct ProgressModel {
     pub config: ProgressConfig,
     pub vars: VarMap,
     patch_embed: Linear,
+    delta_mlp: Option<(Linear, Linear, Linear)>,
     patch_pos: Tensor,
     frame_pos: Tensor,
     queries: Tensor,
@@ -220,12 +233,21 @@ impl ProgressModel {
         let d = config.d_model;
         let small = Init::Randn { mean: 0.0, stdev: 0.02 };
         let patch_embed = linear(config.token_dim(), d, vb.pp("patch_embed"))?;
+        let delta_mlp = if config.delta_mlp {
+            Some((
+                linear(config.token_dim(), d, vb.pp("delta_embed"))?,
+                linear(d, config.ffn, vb.pp("delta_mlp1"))?,
+                linear(config.ffn, d, vb.pp("delta_mlp2"))?,
+            ))
+        } else {
+            None
+        };
         let patch_pos = vb.get_with_hints((config.tokens(), d), "patch_pos", small)?;
         let frame_pos = vb.get_with_hints((2, d), "frame_pos", small)?;
         let queries = vb.get_with_hints((2, d), "queries", small)?;
         let blocks = (0..config.blocks).map(|i| Block::new(&config, vb.pp(format!("block{i}")))).collect::<candle_core::Result<_>>()?;
         let head = linear(d, config.bins(), vb.pp("head"))?;
-        Ok(Self { config, vars, patch_embed, patch_pos, frame_pos, queries, blocks, head, device })
+        Ok(Self { config, vars, patch_embed, delta_mlp, patch_pos, frame_pos, queries, blocks, head, device })
     }
 
     /// Loads `dir/model.safetensors` with `dir/config.json`.
@@ -264,8 +286,16 @@ impl ProgressModel {
         let b = Tensor::from_slice(goal, shape, &self.device)?;
         let (ta, tb) = (self.tokens(&a, 0)?, self.tokens(&b, 1)?);
         // The change between the frames as tokens of its own, as the paper describes (the
-        // reference computes this difference and then drops it).
-        let delta = (self.patch_embed.forward(&b)? - self.patch_embed.forward(&a)?)?.broadcast_add(&self.patch_pos)?;
+        // reference computes a difference and then drops it): |b - a| per token, so that motion
+        // in opposite directions does not cancel, then a GELU MLP.
+        let delta = match &self.delta_mlp {
+            Some((embed, up, down)) => {
+                let change = embed.forward(&(&b - &a)?.abs()?)?;
+                (&change + down.forward(&up.forward(&change)?.gelu_erf()?)?)?
+            }
+            None => (self.patch_embed.forward(&b)? - self.patch_embed.forward(&a)?)?,
+        };
+        let delta = delta.broadcast_add(&self.patch_pos)?;
         let image = Tensor::cat(&[ta, tb, delta], 1)?;
         let mut queries = self.queries.unsqueeze(0)?.broadcast_as((batch, 2, self.config.d_model))?.contiguous()?;
         for block in &self.blocks {

@@ -96,8 +96,9 @@ pub struct TrainSettings {
 
 impl Default for TrainSettings {
     fn default() -> Self {
-        // Tuned on synthetic progress videos: smaller or shorter runs stall near chance.
-        Self { steps: 3000, batch: 32, learning_rate: 3e-3, weight_decay: 1e-3, seed: 0, device: super::ComputeDevice::Cpu }
+        // Tuned on synthetic progress videos and the defect benchmark: smaller or shorter runs
+        // stall near chance; 6000 steps beat 3000 there (loss 1.17 against 1.30 at 64 px).
+        Self { steps: 6000, batch: 32, learning_rate: 3e-3, weight_decay: 1e-3, seed: 0, device: super::ComputeDevice::Cpu }
     }
 }
 
