@@ -169,6 +169,18 @@ print("ok")
         &[s(&testdata("robomimic_small.hdf5")), s(&back)],
     )
     .ok();
+
+    // Without scores, prune scores the LeRobot dataset first: the progress model on the
+    // decoded video, dedup on the raw `action` (LeRobot does not say what its actions mean).
+    let pruned = dir.path().join("pruned");
+    let summary = cli(&["prune", s(&out), s(&pruned), "--train-steps", "100", "--json"]).ok().json();
+    let origin = summary["scores"].as_str().unwrap();
+    assert!(origin.contains("progress model trained here (100 steps") && origin.contains("camera observation/agentview_image"), "{origin}");
+    assert!(origin.contains("dedup from built-in thumbnails of observation/agentview_image (23 chunks"), "{origin}");
+    let kept = summary["transitions_kept"].as_u64().unwrap();
+    assert!(kept > 0 && kept < 557, "{summary}");
+    let report = check(&pruned, &[]);
+    assert_eq!(report["frames"], summary["frames_written"]);
 }
 
 #[test]

@@ -82,14 +82,14 @@ fn error(source: &dyn Source, message: String) -> ScoreError {
     ScoreError::Table { file: source.info().path.display().to_string(), message }
 }
 
-/// The 7-DoF delta end-effector actions of the 8 frames the reference samples from a chunk,
-/// flattened (56 values).
-fn chunk_actions(all: &[[f64; 7]], start: usize, end: usize) -> Result<Vec<f32>, String> {
+/// The actions (7-DoF delta end effector where the format's convention allows, else the raw
+/// vector) of the 8 frames the reference samples from a chunk, flattened (56 values for 7-DoF).
+fn chunk_actions(all: &[Vec<f64>], start: usize, end: usize) -> Result<Vec<f32>, String> {
     let picks = timeline::chunk_frame_indices(end - start).map_err(|e| e.to_string())?;
     Ok(picks.iter().flat_map(|i| all[start + i].iter().map(|v| *v as f32)).collect())
 }
 
-fn delta_eef_actions(source: &dyn Source, index: usize) -> Result<Vec<[f64; 7]>, ScoreError> {
+fn dedup_actions(source: &dyn Source, index: usize) -> Result<Vec<Vec<f64>>, ScoreError> {
     let info = source.info().action.clone().ok_or_else(|| error(source, "the dataset declares no action feature".into()))?;
     let episode = source.read_columns(index, &[info.key.as_str()])?;
     let key = &source.episodes()[index].key;
@@ -101,11 +101,12 @@ fn delta_eef_actions(source: &dyn Source, index: usize) -> Result<Vec<[f64; 7]>,
     let converted = match info.convention {
         ActionConvention::OscPoseDelta => {
             actions::oxe_actions_from_osc_pose_buffer(&values, dims, &actions::OscPoseOptions::default())
+                .map(|rows| rows.into_iter().map(|r| r.to_vec()).collect())
         }
-        ActionConvention::DeltaEef if dims == 7 => {
-            Ok(values.chunks_exact(7).map(|c| [c[0], c[1], c[2], c[3], c[4], c[5], c[6]]).collect())
-        }
+        ActionConvention::DeltaEef if dims == 7 => Ok(values.chunks_exact(7).map(<[f64]>::to_vec).collect()),
         ActionConvention::DeltaEef => return Err(error(source, format!("episode {key}: {} has {dims} values per step, expected 7", info.key))),
+        ActionConvention::Raw if dims > 0 => Ok(values.chunks_exact(dims).map(<[f64]>::to_vec).collect()),
+        ActionConvention::Raw => return Err(error(source, format!("episode {key}: {} has no values", info.key))),
     };
     converted.map_err(|e| error(source, format!("episode {key}: key {}: {e}", info.key)))
 }
@@ -282,7 +283,7 @@ pub fn score_dataset(
                 continue;
             }
             let entry = &source.episodes()[i];
-            let moves = delta_eef_actions(source, i)?;
+            let moves = dedup_actions(source, i)?;
             for range in timeline::dedup_chunks(entry.len, steps).map_err(|e| error(source, e.to_string()))? {
                 let image = table.remove(&range.start).ok_or_else(|| {
                     error(source, format!("{path}: episode {}: no embedding for the chunk starting at frame {} ({} steps per chunk)", entry.key, range.start, steps))

@@ -94,6 +94,10 @@ pub enum ActionConvention {
     OscPoseDelta,
     /// Already `[dx, dy, dz, droll, dpitch, dyaw, gripper]` with gripper 1 = open.
     DeltaEef,
+    /// A vector whose frame the format does not say (LeRobot's `action`: joint targets on
+    /// many robots, end-effector deltas on others). Used as it is, as the SCIZOR reference's
+    /// dedup uses raw actions; never converted to 7-DoF.
+    Raw,
 }
 
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]

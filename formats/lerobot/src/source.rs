@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use arrow::array::RecordBatch;
 use scizor_episode::{
-    AttrValue, Column, DatasetInfo, DriverError, Episode, EpisodeEntry, EpisodeScores, FeatureInfo, FeatureKind, OpenOptions,
+    ActionConvention, ActionInfo, AttrValue, Column, DatasetInfo, DriverError, Episode, EpisodeEntry, EpisodeScores, FeatureInfo, FeatureKind, OpenOptions,
     Provenance, SkippedEpisode, Source,
 };
 
@@ -283,7 +283,7 @@ fn missing_files(root: &Path, info: &Info, meta: &EpisodeMeta) -> Option<String>
 }
 
 fn dataset_info(root: &Path, info: &Info, episodes: &[EpisodeMeta]) -> DatasetInfo {
-    let features = info
+    let features: Vec<FeatureInfo> = info
         .features
         .iter()
         .filter(|f| !f.is_default())
@@ -335,6 +335,11 @@ fn dataset_info(root: &Path, info: &Info, episodes: &[EpisodeMeta]) -> DatasetIn
         })
         .unwrap_or_default();
     attributes.push(("episodes_listed".into(), AttrValue::Int(episodes.len() as i64)));
+    // lerobot's `action`, whatever it means on this robot (info.json does not say).
+    let action = features
+        .iter()
+        .find(|f| f.key == "action" && f.kind == FeatureKind::Numeric)
+        .map(|f| ActionInfo { key: f.key.clone(), convention: ActionConvention::Raw });
     DatasetInfo {
         format: "lerobot".into(),
         path: root.to_path_buf(),
@@ -345,7 +350,7 @@ fn dataset_info(root: &Path, info: &Info, episodes: &[EpisodeMeta]) -> DatasetIn
         attributes,
         subsets,
         size_bytes: dir_size(root),
-        action: None,
+        action,
         topics: Vec::new(),
     }
 }
