@@ -1,5 +1,5 @@
-//! Camera frames as the model sees them: resized to a small square and kept as bytes (3 KB a
-//! frame at 32 px), so a whole dataset's frames fit in memory for training.
+//! Camera frames as the model sees them: resized to a small square and kept as bytes (12 KB a
+//! frame at 64 px), so a whole dataset's frames fit in memory for training.
 
 use rayon::prelude::*;
 use scizor_episode::{Column, DriverError, Source};

@@ -10,7 +10,7 @@ use candle_core::Tensor;
 use crate::curation::dedup::SplitMix64;
 use crate::curation::subopt::goal_distances;
 
-/// Every episode's frames of one camera, resized, in memory (bytes: 3 KB a frame at 32 px),
+/// Every episode's frames of one camera, resized, in memory (bytes: 12 KB a frame at 64 px),
 /// and with a frozen encoder each frame's pooled tokens (17 x 384 floats, 26 KB a frame, for
 /// DINOv2-small with a 4 x 4 pool).
 pub struct FrameStore {
