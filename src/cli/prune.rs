@@ -29,15 +29,17 @@ pub enum Mode {
 #[command(after_help = "\
 Scores come from --scores (a Parquet table: episode, frame, any of subop_score, dedup_max_sim, keep),
 or from the input itself (robomimic: data/<demo>/subop_score, max_sim, max_sim_idx); what the input
-lacks is computed first, as `score` does (the built-in progress model trained on the input, the
-built-in chunk embedding, or --probs / --embeddings / --model).
+lacks is computed first, as `score` does (a progress model trained on the input, on the built-in
+patch embedding or on --encoder dinov2-base, the chunk embedding, or --probs / --embeddings /
+--model).
 
 Examples:
   scizor-convert prune demos.hdf5 curated.hdf5
   scizor-convert prune demos.hdf5 curated.hdf5 --scores scores.parquet --preset paper
   scizor-convert prune demos.hdf5 curated.hdf5 --subop-remove 0.2 --dedup-threshold 0.99
   scizor-convert prune demos.hdf5 curated.hdf5 --chunking bc-transformer --plan-out plan.json
-  scizor-convert prune demos.hdf5 annotated.hdf5 --mode mask --json")]
+  scizor-convert prune demos.hdf5 annotated.hdf5 --mode mask --json
+  scizor-convert prune lerobot_ds/ curated_ds/ --encoder dinov2-small")]
 pub struct Args {
     /// Dataset to prune
     pub(super) input: PathBuf,

@@ -1,9 +1,10 @@
 //! `score IN --out FILE`: scores for every transition as a sidecar Parquet table, with `keep`
 //! decided at the given (or default) thresholds.
 //!
-//! Suboptimality comes from progress-model probabilities (a table, a saved model, or the
-//! built-in model trained on the dataset), redundancy from chunk embeddings (a table or the
-//! built-in thumbnails) plus the dataset's own 7-DoF actions; what is not computed comes from
+//! Suboptimality comes from progress-model probabilities (a table, a saved model, or a model
+//! trained on the dataset, on the built-in patch embedding or frozen DINOv2), redundancy from
+//! chunk embeddings (a table, DINOv2 CLS tokens or the built-in thumbnails) plus the dataset's
+//! own actions; what is not computed comes from
 //! the scores the dataset already carries in the SCIZOR reference layout.
 
 use std::path::PathBuf;
@@ -19,9 +20,11 @@ use crate::output::PendingOutput;
 #[derive(clap::Args)]
 #[command(after_help = "\
 Where the scores come from, in order: --probs / --embeddings tables; --model (a model trained
-before); the built-in progress model trained on this dataset (--train, or when the dataset
-carries no subop_score) and built-in chunk thumbnails (--builtin-embeddings, or when it carries
-no max_sim); else the scores stored in the dataset.
+before); the progress model trained on this dataset (--train, --encoder, --save-model, or when the
+dataset carries no subop_score) and chunk embeddings from --encoder or built-in thumbnails
+(--builtin-embeddings, or when it carries no max_sim); else the scores stored in the dataset.
+--encoder dinov2-base reads facebook/dinov2-base from the Hugging Face cache (nothing is
+downloaded); the default is the built-in patch embedding.
 
 Tables computed elsewhere:
   --probs       episode (utf8), frame (int64), probs (list of 5 floats: the progress model's
@@ -32,6 +35,7 @@ Examples:
   scizor-convert score demos.hdf5 --out scores.parquet
   scizor-convert score demos.hdf5 --out scores.parquet --train --save-model model/
   scizor-convert score other.hdf5 --out other.parquet --model model/
+  scizor-convert score bridge/1.0.0 --out scores.parquet --encoder dinov2-base --save-model dino-model/
   scizor-convert score demos.hdf5 --out scores.parquet --probs probs.parquet --embeddings cosmos.parquet")]
 pub struct Args {
     /// Dataset to score
