@@ -180,3 +180,47 @@ fn incomplete_external_tables_are_clear_errors() {
     assert!(run.stderr.contains("no embedding for the chunk starting at frame 0"), "{}", run.stderr);
     assert!(!dir.path().join("o.parquet").exists());
 }
+
+/// The same chunk embeddings as a `.npy` array (one row per chunk, episodes in dataset order:
+/// demo_N by N, not h5py's alphabetical order) give the same dedup as the Parquet table; a row
+/// count that does not match the dataset's chunks is an error naming both.
+#[test]
+fn embeddings_from_npy_in_dataset_order_match_the_parquet_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("demos.hdf5");
+    std::fs::copy(testdata("robomimic_small.hdf5"), &data).unwrap();
+    let (probs, emb, npy) = (dir.path().join("probs.parquet"), dir.path().join("emb.parquet"), dir.path().join("emb.npy"));
+    python_snippet(MAKE_INPUTS, &[s(&data), s(&probs), s(&emb)]).ok();
+    python_snippet(
+        r#"
+import sys, numpy as np, pyarrow.parquet as pq
+t = pq.read_table(sys.argv[1]).to_pydict()
+rows = sorted(zip(t['episode'], t['start'], t['embedding']), key=lambda r: (int(r[0].split('_')[1]), r[1]))
+np.save(sys.argv[2], np.array([r[2] for r in rows], dtype=np.float32))
+"#,
+        &[s(&emb), s(&npy)],
+    )
+    .ok();
+    let run = |embeddings: &std::path::Path, out: &str| {
+        let table = dir.path().join(out);
+        cli(&["score", s(&data), "--out", s(&table), "--probs", s(&probs), "--embeddings", s(embeddings), "--clusters", "4", "--quiet"]).ok();
+        python_snippet(
+            "import sys, json, pyarrow.parquet as pq; t = pq.read_table(sys.argv[1]).to_pydict(); print(json.dumps([t['dedup_max_sim'], t['dedup_most_similar']]))",
+            &[s(&table)],
+        )
+        .ok()
+        .json()
+    };
+    // The Parquet table holds float32 values widened to float64, as np.float32 rows are.
+    let (from_table, from_npy) = (run(&emb, "a.parquet"), run(&npy, "b.parquet"));
+    assert_eq!(from_table, from_npy);
+    assert!(from_npy[0].as_array().unwrap().iter().any(|v| v.as_f64().is_some_and(|m| m > 0.99)), "the shared chunk is found");
+
+    let short = dir.path().join("short.npy");
+    python_snippet("import sys, numpy as np; np.save(sys.argv[1], np.zeros((5, 64)))", &[s(&short)]).ok();
+    let out = dir.path().join("c.parquet");
+    let failed = cli(&["score", s(&data), "--out", s(&out), "--embeddings", s(&short), "--quiet"]);
+    assert_eq!(failed.status, 1);
+    assert!(failed.stderr.contains("5 rows, but the dataset has 23 chunks of 40 steps"), "{}", failed.stderr);
+    assert!(!out.exists());
+}

@@ -5,7 +5,9 @@
 //! - probabilities: `episode` (utf8), `frame` (int64), `probs` (list of float, one per time
 //!   bin): the model's output for frame i against its goal frame min(i + W, L - 1);
 //! - embeddings: `episode` (utf8), `start` (int64, the chunk's first frame), `embedding`
-//!   (list of float), one row per dedup chunk.
+//!   (list of float), one row per dedup chunk; or a 2-D `.npy` array (`np.save`, float32 or
+//!   float64) with one row per dedup chunk in dataset order: episodes as the dataset lists
+//!   them, chunks by start frame.
 
 use std::collections::HashMap;
 use std::fs::File;
@@ -94,7 +96,36 @@ pub fn read_probabilities(path: &Path, source: &dyn Source) -> Result<Vec<Option
         .collect()
 }
 
-/// Per episode, the embedding of each chunk, keyed by the chunk's first frame.
-pub fn read_embeddings(path: &Path, source: &dyn Source) -> Result<Vec<HashMap<usize, Vec<f64>>>, ScoreError> {
+/// Per episode, the embedding of each chunk of `chunk_steps` frames, keyed by the chunk's
+/// first frame: from a Parquet table, or a `.npy` array whose rows follow the dataset's chunks.
+pub fn read_embeddings(path: &Path, source: &dyn Source, chunk_steps: usize) -> Result<Vec<HashMap<usize, Vec<f64>>>, ScoreError> {
+    if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("npy")) {
+        return read_embedding_array(path, source, chunk_steps);
+    }
     read_vectors(path, source, "start", "embedding")
+}
+
+fn read_embedding_array(path: &Path, source: &dyn Source, chunk_steps: usize) -> Result<Rows, ScoreError> {
+    let bytes = std::fs::read(path).map_err(|e| table_error(path, format!("cannot read: {e}")))?;
+    let (dims, values) = scizor_episode::npy::read(&bytes).map_err(|m| table_error(path, m))?;
+    let [rows, width] = dims[..] else {
+        return Err(table_error(path, format!("embeddings must be 2-D (chunks x values), the shape is {dims:?}")));
+    };
+    let mut starts = Vec::with_capacity(source.episodes().len());
+    for entry in source.episodes() {
+        let chunks = crate::normalize::timeline::dedup_chunks(entry.len, chunk_steps).map_err(|e| table_error(path, e.to_string()))?;
+        starts.push(chunks.into_iter().map(|c| c.start).collect::<Vec<_>>());
+    }
+    let expected: usize = starts.iter().map(Vec::len).sum();
+    if rows != expected {
+        return Err(table_error(
+            path,
+            format!("{rows} rows, but the dataset has {expected} chunks of {chunk_steps} steps (one row per chunk, episodes in dataset order)"),
+        ));
+    }
+    let mut next = values.chunks_exact(width.max(1));
+    Ok(starts
+        .into_iter()
+        .map(|episode| episode.into_iter().map(|start| (start, next.next().map(<[f64]>::to_vec).unwrap_or_default())).collect())
+        .collect())
 }

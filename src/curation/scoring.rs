@@ -261,20 +261,18 @@ pub fn score_dataset(
         store = Some(encoded_store(source, settings, &encoder, &setup, &mut report)?);
     }
     if let Some(embedding_source) = &settings.embeddings {
+        let steps = timeline::steps_for_seconds(settings.chunk_seconds, fps).map_err(|e| error(source, e.to_string()))?;
         let (path, embeddings) = match embedding_source {
-            EmbeddingSource::Table(path) => (path.display().to_string(), external::read_embeddings(path, source)?),
+            EmbeddingSource::Table(path) => (path.display().to_string(), external::read_embeddings(path, source, steps)?),
             EmbeddingSource::Thumbnails => {
-                let steps = timeline::steps_for_seconds(settings.chunk_seconds, fps).map_err(|e| error(source, e.to_string()))?;
                 let (frames, camera) = store.as_ref().expect("frames read above");
                 (format!("built-in thumbnails of {camera}"), thumbnail_embeddings(frames, steps).map_err(|e| error(source, e))?)
             }
             EmbeddingSource::FrameEncoder => {
-                let steps = timeline::steps_for_seconds(settings.chunk_seconds, fps).map_err(|e| error(source, e.to_string()))?;
                 let (frames, camera) = store.as_ref().expect("frames read above");
                 (format!("frame-encoder CLS tokens of {camera}"), encoder_embeddings(frames, steps).map_err(|e| error(source, e))?)
             }
         };
-        let steps = timeline::steps_for_seconds(settings.chunk_seconds, fps).map_err(|e| error(source, e.to_string()))?;
         // (episode, start, end) of every chunk with an embedding, in dataset order.
         let mut chunks = Vec::new();
         let (mut images, mut acts) = (Vec::new(), Vec::new());

@@ -11,6 +11,7 @@ pub mod dtype;
 pub mod episode;
 pub mod error;
 pub mod normalize;
+pub mod npy;
 pub mod segment;
 
 pub use column::{Column, NumericColumn};

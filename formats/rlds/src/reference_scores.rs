@@ -85,71 +85,16 @@ pub fn write(dir: &Path, episodes: &[ScoredEpisode]) -> Result<(), DriverError> 
 
 /// A 1-D little-endian float64 array in NPY format 1.0.
 pub fn write_npy(values: &[f64]) -> Vec<u8> {
-    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({},), }}", values.len());
-    // Magic (6) + version (2) + length (2) + header + newline, padded to a multiple of 64.
-    while (10 + header.len() + 1) % 64 != 0 {
-        header.push(' ');
-    }
-    header.push('\n');
-    let mut out = b"\x93NUMPY\x01\x00".to_vec();
-    out.extend_from_slice(&(header.len() as u16).to_le_bytes());
-    out.extend_from_slice(header.as_bytes());
-    for v in values {
-        out.extend_from_slice(&v.to_le_bytes());
-    }
-    out
+    scizor_episode::npy::write(values, &[values.len()])
 }
 
 /// A 1-D float64 or float32 array (C order, little-endian), as the reference writes it.
 pub fn read_npy(bytes: &[u8]) -> Result<Vec<f64>, String> {
-    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
-        return Err("not an NPY file".into());
+    let (dims, values) = scizor_episode::npy::read(bytes)?;
+    match dims[..] {
+        [_] => Ok(values),
+        _ => Err(format!("scores.npy must be 1-D, its shape is {dims:?}")),
     }
-    let (header_len, start) = match bytes[6] {
-        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        2 | 3 if bytes.len() >= 12 => (u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes")) as usize, 12),
-        v => return Err(format!("NPY version {v} is not supported")),
-    };
-    let header = bytes
-        .get(start..start + header_len)
-        .and_then(|h| std::str::from_utf8(h).ok())
-        .ok_or("truncated NPY header")?;
-    let descr = field(header, "descr").ok_or("NPY header without descr")?;
-    if field(header, "fortran_order").is_some_and(|f| f.starts_with("True")) {
-        return Err("Fortran-ordered arrays are not supported".into());
-    }
-    let shape = field(header, "shape").ok_or("NPY header without shape")?;
-    let dims: Vec<usize> = shape
-        .trim_start_matches('(')
-        .split(')')
-        .next()
-        .unwrap_or("")
-        .split(',')
-        .filter(|d| !d.trim().is_empty())
-        .map(|d| d.trim().parse().map_err(|_| format!("bad shape {shape}")))
-        .collect::<Result<_, _>>()?;
-    let [n] = dims[..] else { return Err(format!("scores.npy must be 1-D, its shape is {dims:?}")) };
-    let data = &bytes[start + header_len..];
-    let descr = descr.trim_start_matches(['\'', '"']).split(['\'', '"']).next().unwrap_or("");
-    let width = match descr {
-        "<f8" => 8,
-        "<f4" => 4,
-        other => return Err(format!("dtype {other}: expected float64 (<f8) or float32 (<f4)")),
-    };
-    if data.len() != n * width {
-        return Err(format!("{n} values need {} bytes, the file holds {}", n * width, data.len()));
-    }
-    Ok(data
-        .chunks_exact(width)
-        .map(|c| if width == 8 { f64::from_le_bytes(c.try_into().expect("8")) } else { f32::from_le_bytes(c.try_into().expect("4")) as f64 })
-        .collect())
-}
-
-/// The text after `'name':` in an NPY header dict.
-fn field<'a>(header: &'a str, name: &str) -> Option<&'a str> {
-    let at = header.find(&format!("'{name}'"))?;
-    let rest = &header[at + name.len() + 2..];
-    Some(rest.trim_start().strip_prefix(':')?.trim_start())
 }
 
 /// `(tfds_id, start, end)` of every episode in traj_meta.pkl.
