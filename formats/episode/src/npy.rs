@@ -6,8 +6,17 @@
 pub fn write(values: &[f64], shape: &[usize]) -> Vec<u8> {
     let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
     let shape_text = if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
-    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape_text}, }}");
-    // Magic (6) + version (2) + length (2) + header + newline, padded to a multiple of 64.
+    let mut out = preamble("<f8", &shape_text);
+    for v in values {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+    out
+}
+
+/// Magic, version 1.0, header length and the header dict, padded with spaces and a newline to a
+/// multiple of 64 bytes as numpy writes it.
+fn preamble(descr: &str, shape_text: &str) -> Vec<u8> {
+    let mut header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape_text}, }}");
     while (10 + header.len() + 1) % 64 != 0 {
         header.push(' ');
     }
@@ -15,9 +24,6 @@ pub fn write(values: &[f64], shape: &[usize]) -> Vec<u8> {
     let mut out = b"\x93NUMPY\x01\x00".to_vec();
     out.extend_from_slice(&(header.len() as u16).to_le_bytes());
     out.extend_from_slice(header.as_bytes());
-    for v in values {
-        out.extend_from_slice(&v.to_le_bytes());
-    }
     out
 }
 
@@ -95,14 +101,7 @@ mod tests {
     #[test]
     fn reads_float32_and_refuses_other_dtypes_and_short_data() {
         // np.save(f, np.array([[1, 2], [3, 4]], dtype='<f4')) as numpy 2 writes it.
-        let mut header = "{'descr': '<f4', 'fortran_order': False, 'shape': (2, 2), }".to_string();
-        while (10 + header.len() + 1) % 64 != 0 {
-            header.push(' ');
-        }
-        header.push('\n');
-        let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
-        bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
-        bytes.extend_from_slice(header.as_bytes());
+        let mut bytes = preamble("<f4", "(2, 2)");
         for v in [1f32, 2.0, 3.0, 4.0] {
             bytes.extend_from_slice(&v.to_le_bytes());
         }
