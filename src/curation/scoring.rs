@@ -186,6 +186,8 @@ pub fn score_dataset(
     let fps = source.info().fps.ok_or_else(|| error(source, "the dataset has no control frequency".into()))?;
     let mut origin = Vec::new();
     let mut store: Option<(FrameStore, String)> = None;
+    // The goal window of a model's predictions, in steps.
+    let window = || timeline::steps_for_seconds(settings.subopt.window_seconds, fps).map_err(|e| error(source, e.to_string()));
     let model_probs = match &settings.progress {
         Some(ProgressSource::Model(dir)) => {
             let device = settings.training.device.candle().map_err(|e| error(source, e))?;
@@ -198,8 +200,7 @@ pub fn score_dataset(
                 }
                 None => frame_store(source, settings, model.config.image_size)?,
             };
-            let window = timeline::steps_for_seconds(settings.subopt.window_seconds, fps).map_err(|e| error(source, e.to_string()))?;
-            let probs = progress_model::predict_probabilities(&model, &frames, window).map_err(|e| error(source, e))?;
+            let probs = progress_model::predict_probabilities(&model, &frames, window()?).map_err(|e| error(source, e))?;
             origin.push(format!("progress model {} ({})", dir.display(), model.config.encoder));
             store = Some((frames, model.config.camera.clone()));
             Some(probs.into_iter().map(Some).collect::<Vec<_>>())
@@ -226,8 +227,7 @@ pub fn score_dataset(
             if let Some(dir) = save {
                 model.save(dir).map_err(|e| error(source, e))?;
             }
-            let window = timeline::steps_for_seconds(settings.subopt.window_seconds, fps).map_err(|e| error(source, e.to_string()))?;
-            let probs = progress_model::predict_probabilities(&model, &frames, window).map_err(|e| error(source, e))?;
+            let probs = progress_model::predict_probabilities(&model, &frames, window()?).map_err(|e| error(source, e))?;
             origin.push(format!(
                 "progress model trained here ({} steps, {}, camera {camera})",
                 settings.training.steps, model.config.encoder
