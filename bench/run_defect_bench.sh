@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Does the default curation pipeline remove injected defects? Generates the labelled defect
 # benchmark (bench/generate_defects.py), scores it with the default pipeline (the built-in
-# progress model trained on it, built-in chunk embeddings, robomimic preset), and with a
-# perfect progress model (bench/oracle_probs.py) as the upper bound, then evaluates both
-# (bench/eval_defects.py). Results: bench/out/defects_results.md.
+# progress model trained on it, watching the camera and the robot state, built-in chunk
+# embeddings, robomimic preset), with the camera alone, and with a perfect progress model
+# (bench/oracle_probs.py) as the upper bound, then evaluates each (bench/eval_defects.py). Results: bench/out/defects_results.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/install-deps.sh
@@ -16,6 +16,10 @@ mkdir -p "$OUT"
 rm -rf "$OUT/defects_scores.parquet" "$OUT/oracle_scores.parquet" "$OUT/defects_model"
 /usr/bin/time -f "%e" -o "$OUT/defects_time.txt" "$BIN" score "$OUT/defects.hdf5" --out "$OUT/defects_scores.parquet" \
     --save-model "$OUT/defects_model" --quiet > /dev/null
+# The camera alone, as the reference's model watches (no robot state).
+rm -rf "$OUT/camera_only_scores.parquet"
+/usr/bin/time -f "%e" -o "$OUT/camera_only_time.txt" "$BIN" score "$OUT/defects.hdf5" --out "$OUT/camera_only_scores.parquet" \
+    --progress-state none --quiet > /dev/null
 "$PY" bench/oracle_probs.py "$OUT/defects_labels.parquet" "$OUT/oracle_probs.parquet"
 "$BIN" score "$OUT/defects.hdf5" --out "$OUT/oracle_scores.parquet" --probs "$OUT/oracle_probs.parquet" --quiet > /dev/null
 row() {   # name, scores table
@@ -27,10 +31,11 @@ print('| $1 | ' + ' | '.join(f\"{b[l]['recall']:.2f}\" for l in ('pause', 'back_
 }
 {
     echo "Command: bench/run_defect_bench.sh; machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); $(date -u +%F)"
-    echo "Default pipeline scoring time (train 6000 steps + predict + dedup): $(cat "$OUT/defects_time.txt") s"
+    echo "Scoring time (train 6000 steps + predict + dedup): default $(cat "$OUT/defects_time.txt") s, camera only $(cat "$OUT/camera_only_time.txt") s"
     echo
     echo "| scores | recall pause | recall back-and-forth | recall retry | recall slow | recall all defects | precision | removed |"
     echo "|---|---|---|---|---|---|---|---|"
-    row "default pipeline (built-in model trained on the data)" "$OUT/defects_scores.parquet"
+    row "default pipeline (built-in model trained on the data: camera + robot state)" "$OUT/defects_scores.parquet"
+    row "camera only (--progress-state none)" "$OUT/camera_only_scores.parquet"
     row "perfect progress model (upper bound)" "$OUT/oracle_scores.parquet"
 } | tee "$OUT/defects_results.md"

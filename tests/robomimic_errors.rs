@@ -120,6 +120,7 @@ fn unscored_files_are_scored_by_the_built_in_model_or_say_why_not() {
     let summary = run.json();
     let origin = summary["scores"].as_str().unwrap();
     assert!(origin.contains("progress model trained here (300 steps, built-in patch embedding") && origin.contains("built-in thumbnails"), "{origin}");
+    assert!(origin.contains("state obs/robot0_eef_pos + obs/robot0_gripper_qpos"), "the model watches the robot state: {origin}");
     assert!(summary["transitions_kept"].as_u64().unwrap() < 557);
     h5py_check(&["check-prune", s(&path), s(&out), "--history", "1", "--horizon", "1"]).ok();
     // Without scores and without a camera there is nothing to score from.
@@ -131,6 +132,12 @@ fn unscored_files_are_scored_by_the_built_in_model_or_say_why_not() {
          if k.endswith('_image'): del f['data'][d][g][k]",
     );
     prune_fails(&blind, &["blind.hdf5", "no camera images to score"]);
+    // A state key the file does not have is named, with the episode.
+    let nostate = dir.path().join("nostate.hdf5");
+    let run = cli(&["prune", s(&path), s(&nostate), "--train-steps", "10", "--progress-state", "obs/robot0_joint_pos"]);
+    assert_ne!(run.status, 0);
+    assert!(run.stderr.contains("unscored.hdf5") && run.stderr.contains("obs/robot0_joint_pos") && run.stderr.contains("demo_"), "{}", run.stderr);
+    assert!(!nostate.exists());
 }
 
 #[test]

@@ -10,6 +10,7 @@ use super::CliError;
 use crate::curation::plan::Chunking;
 use crate::curation::progress::TrainSettings;
 use crate::curation::scores::{self, DatasetScores};
+use crate::curation::progress::state::StateChoice;
 use crate::curation::progress::ComputeDevice;
 use crate::curation::scoring::{self, EmbeddingSource, ProgressSource, ScoringProgress, ScoringSettings};
 use crate::curation::subopt::{ScoreVariant, SuboptSettings, REFERENCE_BIN_EDGES};
@@ -305,6 +306,11 @@ pub struct ScoringArgs {
     /// with config.json and model.safetensors. Default: the built-in patch embedding
     #[arg(long, value_name = "NAME|DIR")]
     pub encoder: Option<String>,
+    /// The robot state the progress model trained here watches beside the camera: auto (the
+    /// end-effector position and gripper, or observation.state, when the dataset has them),
+    /// none (the camera alone, as the reference), or comma-separated keys
+    #[arg(long, value_name = "auto|none|KEYS", default_value = "auto")]
+    pub progress_state: StateChoice,
     /// Frames are resized to this square before the frozen encoder
     #[arg(long, default_value_t = 224, requires = "encoder")]
     pub encoder_image_size: usize,
@@ -374,6 +380,7 @@ impl ScoringArgs {
                 image_size: self.encoder_image_size,
                 pool: self.encoder_pool as usize,
             }),
+            state: self.progress_state.clone(),
             training: TrainSettings { steps: self.train_steps, seed: self.seed, device: self.device, ..Default::default() },
             subopt: SuboptSettings {
                 variant: self.score_variant,

@@ -11,6 +11,7 @@ use super::dedup;
 use super::external;
 use super::progress::frames::{self, resize};
 use super::progress::dinov2::{self, Dinov2};
+use super::progress::state::{self, StateChoice, StateInput};
 use super::progress::{self as progress_model, FrameStore, FrozenEncoder, ProgressConfig, ProgressModel, TrainSettings};
 use super::scores::{DatasetScores, EpisodeScoreSet, ScoreError};
 use super::subopt::{self, SuboptSettings};
@@ -66,6 +67,8 @@ pub struct ScoringSettings {
     pub camera: Option<String>,
     /// None: the built-in patch embedding, learned with the predictor.
     pub encoder: Option<EncoderSettings>,
+    /// The robot state a newly trained progress model watches beside the frames.
+    pub state: StateChoice,
     pub training: TrainSettings,
     pub subopt: SuboptSettings,
     /// Dedup chunk length in seconds (2 s for robomimic files, the reference OXE run used 3).
@@ -166,6 +169,12 @@ fn encoded_store(
     Ok((store, camera))
 }
 
+/// The store with the robot state a saved model watches, read from this dataset.
+fn with_states(source: &dyn Source, frames: FrameStore, input: &StateInput) -> Result<FrameStore, ScoreError> {
+    let states = state::read_states(source, &input.keys)?;
+    frames.with_states(states, input).map_err(|e| error(source, format!("progress state {}: {e}", input.keys.join(","))))
+}
+
 fn describe(setup: &FrozenEncoder) -> String {
     let d = &setup.dinov2;
     format!(
@@ -200,6 +209,10 @@ pub fn score_dataset(
                 }
                 None => frame_store(source, settings, model.config.image_size)?,
             };
+            let frames = match &model.config.state {
+                Some(input) => with_states(source, frames, input)?,
+                None => frames,
+            };
             let probs = progress_model::predict_probabilities(&model, &frames, window()?).map_err(|e| error(source, e))?;
             origin.push(format!("progress model {} ({})", dir.display(), model.config.encoder));
             store = Some((frames, model.config.camera.clone()));
@@ -217,9 +230,19 @@ pub fn score_dataset(
                 }
                 None => frame_store(source, settings, config.image_size)?,
             };
+            let state_keys = state::resolve_keys(source, &settings.state);
+            let (frames, state) = if state_keys.is_empty() {
+                (frames, None)
+            } else {
+                let states = state::read_states(source, &state_keys)?;
+                let input = state::statistics(state_keys, &states);
+                let frames = frames.with_states(states, &input).map_err(|e| error(source, format!("progress state: {e}")))?;
+                (frames, Some(input))
+            };
             let config = ProgressConfig {
                 trained_on: source.info().path.display().to_string(),
                 camera: camera.clone(),
+                state,
                 ..config
             };
             let model = progress_model::train(&frames, config, &settings.training, |step, loss| report(ScoringProgress::Training { step, loss }))
@@ -228,8 +251,12 @@ pub fn score_dataset(
                 model.save(dir).map_err(|e| error(source, e))?;
             }
             let probs = progress_model::predict_probabilities(&model, &frames, window()?).map_err(|e| error(source, e))?;
+            let watched = match &model.config.state {
+                Some(input) => format!(", state {}", input.keys.join(" + ")),
+                None => String::new(),
+            };
             origin.push(format!(
-                "progress model trained here ({} steps, {}, camera {camera})",
+                "progress model trained here ({} steps, {}, camera {camera}{watched})",
                 settings.training.steps, model.config.encoder
             ));
             store = Some((frames, camera));

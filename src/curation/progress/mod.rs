@@ -14,6 +14,7 @@
 pub mod dinov2;
 pub mod frames;
 pub mod model;
+pub mod state;
 pub mod train;
 
 pub use model::{FrozenEncoder, ProgressConfig, ProgressModel};

@@ -48,6 +48,10 @@ pub struct ProgressConfig {
     /// models saved before it existed.
     #[serde(default)]
     pub delta_mlp: bool,
+    /// The robot state beside the frames (see `state`): one token per frame and one for the
+    /// change between them. None: the frames alone, as the reference.
+    #[serde(default)]
+    pub state: Option<super::state::StateInput>,
 }
 
 /// Which frozen encoder made the predictor's input tokens, so that a saved model scores other
@@ -82,6 +86,7 @@ impl ProgressConfig {
             steps: 0,
             frozen_encoder: None,
             delta_mlp: true,
+            state: None,
         }
     }
 
@@ -103,6 +108,15 @@ impl ProgressConfig {
             Some(e) => e.dinov2.hidden_size,
             None => self.patch * self.patch * 3,
         }
+    }
+
+    /// Values per frame of the model's input: its image tokens, then its state.
+    pub fn frame_width(&self) -> usize {
+        self.tokens() * self.token_dim() + self.state_dims()
+    }
+
+    pub fn state_dims(&self) -> usize {
+        self.state.as_ref().map_or(0, |s| s.dims())
     }
 }
 
@@ -179,11 +193,21 @@ impl Block {
     }
 }
 
+/// The state's embedding, and the change's: [b - a, |b - a|] embedded, then a GELU MLP with a
+/// residual, as the image change tokens.
+struct StateLayers {
+    embed: Linear,
+    change: Linear,
+    up: Linear,
+    down: Linear,
+}
+
 pub struct ProgressModel {
     pub config: ProgressConfig,
     pub vars: VarMap,
     patch_embed: Linear,
     delta_mlp: Option<(Linear, Linear, Linear)>,
+    state_layers: Option<StateLayers>,
     patch_pos: Tensor,
     frame_pos: Tensor,
     queries: Tensor,
@@ -242,12 +266,21 @@ impl ProgressModel {
         } else {
             None
         };
+        let state_layers = match config.state_dims() {
+            0 => None,
+            dims => Some(StateLayers {
+                embed: linear(dims, d, vb.pp("state_embed"))?,
+                change: linear(2 * dims, d, vb.pp("state_change"))?,
+                up: linear(d, config.ffn, vb.pp("state_mlp1"))?,
+                down: linear(config.ffn, d, vb.pp("state_mlp2"))?,
+            }),
+        };
         let patch_pos = vb.get_with_hints((config.tokens(), d), "patch_pos", small)?;
         let frame_pos = vb.get_with_hints((2, d), "frame_pos", small)?;
         let queries = vb.get_with_hints((2, d), "queries", small)?;
         let blocks = (0..config.blocks).map(|i| Block::new(&config, vb.pp(format!("block{i}")))).collect::<candle_core::Result<_>>()?;
         let head = linear(d, config.bins(), vb.pp("head"))?;
-        Ok(Self { config, vars, patch_embed, delta_mlp, patch_pos, frame_pos, queries, blocks, head, device })
+        Ok(Self { config, vars, patch_embed, delta_mlp, state_layers, patch_pos, frame_pos, queries, blocks, head, device })
     }
 
     /// Loads `dir/model.safetensors` with `dir/config.json`.
@@ -279,11 +312,14 @@ impl ProgressModel {
     }
 
     /// Logits [B, bins] for frame pairs given as input tokens: patch rows (see `patchify`) or
-    /// the frozen encoder's pooled tokens.
+    /// the frozen encoder's pooled tokens, each frame's followed by its normalised state when
+    /// the model has one (`ProgressConfig::frame_width` values a frame).
     pub fn logits(&self, current: &[f32], goal: &[f32], batch: usize) -> candle_core::Result<Tensor> {
-        let shape = (batch, self.config.tokens(), self.config.token_dim());
-        let a = Tensor::from_slice(current, shape, &self.device)?;
-        let b = Tensor::from_slice(goal, shape, &self.device)?;
+        let (tokens, width, image) = (self.config.tokens(), self.config.token_dim(), self.config.tokens() * self.config.token_dim());
+        let rows = |values: &[f32]| Tensor::from_slice(values, (batch, self.config.frame_width()), &self.device);
+        let (a_all, b_all) = (rows(current)?, rows(goal)?);
+        let a = a_all.narrow(1, 0, image)?.reshape((batch, tokens, width))?;
+        let b = b_all.narrow(1, 0, image)?.reshape((batch, tokens, width))?;
         let (ta, tb) = (self.tokens(&a, 0)?, self.tokens(&b, 1)?);
         // The change between the frames as tokens of its own, as the paper describes (the
         // reference computes a difference and then drops it): |b - a| per token, so that motion
@@ -296,8 +332,23 @@ impl ProgressModel {
             None => (self.patch_embed.forward(&b)? - self.patch_embed.forward(&a)?)?,
         };
         let delta = delta.broadcast_add(&self.patch_pos)?;
-        let image = Tensor::cat(&[ta, tb, delta], 1)?;
+        let mut context = vec![ta, tb, delta];
+        let mut state_change = None;
+        if let Some(layers) = &self.state_layers {
+            let dims = self.config.state_dims();
+            let (sa, sb) = (a_all.narrow(1, image, dims)?, b_all.narrow(1, image, dims)?);
+            let moved = (&sb - &sa)?;
+            let change = layers.change.forward(&Tensor::cat(&[&moved, &moved.abs()?], 1)?)?;
+            let change = (&change + layers.down.forward(&layers.up.forward(&change)?.gelu_erf()?)?)?;
+            let frame = |s: &Tensor, at: usize| layers.embed.forward(s)?.broadcast_add(&(self.frame_pos.narrow(0, at, 1)? * 0.5)?);
+            context.push(Tensor::stack(&[frame(&sa, 0)?, frame(&sb, 1)?, change.clone()], 1)?);
+            state_change = Some(change);
+        }
+        let image = Tensor::cat(&context, 1)?;
         let mut queries = self.queries.unsqueeze(0)?.broadcast_as((batch, 2, self.config.d_model))?.contiguous()?;
+        if let Some(change) = state_change {
+            queries = queries.broadcast_add(&change.unsqueeze(1)?)?;
+        }
         for block in &self.blocks {
             // Every block sees the original image tokens; only the queries are carried on.
             let context = Tensor::cat(&[&image, &queries], 1)?;

@@ -19,6 +19,8 @@ pub struct FrameStore {
     pub features: Option<Vec<Vec<Vec<f32>>>>,
     /// Values per token of `features` (the encoder's hidden size); 0 without features.
     pub token_width: usize,
+    /// [episode][frame] -> the normalised robot state, when the model watches it.
+    pub states: Option<Vec<Vec<Vec<f32>>>>,
     pub fps: f64,
 }
 
@@ -28,7 +30,7 @@ impl FrameStore {
         let episodes = (0..source.episodes().len())
             .map(|i| frames::read_episode_frames(source, i, camera, size))
             .collect::<Result<_, _>>()?;
-        Ok(Self { episodes, features: None, token_width: 0, fps })
+        Ok(Self { episodes, features: None, token_width: 0, states: None, fps })
     }
 
     /// Reads every episode once: frames at `thumb_size` for the built-in embedding and the
@@ -55,18 +57,41 @@ impl FrameStore {
             features.push(tokens);
             report(i + 1, n);
         }
-        Ok(Self { episodes, features: Some(features), token_width: setup.dinov2.hidden_size, fps })
+        Ok(Self { episodes, features: Some(features), token_width: setup.dinov2.hidden_size, states: None, fps })
     }
 
-    /// The model's input for the frames `picks` (episode, frame), batch-major.
+    /// The model's input for the frames `picks` (episode, frame), batch-major: each frame's
+    /// image tokens, then its state when the model has one.
     fn inputs(&self, picks: &[(usize, usize)], config: &ProgressConfig) -> Vec<f32> {
-        match &self.features {
-            Some(features) => picks.iter().flat_map(|(e, f)| features[*e][*f].iter().copied()).collect(),
-            None => {
-                let frames: Vec<&[u8]> = picks.iter().map(|(e, f)| self.episodes[*e].frames[*f].as_slice()).collect();
-                patchify(&frames, config)
+        let image = |pick: &(usize, usize)| -> Vec<f32> {
+            match &self.features {
+                Some(features) => features[pick.0][pick.1].clone(),
+                None => patchify(&[self.episodes[pick.0].frames[pick.1].as_slice()], config),
+            }
+        };
+        let mut out = Vec::with_capacity(picks.len() * config.frame_width());
+        for pick in picks {
+            out.extend(image(pick));
+            if let (Some(states), true) = (&self.states, config.state.is_some()) {
+                out.extend_from_slice(&states[pick.0][pick.1]);
             }
         }
+        out
+    }
+
+    /// Adds the robot state the model watches, normalised with the model's statistics.
+    pub fn with_states(mut self, mut states: Vec<Vec<Vec<f32>>>, input: &super::state::StateInput) -> Result<Self, String> {
+        for (e, (episode, frames)) in states.iter().zip(&self.episodes).enumerate() {
+            if episode.len() != frames.frames.len() {
+                return Err(format!("episode {e}: {} state steps and {} camera frames", episode.len(), frames.frames.len()));
+            }
+            if let Some(row) = episode.iter().find(|r| r.len() != input.dims()) {
+                return Err(format!("episode {e}: the state has {} values a step, the model expects {}", row.len(), input.dims()));
+            }
+        }
+        super::state::normalise(&mut states, input);
+        self.states = Some(states);
+        Ok(self)
     }
 }
 
@@ -267,11 +292,53 @@ mod tests {
         f
     }
 
+    /// The camera shows nothing (every frame the same); only the state moves. A model that
+    /// watches the state must still see a pause, and must be saved with its statistics.
+    #[test]
+    fn the_state_alone_shows_a_pause() {
+        use crate::curation::progress::state;
+        let size = 8;
+        let blank = vec![90u8; size * size * 3];
+        let pose = |t: usize| vec![t as f32 / 159.0 * 0.6 - 0.3, 0.05, 0.04];
+        let steady: Vec<Vec<f32>> = (0..160).map(pose).collect();
+        let mut paused = steady[..60].to_vec();
+        paused.extend(std::iter::repeat_n(steady[60].clone(), 40));
+        paused.extend_from_slice(&steady[60..]);
+        let store_of = |states: Vec<Vec<Vec<f32>>>| FrameStore {
+            episodes: states.iter().map(|s| EpisodeFrames { size, frames: vec![blank.clone(); s.len()] }).collect(),
+            features: None,
+            token_width: 0,
+            states: None,
+            fps: 20.0,
+        };
+        let training_states = vec![steady.clone(); 6];
+        let input = state::statistics(vec!["obs/robot0_eef_pos".into()], &training_states);
+        let store = store_of(training_states.clone()).with_states(training_states, &input).unwrap();
+        let config = ProgressConfig { image_size: size, state: Some(input.clone()), ..ProgressConfig::small(REFERENCE_BIN_EDGES.to_vec()) };
+        let settings = TrainSettings { steps: 1500, batch: 32, ..Default::default() };
+        let mut last = f32::MAX;
+        let model = train(&store, config, &settings, |_, loss| last = loss).unwrap();
+        assert!(last < 1.3, "the loss should fall well below ln 5 = 1.61: {last}");
+        let test_states = vec![paused, steady];
+        let test = store_of(test_states.clone()).with_states(test_states, &input).unwrap();
+        let probs = predict_probabilities(&model, &test, 40).unwrap();
+        let scores = subopt_scores(&probs, 20.0, &SuboptSettings::default()).unwrap();
+        let mean = |s: &[f64]| s.iter().sum::<f64>() / s.len() as f64;
+        let (inside, steady_same_frames) = (mean(&scores[0][60..100]), mean(&scores[1][60..100]));
+        assert!(inside > steady_same_frames + 0.1, "pause {inside:.3} vs steady {steady_same_frames:.3}");
+        // Saved and loaded, the statistics come back and the predictions agree.
+        let dir = tempfile::tempdir().unwrap();
+        model.save(dir.path()).unwrap();
+        let loaded = ProgressModel::load(dir.path(), &candle_core::Device::Cpu).unwrap();
+        assert_eq!(loaded.config.state, Some(input));
+        assert_eq!(predict_probabilities(&loaded, &test, 40).unwrap(), probs);
+    }
+
     #[test]
     fn a_trained_model_sees_a_pause_as_suboptimal() {
         let size = 16;
         let steady: Vec<Vec<u8>> = (0..160).map(|t| bar_frame(t as f64 / 159.0, size)).collect();
-        let mut store = FrameStore { episodes: vec![], features: None, token_width: 0, fps: 20.0 };
+        let mut store = FrameStore { episodes: vec![], features: None, token_width: 0, states: None, fps: 20.0 };
         for _ in 0..6 {
             store.episodes.push(EpisodeFrames { size, frames: steady.clone() });
         }
@@ -289,6 +356,7 @@ mod tests {
             episodes: vec![EpisodeFrames { size, frames: paused }, EpisodeFrames { size, frames: steady }],
             features: None,
             token_width: 0,
+            states: None,
             fps: 20.0,
         };
         let probs = predict_probabilities(&model, &test, 40).unwrap();
