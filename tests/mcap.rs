@@ -381,6 +381,36 @@ fn mapping_flags_make_episodes_alone_or_over_a_mapping_file() {
     let run = cli(&["info", s(&input), "--map", "observation/state=/joint_state:position"]);
     assert_eq!(run.status, 1);
     assert!(run.stderr.contains("--map flags") && run.stderr.contains("reference_topic or fps"), "{}", run.stderr);
+    // The episode rule by flag: the joint messages split into two log-time ranges.
+    let topics = cli(&["info", s(&input), "--json"]).ok().json();
+    let joints = topics["topics"].as_array().unwrap().iter().find(|t| t["topic"] == "/joint_state").unwrap().clone();
+    let (first, last) = (joints["first_log_time_ns"].as_u64().unwrap(), joints["last_log_time_ns"].as_u64().unwrap());
+    let middle = first + (last - first) / 2;
+    let ranges = format!("ranges:{first}-{middle},{middle}-{}", last + 1);
+    let split = cli(&[
+        "info", s(&input), "--map", "observation/state=/joint_state:position", "--map-reference-topic", "/joint_state", "--map-episodes", &ranges,
+        "--json",
+    ])
+    .ok()
+    .json();
+    let lengths: Vec<u64> = split["episode_lengths"].as_array().unwrap().iter().map(|l| l.as_u64().unwrap()).collect();
+    assert_eq!(lengths.len(), 2, "{split}");
+    assert_eq!(lengths.iter().sum::<u64>(), 15);
+    assert!(lengths.iter().all(|l| *l >= 5), "{lengths:?}");
+    let bad = cli(&["info", s(&input), "--map", "observation/state=/joint_state:position", "--map-fps", "2", "--map-episodes", "ranges:9-3"]);
+    assert_eq!(bad.status, 1);
+    assert!(bad.stderr.contains("range 9-3 is empty"), "{}", bad.stderr);
+    // The action from poses by flag, as the [action] table of the poses mapping gives it.
+    let (recording, _) = poses_recording(dir.path());
+    let info = cli(&[
+        "info", s(&recording), "--map", "observation/eef_pose=/eef_pose:pose", "--map", "observation/gripper=/gripper:data", "--map-fps", "10",
+        "--map-max-age-ms", "150", "--map-action-from-pose", "observation/eef_pose", "--map-action-gripper", "observation/gripper", "--json",
+    ])
+    .ok()
+    .json();
+    assert_eq!(info["episode_lengths"], json!([19]));
+    let action = info["features"].as_array().unwrap().iter().find(|f| f["key"] == "action").expect("an action feature").clone();
+    assert_eq!(action["step_shape"], json!([7]), "{action}");
 }
 
 #[test]

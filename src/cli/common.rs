@@ -485,6 +485,16 @@ pub struct MappingArgs {
     /// How old a feature's latest message may be at a tick (default 100)
     #[arg(long = "map-max-age-ms", value_name = "MS")]
     pub max_age_ms: Option<f64>,
+    /// What an episode is (instead of the mapping's rule): file, marker:TOPIC (every message
+    /// starts one), or ranges:START-END[,START-END...] in log-time ns
+    #[arg(long = "map-episodes", value_name = "RULE")]
+    pub episodes: Option<String>,
+    /// Form the 7-DoF action from this mapped feature's end-effector poses (x y z qx qy qz qw)
+    #[arg(long = "map-action-from-pose", value_name = "FEATURE")]
+    pub action_from_pose: Option<String>,
+    /// The mapped feature that gives that action's gripper
+    #[arg(long = "map-action-gripper", value_name = "FEATURE")]
+    pub action_gripper: Option<String>,
 }
 
 impl MappingArgs {
@@ -496,6 +506,9 @@ impl MappingArgs {
                 fps: self.fps,
                 reference_topic: self.reference_topic.clone(),
                 max_age_ms: self.max_age_ms,
+                episodes: self.episodes.clone(),
+                action_from_pose: self.action_from_pose.clone(),
+                action_gripper: self.action_gripper.clone(),
             },
             ..Default::default()
         }

@@ -177,6 +177,12 @@ pub struct MappingFlags {
     /// Ticks at this topic's messages (replaces a fixed rate).
     pub reference_topic: Option<String>,
     pub max_age_ms: Option<f64>,
+    /// The episode rule as text: `file`, `marker:TOPIC` or `ranges:START-END[,START-END...]`.
+    pub episodes: Option<String>,
+    /// The feature whose poses form the 7-DoF action (replaces the file's `[action]` pose).
+    pub action_from_pose: Option<String>,
+    /// The feature that gives that action's gripper.
+    pub action_gripper: Option<String>,
 }
 
 impl MappingFlags {

@@ -69,6 +69,33 @@ pub enum EpisodeRule {
     Ranges { ranges: Vec<[u64; 2]> },
 }
 
+impl EpisodeRule {
+    /// The rule as `--map-episodes` writes it: `file`, `marker:TOPIC` or
+    /// `ranges:START-END[,START-END...]` (log times in ns, end exclusive).
+    pub fn parse(text: &str) -> Result<EpisodeRule, String> {
+        let expected = || format!("--map-episodes {text:?}: expected file, marker:TOPIC or ranges:START-END[,START-END...] (ns)");
+        match text.split_once(':') {
+            None if text == "file" => Ok(EpisodeRule::File),
+            Some(("marker", topic)) if topic.starts_with('/') => Ok(EpisodeRule::Marker { topic: topic.to_string() }),
+            Some(("ranges", list)) => {
+                let ranges = list
+                    .split(',')
+                    .map(|range| {
+                        let (start, end) = range.trim().split_once('-').ok_or_else(expected)?;
+                        let (start, end): (u64, u64) = (start.parse().map_err(|_| expected())?, end.parse().map_err(|_| expected())?);
+                        if start >= end {
+                            return Err(format!("--map-episodes: range {start}-{end} is empty"));
+                        }
+                        Ok([start, end])
+                    })
+                    .collect::<Result<Vec<_>, String>>()?;
+                Ok(EpisodeRule::Ranges { ranges })
+            }
+            _ => Err(expected()),
+        }
+    }
+}
+
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TimeBase {
@@ -127,6 +154,22 @@ impl Mapping {
         }
         for (feature, topic, field) in &flags.features {
             mapping.features.insert(feature.clone(), FeatureSource { topic: topic.clone(), field: field.clone() });
+        }
+        if let Some(rule) = &flags.episodes {
+            mapping.episodes = EpisodeRule::parse(rule)?;
+        }
+        if let Some(pose) = &flags.action_from_pose {
+            let from_file = mapping.action.take();
+            mapping.action = Some(ActionFromPose {
+                from_pose: pose.clone(),
+                gripper: from_file.as_ref().and_then(|a| a.gripper.clone()),
+                gripper_convention: from_file.as_ref().map_or_else(default_gripper, |a| a.gripper_convention.clone()),
+                rotation_frame: from_file.as_ref().map_or_else(default_frame, |a| a.rotation_frame.clone()),
+            });
+        }
+        if let Some(gripper) = &flags.action_gripper {
+            let action = mapping.action.as_mut().ok_or("--map-action-gripper needs --map-action-from-pose or an [action] table")?;
+            action.gripper = Some(gripper.clone());
         }
         let origin = path.map(|p| p.display().to_string()).unwrap_or_else(|| "the --map flags".into());
         mapping.check().map_err(|m| format!("{origin}: {m}"))?;
@@ -208,6 +251,34 @@ mod tests {
         let both: Mapping = toml::from_str(&text.replace("fps = 10.0", "fps = 10.0\nreference_topic = \"/x\"")).unwrap();
         assert!(both.check().unwrap_err().contains("not both"));
         assert!(toml::from_str::<Mapping>(&text.replace("field", "feild")).is_err(), "unknown keys are errors");
+    }
+
+    #[test]
+    fn episode_rules_and_the_action_come_from_flags_too() {
+        assert_eq!(EpisodeRule::parse("file").unwrap(), EpisodeRule::File);
+        assert_eq!(EpisodeRule::parse("marker:/start").unwrap(), EpisodeRule::Marker { topic: "/start".into() });
+        assert_eq!(EpisodeRule::parse("ranges:10-20, 30-45").unwrap(), EpisodeRule::Ranges { ranges: vec![[10, 20], [30, 45]] });
+        for bad in ["marker:start", "ranges:20-10", "ranges:1-x", "ranges:", "files"] {
+            assert!(EpisodeRule::parse(bad).is_err(), "{bad}");
+        }
+        let flags = scizor_episode::MappingFlags {
+            features: vec![("pose".into(), "/eef_pose".into(), Some("pose".into())), ("grip".into(), "/gripper".into(), None)],
+            fps: Some(10.0),
+            episodes: Some("ranges:0-5".into()),
+            action_from_pose: Some("pose".into()),
+            action_gripper: Some("grip".into()),
+            ..Default::default()
+        };
+        let mapping = Mapping::resolve(None, &flags).unwrap();
+        assert_eq!(mapping.episodes, EpisodeRule::Ranges { ranges: vec![[0, 5]] });
+        let action = mapping.action.unwrap();
+        assert_eq!((action.from_pose.as_str(), action.gripper.as_deref()), ("pose", Some("grip")));
+        assert_eq!((action.gripper_convention.as_str(), action.rotation_frame.as_str()), ("open_is_one", "base"));
+        // The action's features must be mapped; a gripper alone has no action to join.
+        let unmapped = scizor_episode::MappingFlags { action_from_pose: Some("nope".into()), ..flags.clone() };
+        assert!(Mapping::resolve(None, &unmapped).unwrap_err().contains("\"nope\", which is not a feature"));
+        let alone = scizor_episode::MappingFlags { action_from_pose: None, ..flags };
+        assert!(Mapping::resolve(None, &alone).unwrap_err().contains("--map-action-gripper needs"));
     }
 
     #[test]
