@@ -96,7 +96,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let config = ProgressConfig::small(REFERENCE_BIN_EDGES.to_vec());
     let builtin = ProgressModel::seeded(config.clone(), 0, &Device::Cpu)?;
     let side = config.image_size;
-    let store = FrameStore { episodes: vec![EpisodeFrames { size: side, frames: frames(count * 8, side, 1) }], features: None, token_width: 0, fps: 20.0 };
+    let store = FrameStore::from_frames(vec![EpisodeFrames { size: side, frames: frames(count * 8, side, 1) }], 20.0);
     predict_probabilities(&builtin, &store, window)?;
     let start = Instant::now();
     predict_probabilities(&builtin, &store, window)?;
@@ -116,12 +116,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let config = ProgressConfig { frozen_encoder: Some(setup), ..config.clone() };
         let predictor = ProgressModel::seeded(config, 0, &Device::Cpu)?;
         let repeated: Vec<Vec<f32>> = tokens.iter().cycle().take(count * 8).cloned().collect();
-        let store = FrameStore {
-            episodes: vec![EpisodeFrames { size: 32, frames: vec![Vec::new(); repeated.len()] }],
-            features: Some(vec![repeated]),
-            token_width: *hidden,
-            fps: 20.0,
-        };
+        let episodes = vec![EpisodeFrames { size: 32, frames: vec![Vec::new(); repeated.len()] }];
+        let store = FrameStore { features: Some(vec![repeated]), token_width: *hidden, ..FrameStore::from_frames(episodes, 20.0) };
         predict_probabilities(&predictor, &store, window)?;
         let start = Instant::now();
         predict_probabilities(&predictor, &store, window)?;

@@ -25,12 +25,17 @@ pub struct FrameStore {
 }
 
 impl FrameStore {
+    /// Frames already in memory, with no encoder tokens and no state.
+    pub fn from_frames(episodes: Vec<EpisodeFrames>, fps: f64) -> Self {
+        Self { episodes, features: None, token_width: 0, states: None, fps }
+    }
+
     pub fn read(source: &dyn Source, camera: &str, size: usize) -> Result<Self, DriverError> {
         let fps = source.info().fps.unwrap_or(20.0);
         let episodes = (0..source.episodes().len())
             .map(|i| frames::read_episode_frames(source, i, camera, size))
             .collect::<Result<_, _>>()?;
-        Ok(Self { episodes, features: None, token_width: 0, states: None, fps })
+        Ok(Self::from_frames(episodes, fps))
     }
 
     /// Reads every episode once: frames at `thumb_size` for the built-in embedding and the
@@ -57,7 +62,7 @@ impl FrameStore {
             features.push(tokens);
             report(i + 1, n);
         }
-        Ok(Self { episodes, features: Some(features), token_width: setup.dinov2.hidden_size, states: None, fps })
+        Ok(Self { features: Some(features), token_width: setup.dinov2.hidden_size, ..Self::from_frames(episodes, fps) })
     }
 
     /// The model's input for the frames `picks` (episode, frame), batch-major: each frame's
@@ -292,6 +297,30 @@ mod tests {
         f
     }
 
+    /// `steady` with a pause: the robot stops for 2 s at frame 60, then carries on as before.
+    fn with_pause<T: Clone>(steady: &[T]) -> Vec<T> {
+        let mut paused = steady[..60].to_vec();
+        paused.extend(std::iter::repeat_n(steady[60].clone(), 40));
+        paused.extend_from_slice(&steady[60..]);
+        paused
+    }
+
+    /// `test` holds a paused episode and its steady twin: the pause's frames must score higher
+    /// than the same frames of the twin, and the model must predict the same once saved and
+    /// loaded. Returns the loaded model.
+    fn assert_the_pause_scores_higher(model: &ProgressModel, test: &FrameStore) -> ProgressModel {
+        let probs = predict_probabilities(model, test, 40).unwrap();
+        let scores = subopt_scores(&probs, 20.0, &SuboptSettings::default()).unwrap();
+        let mean = |s: &[f64]| s.iter().sum::<f64>() / s.len() as f64;
+        let (inside, steady_same_frames) = (mean(&scores[0][60..100]), mean(&scores[1][60..100]));
+        assert!(inside > steady_same_frames + 0.1, "pause {inside:.3} vs steady {steady_same_frames:.3}");
+        let dir = tempfile::tempdir().unwrap();
+        model.save(dir.path()).unwrap();
+        let loaded = ProgressModel::load(dir.path(), &candle_core::Device::Cpu).unwrap();
+        assert_eq!(predict_probabilities(&loaded, test, 40).unwrap(), probs);
+        loaded
+    }
+
     /// The camera shows nothing (every frame the same); only the state moves. A model that
     /// watches the state must still see a pause, and must be saved with its statistics.
     #[test]
@@ -301,15 +330,9 @@ mod tests {
         let blank = vec![90u8; size * size * 3];
         let pose = |t: usize| vec![t as f32 / 159.0 * 0.6 - 0.3, 0.05, 0.04];
         let steady: Vec<Vec<f32>> = (0..160).map(pose).collect();
-        let mut paused = steady[..60].to_vec();
-        paused.extend(std::iter::repeat_n(steady[60].clone(), 40));
-        paused.extend_from_slice(&steady[60..]);
-        let store_of = |states: Vec<Vec<Vec<f32>>>| FrameStore {
-            episodes: states.iter().map(|s| EpisodeFrames { size, frames: vec![blank.clone(); s.len()] }).collect(),
-            features: None,
-            token_width: 0,
-            states: None,
-            fps: 20.0,
+        let paused = with_pause(&steady);
+        let store_of = |states: Vec<Vec<Vec<f32>>>| {
+            FrameStore::from_frames(states.iter().map(|s| EpisodeFrames { size, frames: vec![blank.clone(); s.len()] }).collect(), 20.0)
         };
         let training_states = vec![steady.clone(); 6];
         let input = state::statistics(vec!["obs/robot0_eef_pos".into()], &training_states);
@@ -321,53 +344,22 @@ mod tests {
         assert!(last < 1.3, "the loss should fall well below ln 5 = 1.61: {last}");
         let test_states = vec![paused, steady];
         let test = store_of(test_states.clone()).with_states(test_states, &input).unwrap();
-        let probs = predict_probabilities(&model, &test, 40).unwrap();
-        let scores = subopt_scores(&probs, 20.0, &SuboptSettings::default()).unwrap();
-        let mean = |s: &[f64]| s.iter().sum::<f64>() / s.len() as f64;
-        let (inside, steady_same_frames) = (mean(&scores[0][60..100]), mean(&scores[1][60..100]));
-        assert!(inside > steady_same_frames + 0.1, "pause {inside:.3} vs steady {steady_same_frames:.3}");
-        // Saved and loaded, the statistics come back and the predictions agree.
-        let dir = tempfile::tempdir().unwrap();
-        model.save(dir.path()).unwrap();
-        let loaded = ProgressModel::load(dir.path(), &candle_core::Device::Cpu).unwrap();
-        assert_eq!(loaded.config.state, Some(input));
-        assert_eq!(predict_probabilities(&loaded, &test, 40).unwrap(), probs);
+        let loaded = assert_the_pause_scores_higher(&model, &test);
+        assert_eq!(loaded.config.state, Some(input), "the saved model keeps its state statistics");
     }
 
     #[test]
     fn a_trained_model_sees_a_pause_as_suboptimal() {
         let size = 16;
         let steady: Vec<Vec<u8>> = (0..160).map(|t| bar_frame(t as f64 / 159.0, size)).collect();
-        let mut store = FrameStore { episodes: vec![], features: None, token_width: 0, states: None, fps: 20.0 };
-        for _ in 0..6 {
-            store.episodes.push(EpisodeFrames { size, frames: steady.clone() });
-        }
-        // A pause: the robot stops for 2 s at frame 60, then carries on as before.
-        let mut paused = steady[..60].to_vec();
-        paused.extend(std::iter::repeat_n(steady[60].clone(), 40));
-        paused.extend_from_slice(&steady[60..]);
+        let store = FrameStore::from_frames(vec![EpisodeFrames { size, frames: steady.clone() }; 6], 20.0);
+        let paused = with_pause(&steady);
         let config = ProgressConfig { image_size: size, ..ProgressConfig::small(REFERENCE_BIN_EDGES.to_vec()) };
         let settings = TrainSettings { steps: 3000, batch: 32, ..Default::default() };
         let mut last = f32::MAX;
         let model = train(&store, config, &settings, |_, loss| last = loss).unwrap();
         assert!(last < 1.2, "the loss should fall well below ln 5 = 1.61: {last}");
-        // The same frames of a paused and of a steady episode: the pause must score higher.
-        let test = FrameStore {
-            episodes: vec![EpisodeFrames { size, frames: paused }, EpisodeFrames { size, frames: steady }],
-            features: None,
-            token_width: 0,
-            states: None,
-            fps: 20.0,
-        };
-        let probs = predict_probabilities(&model, &test, 40).unwrap();
-        let scores = subopt_scores(&probs, 20.0, &SuboptSettings::default()).unwrap();
-        let mean = |s: &[f64]| s.iter().sum::<f64>() / s.len() as f64;
-        let (inside, steady_same_frames) = (mean(&scores[0][60..100]), mean(&scores[1][60..100]));
-        assert!(inside > steady_same_frames + 0.1, "pause {inside:.3} vs steady {steady_same_frames:.3}");
-        // Saved and loaded, the model predicts the same.
-        let dir = tempfile::tempdir().unwrap();
-        model.save(dir.path()).unwrap();
-        let loaded = ProgressModel::load(dir.path(), &candle_core::Device::Cpu).unwrap();
-        assert_eq!(predict_probabilities(&loaded, &test, 40).unwrap(), probs);
+        let test = FrameStore::from_frames(vec![EpisodeFrames { size, frames: paused }, EpisodeFrames { size, frames: steady }], 20.0);
+        assert_the_pause_scores_higher(&model, &test);
     }
 }
