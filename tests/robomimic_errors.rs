@@ -136,8 +136,19 @@ fn unscored_files_are_scored_by_the_built_in_model_or_say_why_not() {
     let nostate = dir.path().join("nostate.hdf5");
     let run = cli(&["prune", s(&path), s(&nostate), "--train-steps", "10", "--progress-state", "obs/robot0_joint_pos"]);
     assert_ne!(run.status, 0);
-    assert!(run.stderr.contains("unscored.hdf5") && run.stderr.contains("obs/robot0_joint_pos") && run.stderr.contains("demo_"), "{}", run.stderr);
+    assert!(run.stderr.contains("unscored.hdf5") && run.stderr.contains("key obs/robot0_joint_pos"), "{}", run.stderr);
+    assert!(run.stderr.contains("not a numeric feature") && run.stderr.contains("obs/robot0_eef_quat"), "lists the candidates: {}", run.stderr);
     assert!(!nostate.exists());
+    // A saved model that watched the state refuses a file without it, naming the key.
+    let model = dir.path().join("model");
+    let scores = dir.path().join("scores.parquet");
+    cli(&["score", s(&path), "--out", s(&scores), "--train-steps", "10", "--save-model", s(&model), "--quiet"]).ok();
+    let stateless = broken(dir.path(), "stateless.hdf5", "for d in f['data']:\n    del f['data'][d]['obs']['robot0_eef_pos']");
+    let rescored = dir.path().join("rescored.parquet");
+    let run = cli(&["score", s(&stateless), "--out", s(&rescored), "--model", s(&model)]);
+    assert_ne!(run.status, 0);
+    assert!(run.stderr.contains("stateless.hdf5") && run.stderr.contains("key obs/robot0_eef_pos") && run.stderr.contains("not a numeric feature"), "{}", run.stderr);
+    assert!(!rescored.exists());
 }
 
 #[test]

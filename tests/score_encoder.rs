@@ -1,7 +1,8 @@
 //! `score --encoder`: the frozen DINOv2 frame encoder (here the small random-weight model of
 //! testdata/dinov2_tiny, whose outputs the unit tests check against transformers) drives the
 //! progress model and the chunk embedding on the real Bridge RLDS fixture (JPEG frames); the
-//! saved model scores again through `--model` with the same numbers.
+//! saved model scores again through `--model` with the same numbers, and with the robot state
+//! it was trained to watch.
 
 mod common;
 
@@ -49,6 +50,9 @@ fn dinov2_scores_bridge_and_a_saved_model_scores_it_again() {
     assert_eq!(config["frozen_encoder"]["dinov2"]["hidden_size"], 32);
     assert_eq!(config["frozen_encoder"]["pool"], 2);
     assert_eq!(config["steps"], 60);
+    // And the robot state it watched, with the normalisation it learned (Bridge: 7 values).
+    assert_eq!(config["state"]["keys"], serde_json::json!(["observation/state"]));
+    assert_eq!(config["state"]["mean"].as_array().unwrap().len(), 7);
 
     let table = sidecar(&first);
     assert_eq!(table["rows"], 500);
@@ -65,6 +69,8 @@ fn dinov2_scores_bridge_and_a_saved_model_scores_it_again() {
         .output()
         .unwrap();
     assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let reused_summary: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert!(reused_summary["settings"]["scores"].as_str().unwrap().contains(", state observation/state)"), "{reused_summary}");
     let again = sidecar(&again);
     let reused: Vec<f64> = again["subop"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
     assert_eq!(reused, subop);

@@ -169,10 +169,17 @@ fn encoded_store(
     Ok((store, camera))
 }
 
-/// The store with the robot state a saved model watches, read from this dataset.
-fn with_states(source: &dyn Source, frames: FrameStore, input: &StateInput) -> Result<FrameStore, ScoreError> {
-    let states = state::read_states(source, &input.keys)?;
+/// The store with the robot state `states` (read from this dataset), normalised as `input` says.
+fn with_states(source: &dyn Source, frames: FrameStore, states: Vec<Vec<Vec<f32>>>, input: &StateInput) -> Result<FrameStore, ScoreError> {
     frames.with_states(states, input).map_err(|e| error(source, format!("progress state {}: {e}", input.keys.join(","))))
+}
+
+/// What the model watches beside the camera, for the summary: `, state a + b`, or nothing.
+fn watched_state(config: &ProgressConfig) -> String {
+    match &config.state {
+        Some(input) => format!(", state {}", input.keys.join(" + ")),
+        None => String::new(),
+    }
 }
 
 fn describe(setup: &FrozenEncoder) -> String {
@@ -210,11 +217,11 @@ pub fn score_dataset(
                 None => frame_store(source, settings, model.config.image_size)?,
             };
             let frames = match &model.config.state {
-                Some(input) => with_states(source, frames, input)?,
+                Some(input) => with_states(source, frames, state::read_states(source, &input.keys)?, input)?,
                 None => frames,
             };
             let probs = progress_model::predict_probabilities(&model, &frames, window()?).map_err(|e| error(source, e))?;
-            origin.push(format!("progress model {} ({})", dir.display(), model.config.encoder));
+            origin.push(format!("progress model {} ({}{})", dir.display(), model.config.encoder, watched_state(&model.config)));
             store = Some((frames, model.config.camera.clone()));
             Some(probs.into_iter().map(Some).collect::<Vec<_>>())
         }
@@ -236,8 +243,7 @@ pub fn score_dataset(
             } else {
                 let states = state::read_states(source, &state_keys)?;
                 let input = state::statistics(state_keys, &states);
-                let frames = frames.with_states(states, &input).map_err(|e| error(source, format!("progress state: {e}")))?;
-                (frames, Some(input))
+                (with_states(source, frames, states, &input)?, Some(input))
             };
             let config = ProgressConfig {
                 trained_on: source.info().path.display().to_string(),
@@ -251,13 +257,11 @@ pub fn score_dataset(
                 model.save(dir).map_err(|e| error(source, e))?;
             }
             let probs = progress_model::predict_probabilities(&model, &frames, window()?).map_err(|e| error(source, e))?;
-            let watched = match &model.config.state {
-                Some(input) => format!(", state {}", input.keys.join(" + ")),
-                None => String::new(),
-            };
             origin.push(format!(
-                "progress model trained here ({} steps, {}, camera {camera}{watched})",
-                settings.training.steps, model.config.encoder
+                "progress model trained here ({} steps, {}, camera {camera}{})",
+                settings.training.steps,
+                model.config.encoder,
+                watched_state(&model.config)
             ));
             store = Some((frames, camera));
             Some(probs.into_iter().map(Some).collect::<Vec<_>>())

@@ -72,6 +72,14 @@ pub fn resolve_keys(source: &dyn Source, choice: &StateChoice) -> Vec<String> {
 
 /// Every episode's state, the keys' values of each step concatenated: [episode][frame][dim].
 pub fn read_states(source: &dyn Source, keys: &[String]) -> Result<Vec<Vec<Vec<f32>>>, DriverError> {
+    let numeric: Vec<&str> = source.info().features.iter().filter(|f| f.kind == FeatureKind::Numeric).map(|f| f.key.as_str()).collect();
+    if let Some(missing) = keys.iter().find(|k| !numeric.contains(&k.as_str())) {
+        return Err(DriverError::new(
+            &source.info().path,
+            format!("the progress model's state is not a numeric feature of this dataset (it has: {})", numeric.join(", ")),
+        )
+        .key(missing));
+    }
     let names: Vec<&str> = keys.iter().map(String::as_str).collect();
     (0..source.episodes().len())
         .map(|index| {
