@@ -107,7 +107,7 @@ pub fn read_states(source: &dyn Source, keys: &[String]) -> Result<Vec<Vec<Vec<f
                 }
             }
             if let Some(bad) = rows.iter().flatten().find(|v| !v.is_finite()) {
-                return Err(DriverError::new(&source.info().path, format!("progress state: non-finite value {bad}"))
+                return Err(DriverError::new(&source.info().path, format!("progress state: non-finite value {bad} (--progress-state none scores without the state)"))
                     .episode(episode_key.clone())
                     .key(keys.join(",")));
             }
