@@ -24,7 +24,9 @@ before); the progress model trained on this dataset (--train, --encoder, --save-
 dataset carries no subop_score) and chunk embeddings from --encoder or built-in thumbnails
 (--builtin-embeddings, or when it carries no max_sim); else the scores stored in the dataset.
 --encoder dinov2-base reads facebook/dinov2-base from the Hugging Face cache (nothing is
-downloaded); the default is the built-in patch embedding.
+downloaded); the default is the built-in patch embedding. A model trained here also watches the
+robot's end-effector position and gripper (or observation.state) when the dataset has them;
+--progress-state none watches the camera alone, as the reference.
 
 Tables computed elsewhere:
   --probs       episode (utf8), frame (int64), probs (list of 5 floats: the progress model's
@@ -35,6 +37,7 @@ Examples:
   scizor-convert score demos.hdf5 --out scores.parquet
   scizor-convert score demos.hdf5 --out scores.parquet --train --save-model model/
   scizor-convert score other.hdf5 --out other.parquet --model model/
+  scizor-convert score demos.hdf5 --out scores.parquet --progress-state none
   scizor-convert score bridge/1.0.0 --out scores.parquet --encoder dinov2-base --save-model dino-model/
   scizor-convert score demos.hdf5 --out scores.parquet --probs probs.parquet --embeddings cosmos.parquet")]
 pub struct Args {
