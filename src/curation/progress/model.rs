@@ -124,27 +124,23 @@ impl ProgressConfig {
 const MEAN: [f32; 3] = [0.485, 0.456, 0.406];
 const STD: [f32; 3] = [0.229, 0.224, 0.225];
 
-/// Frames (image_size x image_size x 3 bytes each) to normalised patch rows, batch-major:
-/// [batch, patches, patch * patch * 3].
-pub fn patchify(frames: &[&[u8]], cfg: &ProgressConfig) -> Vec<f32> {
+/// One frame (image_size x image_size x 3 bytes) as normalised patch rows, appended to `out`:
+/// [patches, patch * patch * 3].
+pub fn patchify_into(frame: &[u8], cfg: &ProgressConfig, out: &mut Vec<f32>) {
     let (s, p) = (cfg.image_size, cfg.patch);
     let per_side = s / p;
-    let mut out = Vec::with_capacity(frames.len() * cfg.tokens() * cfg.token_dim());
-    for frame in frames {
-        for py in 0..per_side {
-            for px in 0..per_side {
-                for y in 0..p {
-                    for x in 0..p {
-                        let at = ((py * p + y) * s + px * p + x) * 3;
-                        for c in 0..3 {
-                            out.push((frame[at + c] as f32 / 255.0 - MEAN[c]) / STD[c]);
-                        }
+    for py in 0..per_side {
+        for px in 0..per_side {
+            for y in 0..p {
+                for x in 0..p {
+                    let at = ((py * p + y) * s + px * p + x) * 3;
+                    for c in 0..3 {
+                        out.push((frame[at + c] as f32 / 255.0 - MEAN[c]) / STD[c]);
                     }
                 }
             }
         }
     }
-    out
 }
 
 struct Block {
@@ -311,7 +307,7 @@ impl ProgressModel {
         self.patch_embed.forward(patches)?.broadcast_add(&position)
     }
 
-    /// Logits [B, bins] for frame pairs given as input tokens: patch rows (see `patchify`) or
+    /// Logits [B, bins] for frame pairs given as input tokens: patch rows (see `patchify_into`) or
     /// the frozen encoder's pooled tokens, each frame's followed by its normalised state when
     /// the model has one (`ProgressConfig::frame_width` values a frame).
     pub fn logits(&self, current: &[f32], goal: &[f32], batch: usize) -> candle_core::Result<Tensor> {

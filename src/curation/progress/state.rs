@@ -54,9 +54,15 @@ impl std::str::FromStr for StateChoice {
     }
 }
 
+/// The dataset's numeric features, the only ones a state can come from.
+fn numeric_features(source: &dyn Source) -> Vec<&str> {
+    source.info().features.iter().filter(|f| f.kind == FeatureKind::Numeric).map(|f| f.key.as_str()).collect()
+}
+
 /// The keys `choice` names for this dataset.
 pub fn resolve_keys(source: &dyn Source, choice: &StateChoice) -> Vec<String> {
-    let numeric = |key: &str| source.info().features.iter().any(|f| f.key == key && f.kind == FeatureKind::Numeric);
+    let features = numeric_features(source);
+    let numeric = |key: &str| features.contains(&key);
     match choice {
         StateChoice::None => Vec::new(),
         StateChoice::Keys(keys) => keys.clone(),
@@ -72,7 +78,7 @@ pub fn resolve_keys(source: &dyn Source, choice: &StateChoice) -> Vec<String> {
 
 /// Every episode's state, the keys' values of each step concatenated: [episode][frame][dim].
 pub fn read_states(source: &dyn Source, keys: &[String]) -> Result<Vec<Vec<Vec<f32>>>, DriverError> {
-    let numeric: Vec<&str> = source.info().features.iter().filter(|f| f.kind == FeatureKind::Numeric).map(|f| f.key.as_str()).collect();
+    let numeric = numeric_features(source);
     if let Some(missing) = keys.iter().find(|k| !numeric.contains(&k.as_str())) {
         return Err(DriverError::new(
             &source.info().path,

@@ -5,7 +5,7 @@ use scizor_episode::{DriverError, Source};
 
 use super::frames::{self, EpisodeFrames};
 use super::dinov2::{self, Dinov2};
-use super::model::{patchify, FrozenEncoder, ProgressConfig, ProgressModel};
+use super::model::{patchify_into, FrozenEncoder, ProgressConfig, ProgressModel};
 use candle_core::Tensor;
 use crate::curation::dedup::SplitMix64;
 use crate::curation::subopt::goal_distances;
@@ -68,17 +68,14 @@ impl FrameStore {
     /// The model's input for the frames `picks` (episode, frame), batch-major: each frame's
     /// image tokens, then its state when the model has one.
     fn inputs(&self, picks: &[(usize, usize)], config: &ProgressConfig) -> Vec<f32> {
-        let image = |pick: &(usize, usize)| -> Vec<f32> {
-            match &self.features {
-                Some(features) => features[pick.0][pick.1].clone(),
-                None => patchify(&[self.episodes[pick.0].frames[pick.1].as_slice()], config),
-            }
-        };
         let mut out = Vec::with_capacity(picks.len() * config.frame_width());
-        for pick in picks {
-            out.extend(image(pick));
+        for &(episode, frame) in picks {
+            match &self.features {
+                Some(features) => out.extend_from_slice(&features[episode][frame]),
+                None => patchify_into(&self.episodes[episode].frames[frame], config, &mut out),
+            }
             if let (Some(states), true) = (&self.states, config.state.is_some()) {
-                out.extend_from_slice(&states[pick.0][pick.1]);
+                out.extend_from_slice(&states[episode][frame]);
             }
         }
         out
