@@ -149,6 +149,17 @@ fn unscored_files_are_scored_by_the_built_in_model_or_say_why_not() {
     assert_ne!(run.status, 0);
     assert!(run.stderr.contains("stateless.hdf5") && run.stderr.contains("key obs/robot0_eef_pos") && run.stderr.contains("not a numeric feature"), "{}", run.stderr);
     assert!(!rescored.exists());
+    // A demo whose state is wider than the others is named, not a crash.
+    let ragged = broken(
+        dir.path(),
+        "ragged.hdf5",
+        "for d in f['data']:\n    for k in ('subop_score', 'max_sim', 'max_sim_idx'):\n        if k in f['data'][d]: del f['data'][d][k]\ng = f['data']['demo_1']['obs']\nv = np.concatenate([g['robot0_eef_pos'][:], g['robot0_eef_pos'][:, :1]], axis=1)\ndel g['robot0_eef_pos']\ng['robot0_eef_pos'] = v",
+    );
+    let out = dir.path().join("ragged_scores.parquet");
+    let run = cli(&["score", s(&ragged), "--out", s(&out), "--train-steps", "10"]);
+    assert_ne!(run.status, 0);
+    assert!(run.stderr.contains("ragged.hdf5") && run.stderr.contains("demo_1") && run.stderr.contains("earlier episodes have 5"), "{}", run.stderr);
+    assert!(!out.exists());
 }
 
 #[test]

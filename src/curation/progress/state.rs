@@ -87,6 +87,9 @@ pub fn read_states(source: &dyn Source, keys: &[String]) -> Result<Vec<Vec<Vec<f
         .key(missing));
     }
     let names: Vec<&str> = keys.iter().map(String::as_str).collect();
+    // Values a step, fixed by the first episode: every episode must agree (an HDF5 demo can
+    // store its own shape).
+    let mut width: Option<usize> = None;
     (0..source.episodes().len())
         .map(|index| {
             let episode = source.read_columns(index, &names)?;
@@ -110,6 +113,16 @@ pub fn read_states(source: &dyn Source, keys: &[String]) -> Result<Vec<Vec<Vec<f
                 }
                 for (row, step) in rows.iter_mut().zip(values.chunks_exact(dims)) {
                     row.extend(step.iter().map(|v| *v as f32));
+                }
+            }
+            if let Some(row) = rows.first() {
+                match width {
+                    Some(w) if w != row.len() => {
+                        return Err(DriverError::new(&source.info().path, format!("progress state: {} values a step, earlier episodes have {w}", row.len()))
+                            .episode(episode_key.clone())
+                            .key(keys.join(",")));
+                    }
+                    _ => width = Some(row.len()),
                 }
             }
             if let Some(bad) = rows.iter().flatten().find(|v| !v.is_finite()) {
