@@ -3,7 +3,7 @@
 
 Usage:
   eval_defects.py LABELS.parquet SCORES.parquet [--keep-column keep] [--threshold-sweep]
-                  [--alpha 0.5] [--fractions 0.1,0.2,0.3,0.4,0.5] [--tolerance T]
+                  [--alpha 0.5] [--fractions 0.1,0.2,0.3,0.4,0.5] [--tolerance T] [--markdown-row NAME]
 
 LABELS is the table generate_defects.py writes (episode, frame, label); SCORES is the sidecar
 `scizor-convert score --out` writes (episode, frame, subop_score, ..., keep), or any table with
@@ -158,7 +158,13 @@ def main(argv=None) -> int:
     p.add_argument("--fractions", default="0.1,0.2,0.3,0.4,0.5", help="removal fractions of the sweep")
     p.add_argument("--tolerance", type=int, default=0,
                    help="also report precision counting removals within T frames of a defect as hits")
+    p.add_argument("--markdown-row", metavar="NAME",
+                   help="print one Markdown table row of the keep column instead of the JSON: NAME, defect "
+                        "share, recall of pause / back_and_forth / retry / slow / all defects, precision, "
+                        "precision within T (with --tolerance), removed fraction")
     args = p.parse_args(argv)
+    if args.markdown_row is not None and args.keep_column not in pq_columns(args.scores):
+        raise SystemExit(f"{args.scores}: --markdown-row needs the {args.keep_column!r} column")
 
     lab = read_table(args.labels, ["episode", "frame", "label"])
     for col in ("episode", "frame", "label"):
@@ -242,8 +248,32 @@ def main(argv=None) -> int:
         print("  (the none column is the share of clean frames removed)", file=sys.stderr)
         print("  AUROC vs none (mixed / unmixed): " + ", ".join(
             f"{k} {fmt(v['mixed'])}/{fmt(v['unmixed'])}" for k, v in auc.items()), file=sys.stderr)
-    print(json.dumps(result, indent=1))
+    if args.markdown_row is not None:
+        print(markdown_row(args.markdown_row, labels, result["keep"], args.tolerance))
+    else:
+        print(json.dumps(result, indent=1))
     return 0
+
+
+def pq_columns(path: str) -> list:
+    import pyarrow.parquet as pq
+
+    return pq.read_schema(path).names
+
+
+def markdown_row(name: str, labels: np.ndarray, summary: dict, tol: int) -> str:
+    """The row bench/run_defect_bench.sh and run_defect_ceiling.sh tabulate; a label the data
+    lacks is "-"."""
+    def cell(v):
+        return "-" if v is None else f"{v:.2f}"
+
+    share = float((labels != "none").mean()) if len(labels) else None
+    recalls = [summary["by_label"].get(l, {}).get("recall") for l in LABEL_ORDER[1:]]
+    cells = [name, cell(share), *map(cell, recalls), cell(summary["defect_recall"]), cell(summary["precision"])]
+    if tol > 0:
+        cells.append(cell(summary.get(f"precision_within_{tol}")))
+    cells.append("-" if summary["removed_fraction"] is None else f"{summary['removed_fraction']:.3f}")
+    return "| " + " | ".join(cells) + " |"
 
 
 if __name__ == "__main__":

@@ -23,18 +23,14 @@ rm -rf "$OUT/camera_only_scores.parquet"
 "$PY" bench/oracle_probs.py "$OUT/defects_labels.parquet" "$OUT/oracle_probs.parquet"
 "$BIN" score "$OUT/defects.hdf5" --out "$OUT/oracle_scores.parquet" --probs "$OUT/oracle_probs.parquet" --quiet > /dev/null
 row() {   # name, scores table
-    "$PY" bench/eval_defects.py "$OUT/defects_labels.parquet" "$2" 2>/dev/null | "$PY" -c "
-import json, sys
-k = json.load(sys.stdin)['keep']; b = k['by_label']
-print('| $1 | ' + ' | '.join(f\"{b[l]['recall']:.2f}\" for l in ('pause', 'back_and_forth', 'retry', 'slow')) +
-      f\" | {k['defect_recall']:.2f} | {k['precision']:.2f} | {k['removed_fraction']:.3f} |\")"
+    "$PY" bench/eval_defects.py "$OUT/defects_labels.parquet" "$2" --tolerance 20 --markdown-row "$1" 2>/dev/null
 }
 {
     echo "Command: bench/run_defect_bench.sh; machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); $(date -u +%F)"
     echo "Scoring time (train 6000 steps + predict + dedup): default $(cat "$OUT/defects_time.txt") s, camera only $(cat "$OUT/camera_only_time.txt") s"
     echo
-    echo "| scores | recall pause | recall back-and-forth | recall retry | recall slow | recall all defects | precision | removed |"
-    echo "|---|---|---|---|---|---|---|---|"
+    echo "| scores | defect share | recall pause | recall back-and-forth | recall retry | recall slow | recall all defects | precision | precision within 20 frames | removed |"
+    echo "|---|---|---|---|---|---|---|---|---|---|"
     row "default pipeline (built-in model trained on the data: camera + robot state)" "$OUT/defects_scores.parquet"
     row "camera only (--progress-state none)" "$OUT/camera_only_scores.parquet"
     row "perfect progress model (upper bound)" "$OUT/oracle_scores.parquet"

@@ -48,6 +48,17 @@ edges = [0, 0.5, 1, 2, 5, 10000]; f = 20.0; W = int(2.0 * f); lam = 0.5 ** (1 / 
 def g_of(t):
     k = next((k for k in range(5) if edges[k] <= t < edges[k + 1]), 4)
     return np.clip((t - edges[k]) / (edges[k + 1] - edges[k]) + k - 0.5, 0, 4)
+no_discount = sys.argv[3:] == ['no_discount']
+def find(node, key):
+    if isinstance(node, dict):
+        if key in node:
+            return node[key]
+        node = list(node.values())
+    for child in node if isinstance(node, list) else []:
+        hit = find(child, key)
+        if hit is not None:
+            return hit
+settings = json.loads(pq.read_schema(sys.argv[2]).metadata[b'scizor.settings'])
 by_ep = {}
 for ep, fr, p in zip(probs['episode'], probs['frame'], probs['probs']):
     by_ep.setdefault(ep, {})[fr] = p
@@ -63,12 +74,14 @@ for ep, frames in by_ep.items():
     agg = np.convolve(v, np.ones(W), 'full')[:L] / np.convolve(np.ones(L), np.ones(W), 'full')[:L]
     S = agg.copy()
     for j in range(L - 1, 1, -1):
-        S[j - 1] = agg[j - 1] + lam * S[j]
+        if not no_discount:
+            S[j - 1] = agg[j - 1] + lam * S[j]
     got = np.array([ours[ep][i] for i in range(L)])
     worst = max(worst, float(np.abs(got - S).max()))
 stall = [ours['demo_3'][i] for i in range(10, 25)]
 calm = [ours['demo_1'][i] for i in range(len(ours['demo_1']))]
-print(json.dumps({'max_abs_diff': worst, 'stall_min': min(stall), 'calm_max': max(calm)}))
+print(json.dumps({'max_abs_diff': worst, 'stall_min': min(stall), 'calm_max': max(calm),
+                  'discount': find(settings, 'discount')}))
 "#;
 
 #[test]
@@ -90,6 +103,17 @@ fn scores_from_probabilities_and_embeddings_match_numpy_and_drive_prune() {
     assert!(check["max_abs_diff"].as_f64().unwrap() < 1e-9, "{check}");
     assert!(check["stall_min"].as_f64().unwrap() > check["calm_max"].as_f64().unwrap() + 0.05, "{check}");
     assert_eq!(check["calm_max"].as_f64(), Some(0.0), "a perfect model scores 0: {check}");
+    assert_eq!(check["discount"], true, "{check}");
+
+    // --no-discount (the reference OXE scorer's --no_discount): the trailing mean alone, and
+    // the setting recorded.
+    let undiscounted = dir.path().join("undiscounted.parquet");
+    cli(&["score", s(&data), "--out", s(&undiscounted), "--probs", s(&probs), "--embeddings", s(&emb), "--clusters", "4", "--no-discount", "--quiet"])
+        .ok();
+    let flat = python_snippet(CHECK_SUBOP, &[s(&probs), s(&undiscounted), "no_discount"]).ok().json();
+    assert!(flat["max_abs_diff"].as_f64().unwrap() < 1e-9, "{flat}");
+    assert_eq!(flat["discount"], false, "{flat}");
+    assert!(flat["stall_min"].as_f64().unwrap() < check["stall_min"].as_f64().unwrap(), "{flat} vs {check}");
 
     // Dedup: exactly one of the two copies of the shared chunk is a near-duplicate, and it
     // names the other as its most similar chunk.

@@ -327,6 +327,14 @@ pub struct ScoringArgs {
     /// Discount per second
     #[arg(long, default_value_t = 0.5)]
     pub gamma: f64,
+    /// Do not discount later scores back onto earlier frames (the reference OXE scorer's
+    /// --no_discount): a stall then raises only the transitions whose 2 s windows cover it
+    #[arg(long)]
+    pub no_discount: bool,
+    /// Give every frame its own window's lag: no averaging over covering windows and no
+    /// discount (the reference OXE scorer's --no_assign)
+    #[arg(long, alias = "no-assign")]
+    pub no_aggregation: bool,
     /// Goal window in seconds
     #[arg(long, default_value_t = 2.0)]
     pub window_seconds: f64,
@@ -387,6 +395,8 @@ impl ScoringArgs {
                 gamma: self.gamma,
                 window_seconds: self.window_seconds,
                 bin_edges: if self.bins.is_empty() { REFERENCE_BIN_EDGES.to_vec() } else { self.bins.clone() },
+                aggregate: !self.no_aggregation,
+                discount: !self.no_discount,
             },
             chunk_seconds: self.chunk_seconds,
             clusters: self.clusters.unwrap_or(0),

@@ -38,11 +38,25 @@ pub struct SuboptSettings {
     pub window_seconds: f64,
     /// Bin edges in seconds, ascending; bins are [edge_k, edge_k+1).
     pub bin_edges: Vec<f64>,
+    /// Average the window scores covering each transition (the reference's default; its OXE
+    /// scorer's `--no_assign` turns this and the discount off, leaving each frame its own
+    /// window's lag).
+    pub aggregate: bool,
+    /// Discount later scores back onto earlier frames (off: the OXE scorer's `--no_discount`).
+    /// The discount is what spreads a stall's score over the ~2 s before it.
+    pub discount: bool,
 }
 
 impl Default for SuboptSettings {
     fn default() -> Self {
-        Self { variant: ScoreVariant::Reference, gamma: 0.5, window_seconds: 2.0, bin_edges: REFERENCE_BIN_EDGES.to_vec() }
+        Self {
+            variant: ScoreVariant::Reference,
+            gamma: 0.5,
+            window_seconds: 2.0,
+            bin_edges: REFERENCE_BIN_EDGES.to_vec(),
+            aggregate: true,
+            discount: true,
+        }
     }
 }
 
@@ -143,6 +157,8 @@ pub fn subopt_detailed(episodes: &[Vec<Vec<f64>>], fps: f64, settings: &SuboptSe
         return Err(SuboptError::WindowTooShort { steps: window, fps });
     }
     let lambda = settings.gamma.powf(1.0 / fps);
+    let discount = settings.aggregate && settings.discount;
+    let aggregate = |values: &[f64]| if settings.aggregate { trailing_mean(values, window) } else { values.to_vec() };
     let mut lags = episodes
         .iter()
         .enumerate()
@@ -153,11 +169,11 @@ pub fn subopt_detailed(episodes: &[Vec<Vec<f64>>], fps: f64, settings: &SuboptSe
             let mut scores = Vec::with_capacity(lags.len());
             for lag in &mut lags {
                 lag.iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0));
-                let mut s = trailing_mean(lag, window);
-                if settings.variant == ScoreVariant::Reference {
-                    discount_backward_skipping_first(&mut s, lambda);
-                } else {
-                    discount_forward(&mut s, lambda);
+                let mut s = aggregate(lag);
+                match settings.variant {
+                    _ if !discount => {}
+                    ScoreVariant::Reference => discount_backward_skipping_first(&mut s, lambda),
+                    _ => discount_forward(&mut s, lambda),
                 }
                 scores.push(s);
             }
@@ -165,8 +181,10 @@ pub fn subopt_detailed(episodes: &[Vec<Vec<f64>>], fps: f64, settings: &SuboptSe
         }
         ScoreVariant::OxeCompat => {
             let all: Vec<f64> = lags.iter().flatten().copied().collect();
-            let mut s = trailing_mean(&all, window);
-            discount_backward_skipping_first(&mut s, lambda);
+            let mut s = aggregate(&all);
+            if discount {
+                discount_backward_skipping_first(&mut s, lambda);
+            }
             let mut offset = 0;
             let scores = lags
                 .iter()
@@ -278,6 +296,30 @@ mod tests {
         // Accumulating the past: frames before the stall stay at 0, frames after it carry it.
         assert_eq!(past[10], 0.0);
         assert!(past[70] > reference[0][70]);
+    }
+
+    #[test]
+    fn without_the_discount_a_stall_raises_only_the_windows_that_cover_it() {
+        let fps = 20.0;
+        let stalled = [golden_inputs(120, fps, Some((60, 80)))];
+        let reference = subopt_scores(&stalled, fps, &SuboptSettings::default()).unwrap().remove(0);
+        let undiscounted = SuboptSettings { discount: false, ..Default::default() };
+        let windowed = subopt_scores(&stalled, fps, &undiscounted).unwrap().remove(0);
+        // The model says the windows starting at frames 60 .. 80 make no progress. Frame i
+        // averages the windows starting in i - 39 ..= i, so nothing before 60 is raised.
+        assert!(reference[40] > 0.1, "the discount raises frame 40: {}", reference[40]);
+        assert!(windowed[..60].iter().all(|v| *v == 0.0), "{:?}", &windowed[..60]);
+        assert!(windowed[60] > 0.0);
+        // The trailing mean of the window lags: frame 79 averages windows 40 .. 79, all lagging.
+        let lags = subopt_detailed(&stalled, fps, &undiscounted).unwrap().window.remove(0);
+        let mean: f64 = lags[40..80].iter().sum::<f64>() / 40.0;
+        assert!((windowed[79] - mean).abs() < 1e-12);
+        let unassigned = SuboptSettings { aggregate: false, ..Default::default() };
+        let own = subopt_scores(&stalled, fps, &unassigned).unwrap().remove(0);
+        assert_eq!(own, lags, "without aggregation a frame keeps its own window's lag");
+        // The plateau: frames 79 ..= 99 average all twenty lagging windows.
+        assert!((79..100).all(|i| (windowed[i] - windowed[79]).abs() < 1e-12));
+        assert!(windowed[100] < windowed[99] && windowed[119] == 0.0);
     }
 
     #[test]
