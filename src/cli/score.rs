@@ -26,7 +26,9 @@ dataset carries no subop_score) and chunk embeddings from --encoder or built-in 
 --encoder dinov2-base reads facebook/dinov2-base from the Hugging Face cache (nothing is
 downloaded); the default is the built-in patch embedding. A model trained here also watches the
 robot's end-effector position and gripper (or observation.state) when the dataset has them;
---progress-state none watches the camera alone, as the reference.
+--progress-state none watches the camera alone, as the reference. Scores follow the reference
+robomimic scorer; --no-discount keeps a stall from raising the 2 s before it (sharper removal,
+docs/benchmarks.md).
 
 Tables computed elsewhere:
   --probs       episode (utf8), frame (int64), probs (list of 5 floats: the progress model's
@@ -37,6 +39,7 @@ Examples:
   scizor-convert score demos.hdf5 --out scores.parquet
   scizor-convert score demos.hdf5 --out scores.parquet --train --save-model model/
   scizor-convert score other.hdf5 --out other.parquet --model model/
+  scizor-convert score demos.hdf5 --out sharp.parquet --model model/ --no-discount --alpha 0
   scizor-convert score demos.hdf5 --out scores.parquet --progress-state none
   scizor-convert score bridge/1.0.0 --out scores.parquet --encoder dinov2-base --save-model dino-model/
   scizor-convert score demos.hdf5 --out scores.parquet --probs probs.parquet --embeddings cosmos.parquet")]
