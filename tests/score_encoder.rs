@@ -2,7 +2,7 @@
 //! testdata/dinov2_tiny, whose outputs the unit tests check against transformers) drives the
 //! progress model and the chunk embedding on the real Bridge RLDS fixture (JPEG frames); the
 //! saved model scores again through `--model` with the same numbers, and with the robot state
-//! it was trained to watch.
+//! it was trained to watch; and with `--no-discount`, each score the trailing mean of its windows.
 
 mod common;
 
@@ -74,6 +74,36 @@ fn dinov2_scores_bridge_and_a_saved_model_scores_it_again() {
     let again = sidecar(&again);
     let reused: Vec<f64> = again["subop"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
     assert_eq!(reused, subop);
+
+    // The same model with --no-discount: on the real frames each score is the trailing mean
+    // of the window scores covering it (Bridge at 5 Hz: W = 10), and the discount is off.
+    let flat = dir.path().join("flat.parquet");
+    cli(&["score", s(&bridge), "--out", s(&flat), "--model", s(&model), "--no-discount", "--quiet"]).ok();
+    let check = python_snippet(
+        r#"
+import sys, json, numpy as np, pyarrow.parquet as pq
+t = pq.read_table(sys.argv[1])
+meta = json.loads(t.schema.metadata[b'scizor.settings'])
+ep, v, s = (t.column(c).to_pylist() for c in ('episode', 'window_score', 'subop_score'))
+worst, start = 0.0, 0
+while start < len(ep):
+    end = start
+    while end < len(ep) and ep[end] == ep[start]:
+        end += 1
+    w = np.array(v[start:end])
+    mean = [w[max(0, i - 9):i + 1].mean() for i in range(end - start)]
+    worst = max(worst, float(np.abs(np.array(s[start:end]) - mean).max()))
+    start = end
+print(json.dumps({'worst': worst, 'discount': meta['scoring']['subopt']['discount'], 'subop': s}))
+"#,
+        &[s(&flat)],
+    )
+    .ok()
+    .json();
+    assert!(check["worst"].as_f64().unwrap() < 1e-12, "{}", check["worst"]);
+    assert_eq!(check["discount"], false);
+    let undiscounted: Vec<f64> = check["subop"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert!(undiscounted.iter().zip(&subop).any(|(a, b)| (a - b).abs() > 1e-9), "the discount changed nothing");
 }
 
 #[test]
