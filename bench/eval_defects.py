@@ -163,8 +163,6 @@ def main(argv=None) -> int:
                         "share, recall of pause / back_and_forth / retry / slow / all defects, precision, "
                         "precision within T (with --tolerance), removed fraction")
     args = p.parse_args(argv)
-    if args.markdown_row is not None and args.keep_column not in pq_columns(args.scores):
-        raise SystemExit(f"{args.scores}: --markdown-row needs the {args.keep_column!r} column")
 
     lab = read_table(args.labels, ["episode", "frame", "label"])
     for col in ("episode", "frame", "label"):
@@ -175,6 +173,8 @@ def main(argv=None) -> int:
         if col not in sc:
             raise SystemExit(f"{args.scores}: no column {col!r}")
     have_keep = args.keep_column in sc
+    if args.markdown_row is not None and not have_keep:
+        raise SystemExit(f"{args.scores}: --markdown-row needs the {args.keep_column!r} column")
     if not have_keep and not args.threshold_sweep:
         raise SystemExit(f"{args.scores}: no column {args.keep_column!r} (and no --threshold-sweep)")
     if args.threshold_sweep and "subop_score" not in sc:
@@ -253,12 +253,6 @@ def main(argv=None) -> int:
     else:
         print(json.dumps(result, indent=1))
     return 0
-
-
-def pq_columns(path: str) -> list:
-    import pyarrow.parquet as pq
-
-    return pq.read_schema(path).names
 
 
 def markdown_row(name: str, labels: np.ndarray, summary: dict, tol: int) -> str:

@@ -4,12 +4,7 @@
 # progress model trained on it, watching the camera and the robot state, built-in chunk
 # embeddings, robomimic preset), with the camera alone, and with a perfect progress model
 # (bench/oracle_probs.py) as the upper bound, then evaluates each (bench/eval_defects.py). Results: bench/out/defects_results.md.
-set -euo pipefail
-cd "$(dirname "$0")/.."
-scripts/install-deps.sh
-cargo build --release --quiet
-BIN=target/release/scizor-convert
-PY=target/venv/bin/python
+source "$(dirname "$0")/prologue.sh"
 OUT=bench/out
 mkdir -p "$OUT"
 [ -f "$OUT/defects.hdf5" ] || "$PY" bench/generate_defects.py --out "$OUT/defects.hdf5" --labels "$OUT/defects_labels.parquet"
