@@ -18,11 +18,14 @@ use scizor_convert::curation::dedup::SplitMix64;
 use scizor_convert::curation::progress::dinov2::Dinov2;
 use scizor_convert::curation::progress::frames::EpisodeFrames;
 use scizor_convert::curation::progress::train::encode_frames;
-use scizor_convert::curation::progress::{predict_probabilities, FrameStore, FrozenEncoder, ProgressConfig, ProgressModel};
+use scizor_convert::curation::progress::{
+    predict_probabilities, FrameStore, FrozenEncoder, ProgressConfig, ProgressModel,
+};
 use scizor_convert::curation::subopt::REFERENCE_BIN_EDGES;
 
 /// (name, hidden, layers, heads) of facebook/dinov2-{small,base,large}.
-const SHAPES: [(&str, usize, usize, usize); 3] = [("small", 384, 12, 6), ("base", 768, 12, 12), ("large", 1024, 24, 16)];
+const SHAPES: [(&str, usize, usize, usize); 3] =
+    [("small", 384, 12, 6), ("base", 768, 12, 12), ("large", 1024, 24, 16)];
 
 fn write_random_model(dir: &Path, hidden: usize, layers: usize, heads: usize) -> candle_core::Result<()> {
     if dir.join("model.safetensors").exists() {
@@ -48,7 +51,12 @@ fn write_random_model(dir: &Path, hidden: usize, layers: usize, heads: usize) ->
     t.insert("embeddings.patch_embeddings.projection.bias".to_string(), r(&[hidden])?);
     for i in 0..layers {
         let p = format!("encoder.layer.{i}");
-        for name in ["attention.attention.query", "attention.attention.key", "attention.attention.value", "attention.output.dense"] {
+        for name in [
+            "attention.attention.query",
+            "attention.attention.key",
+            "attention.attention.value",
+            "attention.output.dense",
+        ] {
             t.insert(format!("{p}.{name}.weight"), r(&[hidden, hidden])?);
             t.insert(format!("{p}.{name}.bias"), r(&[hidden])?);
         }
@@ -84,7 +92,11 @@ fn line(encoder: &str, stage: &str, size: usize, count: usize, seconds: f64) {
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let get = |flag: &str, default: &str| -> String {
-        args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)).cloned().unwrap_or_else(|| default.to_string())
+        args.iter()
+            .position(|a| a == flag)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+            .unwrap_or_else(|| default.to_string())
     };
     let models = PathBuf::from(get("--models", "bench/out/encoders"));
     let count: usize = get("--frames", "64").parse()?;
@@ -107,7 +119,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let dir = models.join(format!("dinov2-{name}-random"));
         write_random_model(&dir, *hidden, *layers, *heads)?;
         let encoder = Dinov2::load(&dir, &Device::Cpu)?;
-        let setup = FrozenEncoder { folder: dir.display().to_string(), dinov2: encoder.config.clone(), image_size: size, pool: 4 };
+        let setup = FrozenEncoder {
+            folder: dir.display().to_string(),
+            dinov2: encoder.config.clone(),
+            image_size: size,
+            pool: 4,
+        };
         encode_frames(&encoder, &input[..16.min(count)], &setup)?;
         let start = Instant::now();
         let tokens = encode_frames(&encoder, &input, &setup)?;
@@ -117,7 +134,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let predictor = ProgressModel::seeded(config, 0, &Device::Cpu)?;
         let repeated: Vec<Vec<f32>> = tokens.iter().cycle().take(count * 8).cloned().collect();
         let episodes = vec![EpisodeFrames { size: 32, frames: vec![Vec::new(); repeated.len()] }];
-        let store = FrameStore { features: Some(vec![repeated]), token_width: *hidden, ..FrameStore::from_frames(episodes, 20.0) };
+        let store = FrameStore {
+            features: Some(vec![repeated]),
+            token_width: *hidden,
+            ..FrameStore::from_frames(episodes, 20.0)
+        };
         predict_probabilities(&predictor, &store, window)?;
         let start = Instant::now();
         predict_probabilities(&predictor, &store, window)?;

@@ -49,8 +49,16 @@ fn read_npy(path: &str) -> Result<Vec<Vec<f32>>, String> {
         return Err(format!("{path}: Fortran order is not supported"));
     }
     let shape = field("shape")?;
-    let shape = shape.strip_prefix('(').and_then(|s| s.split(')').next()).ok_or_else(|| format!("{path}: bad shape in {header}"))?;
-    let dims: Vec<usize> = shape.split(',').map(str::trim).filter(|s| !s.is_empty()).map(|s| s.parse().map_err(|_| format!("{path}: bad shape {shape}"))).collect::<Result<_, _>>()?;
+    let shape = shape
+        .strip_prefix('(')
+        .and_then(|s| s.split(')').next())
+        .ok_or_else(|| format!("{path}: bad shape in {header}"))?;
+    let dims: Vec<usize> = shape
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse().map_err(|_| format!("{path}: bad shape {shape}")))
+        .collect::<Result<_, _>>()?;
     let [rows, cols] = dims[..] else {
         return Err(format!("{path}: expected a 2-D array, shape ({shape})"));
     };
@@ -70,7 +78,8 @@ fn main() {
     let (mut k, mut iterations, mut seed) = (1000usize, 20usize, 1234u64);
     let mut it = args.iter();
     while let Some(a) = it.next() {
-        let mut value = || it.next().unwrap_or_else(|| panic!("{usage}")).parse::<u64>().unwrap_or_else(|_| panic!("{usage}"));
+        let mut value =
+            || it.next().unwrap_or_else(|| panic!("{usage}")).parse::<u64>().unwrap_or_else(|_| panic!("{usage}"));
         match a.as_str() {
             "--k" => k = value() as usize,
             "--iterations" => iterations = value() as usize,

@@ -119,7 +119,10 @@ impl PendingOutput {
     }
 
     fn io_error(&self, e: std::io::Error) -> OutputError {
-        OutputError::Io { path: self.target.display().to_string(), message: format!("cannot move the output into place: {e}") }
+        OutputError::Io {
+            path: self.target.display().to_string(),
+            message: format!("cannot move the output into place: {e}"),
+        }
     }
 }
 
@@ -144,9 +147,9 @@ impl Drop for PendingOutput {
 pub fn size_on_disk(path: &Path) -> u64 {
     match std::fs::metadata(path) {
         Ok(m) if m.is_file() => m.len(),
-        Ok(m) if m.is_dir() => std::fs::read_dir(path)
-            .map(|entries| entries.flatten().map(|e| size_on_disk(&e.path())).sum())
-            .unwrap_or(0),
+        Ok(m) if m.is_dir() => {
+            std::fs::read_dir(path).map(|entries| entries.flatten().map(|e| size_on_disk(&e.path())).sum()).unwrap_or(0)
+        }
         _ => 0,
     }
 }

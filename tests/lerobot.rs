@@ -42,7 +42,8 @@ pq.write_table(pa.table(rows), out)
     .ok();
 }
 
-const PRUNE_FLAGS: &[&str] = &["--subop-threshold", "0.5", "--dedup-threshold", "2", "--history", "1", "--horizon", "1", "--quiet"];
+const PRUNE_FLAGS: &[&str] =
+    &["--subop-threshold", "0.5", "--dedup-threshold", "2", "--history", "1", "--horizon", "1", "--quiet"];
 
 #[test]
 fn v30_fixture_reads_with_pyarrow_values_and_validate_names_its_contradictions() {
@@ -93,7 +94,11 @@ fn v21_av1_fixture_migrates_to_v30_with_every_frame_decoding_and_the_video_strea
     let dir = tempfile::tempdir().unwrap();
     let refused = cli(&["convert", s(&root), s(&dir.path().join("refused")), "--to", "lerobot", "--quiet"]);
     assert_ne!(refused.status, 0);
-    assert!(refused.stderr.contains("episode_000000.parquet") && refused.stderr.contains("episode 0"), "{}", refused.stderr);
+    assert!(
+        refused.stderr.contains("episode_000000.parquet") && refused.stderr.contains("episode 0"),
+        "{}",
+        refused.stderr
+    );
     assert!(common::listing(dir.path()).is_empty(), "a failed conversion left {:?}", common::listing(dir.path()));
 
     let out = dir.path().join("g1_v30");
@@ -175,7 +180,11 @@ print("ok")
     let pruned = dir.path().join("pruned");
     let summary = cli(&["prune", s(&out), s(&pruned), "--train-steps", "100", "--json"]).ok().json();
     let origin = summary["scores"].as_str().unwrap();
-    assert!(origin.contains("progress model trained here (100 steps") && origin.contains("camera observation/agentview_image"), "{origin}");
+    assert!(
+        origin.contains("progress model trained here (100 steps")
+            && origin.contains("camera observation/agentview_image"),
+        "{origin}"
+    );
     assert!(origin.contains("dedup from built-in thumbnails of observation/agentview_image (23 chunks"), "{origin}");
     let kept = summary["transitions_kept"].as_u64().unwrap();
     assert!(kept > 0 && kept < 557, "{summary}");
@@ -187,7 +196,17 @@ print("ok")
 fn pruning_v30_cuts_inside_episodes_without_touching_a_video_byte() {
     let dir = tempfile::tempdir().unwrap();
     let full = dir.path().join("full");
-    cli(&["convert", s(&testdata("robomimic_small.hdf5")), s(&full), "--to", "lerobot", "--vcodec", "libx264", "--quiet"]).ok();
+    cli(&[
+        "convert",
+        s(&testdata("robomimic_small.hdf5")),
+        s(&full),
+        "--to",
+        "lerobot",
+        "--vcodec",
+        "libx264",
+        "--quiet",
+    ])
+    .ok();
     let scores = dir.path().join("scores.parquet");
     cut_scores(&full, &scores);
     let pruned = dir.path().join("pruned");
@@ -244,8 +263,19 @@ print("ok")
 fn v21_output_and_its_pruning_pass_the_checks_with_per_episode_videos() {
     let dir = tempfile::tempdir().unwrap();
     let full = dir.path().join("v21");
-    cli(&["convert", s(&testdata("robomimic_small.hdf5")), s(&full), "--to", "lerobot", "--lerobot-version", "v2.1", "--vcodec", "libx264", "--quiet"])
-        .ok();
+    cli(&[
+        "convert",
+        s(&testdata("robomimic_small.hdf5")),
+        s(&full),
+        "--to",
+        "lerobot",
+        "--lerobot-version",
+        "v2.1",
+        "--vcodec",
+        "libx264",
+        "--quiet",
+    ])
+    .ok();
     let report = check(&full, &["--expect-episodes", "12"]);
     assert_eq!(report["codebase_version"], "v2.1");
     assert!(full.join("meta/episodes_stats.jsonl").is_file() && full.join("meta/tasks.jsonl").is_file());
@@ -259,7 +289,8 @@ fn v21_output_and_its_pruning_pass_the_checks_with_per_episode_videos() {
     let scores = dir.path().join("scores.parquet");
     cut_scores(&v30, &scores);
     let pruned = dir.path().join("pruned");
-    let mut args = vec!["prune", s(&full), s(&pruned), "--scores", s(&scores), "--lerobot-version", "v2.1", "--vcodec", "libx264"];
+    let mut args =
+        vec!["prune", s(&full), s(&pruned), "--scores", s(&scores), "--lerobot-version", "v2.1", "--vcodec", "libx264"];
     args.extend_from_slice(PRUNE_FLAGS);
     cli(&args).ok();
     let report = check(&pruned, &[]);

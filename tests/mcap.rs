@@ -4,7 +4,6 @@
 
 mod common;
 
-
 use common::{cli, fixture, s, Run};
 use serde_json::json;
 
@@ -65,9 +64,18 @@ fn convert_mcap_to_mcap_keeps_every_record_as_python_mcap_reads_it() {
             // not the event type; our decoder expands them, tests/ros2_decode.rs): there the
             // output must fail as the input does, everywhere else decode in full.
             let (before, after) = (mcap_check(&["decode", s(&input)]), mcap_check(&["decode", s(&output)]));
-            assert_eq!((before.status, before.stdout.clone()), (after.status, after.stdout), "{name}: {}", after.stderr);
+            assert_eq!(
+                (before.status, before.stdout.clone()),
+                (after.status, after.stdout),
+                "{name}: {}",
+                after.stderr
+            );
             if before.status != 0 {
-                assert!(before.stderr.contains("_Event"), "{name}: only service events fail in mcap_ros2: {}", before.stderr);
+                assert!(
+                    before.stderr.contains("_Event"),
+                    "{name}: only service events fail in mcap_ros2: {}",
+                    before.stderr
+                );
                 undecodable += 1;
             }
         }
@@ -76,7 +84,8 @@ fn convert_mcap_to_mcap_keeps_every_record_as_python_mcap_reads_it() {
     // Empty channels survive: only_topics has three channels, one with messages.
     let out = dir.path().join("8.mcap");
     let info = cli(&["info", s(&out), "--json"]).ok().json();
-    let counts: Vec<u64> = info["topics"].as_array().unwrap().iter().map(|t| t["message_count"].as_u64().unwrap()).collect();
+    let counts: Vec<u64> =
+        info["topics"].as_array().unwrap().iter().map(|t| t["message_count"].as_u64().unwrap()).collect();
     assert_eq!(counts.len(), 3);
     assert_eq!(counts.iter().sum::<u64>(), 7);
 }
@@ -119,7 +128,9 @@ fn a_mapping_makes_episodes_of_topics_aligned_to_the_reference_ticks() {
     common::interop("check_rlds.py", &["dump", s(&out.join("rosbag2_2025_09_10_13_03_56_0/1.0.0")), s(&dump)]).ok();
     let dump: serde_json::Value = serde_json::from_slice(&std::fs::read(&dump).unwrap()).unwrap();
     let steps = &dump["episodes"][0]["steps"];
-    let first = |key: &str| -> Vec<f64> { steps[key]["values"].as_array().unwrap()[..4].iter().map(|v| v.as_f64().unwrap()).collect() };
+    let first = |key: &str| -> Vec<f64> {
+        steps[key]["values"].as_array().unwrap()[..4].iter().map(|v| v.as_f64().unwrap()).collect()
+    };
     assert_eq!(first("observation/state"), vec![0.0, 1.3f32 as f64, -0.2f32 as f64, 0.1f32 as f64]);
     assert_eq!(first("observation/effort"), vec![2.0, 4.5, 1.2f32 as f64, 0.5]);
 
@@ -157,8 +168,20 @@ fn a_pruned_recording_drops_every_topics_messages_in_removed_ranges_and_keeps_th
     let out = dir.path().join("pruned.mcap");
     let plan = dir.path().join("plan.json");
     let run = cli(&[
-        "prune", s(&input), s(&out), "--mapping", s(&mapping), "--scores", s(&scores), "--subop-threshold", "0.5",
-        "--alpha", "0", "--plan-out", s(&plan), "--json",
+        "prune",
+        s(&input),
+        s(&out),
+        "--mapping",
+        s(&mapping),
+        "--scores",
+        s(&scores),
+        "--subop-threshold",
+        "0.5",
+        "--alpha",
+        "0",
+        "--plan-out",
+        s(&plan),
+        "--json",
     ])
     .ok()
     .json();
@@ -196,7 +219,8 @@ fn json_channels_feed_features_and_bad_messages_are_errors_or_skipped() {
     // A field that some messages lack: an error naming the topic and log time, or, with
     // --skip-bad-messages, those messages are left out and counted.
     std::fs::write(&mapping, "[time]\nfps = 5.0\nmax_age_ms = 10000\n[features]\n\"observation/missing\" = { topic = \"mouse\", field = \"clientZ\" }\n").unwrap();
-    let run = cli(&["convert", s(&input), s(&dir.path().join("bad.hdf5")), "--mapping", s(&mapping), "--to", "robomimic"]);
+    let run =
+        cli(&["convert", s(&input), s(&dir.path().join("bad.hdf5")), "--mapping", s(&mapping), "--to", "robomimic"]);
     assert_eq!(run.status, 1);
     assert!(run.stderr.contains("no field \"clientZ\""), "{}", run.stderr);
     std::fs::write(&mapping, "[time]\nfps = 5.0\nmax_age_ms = 10000\n[features]\n\"observation/x\" = { topic = \"mouse\", field = \"clientX\" }\n\"observation/missing\" = { topic = \"mouse\", field = \"clientZ\" }\n").unwrap();
@@ -237,7 +261,12 @@ fn without_an_action_topic_the_action_comes_from_end_effector_pose_deltas() {
     let dump = dir.path().join("dump.json");
     common::interop("check_rlds.py", &["dump", s(&out.join("poses/1.0.0")), s(&dump)]).ok();
     let dump: serde_json::Value = serde_json::from_slice(&std::fs::read(&dump).unwrap()).unwrap();
-    let action: Vec<f64> = dump["episodes"][0]["steps"]["action"]["values"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let action: Vec<f64> = dump["episodes"][0]["steps"]["action"]["values"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
     assert_eq!(action.len(), 19 * 7);
     for t in 0..18 {
         let a = &action[t * 7..t * 7 + 7];
@@ -254,15 +283,35 @@ fn a_recording_converts_to_lerobot_that_passes_the_lerobot_checks() {
     let dir = tempfile::tempdir().unwrap();
     let (recording, mapping) = poses_recording(dir.path());
     let out = dir.path().join("lerobot");
-    cli(&["convert", s(&recording), s(&out), "--mapping", s(&mapping), "--to", "lerobot", "--language", "pick the cube", "--quiet"]).ok();
-    let run = common::interop("check_lerobot.py", &["check", s(&out), "--expect-episodes", "1", "--expect-frames", "19"]);
+    cli(&[
+        "convert",
+        s(&recording),
+        s(&out),
+        "--mapping",
+        s(&mapping),
+        "--to",
+        "lerobot",
+        "--language",
+        "pick the cube",
+        "--quiet",
+    ])
+    .ok();
+    let run =
+        common::interop("check_lerobot.py", &["check", s(&out), "--expect-episodes", "1", "--expect-frames", "19"]);
     assert_eq!(run.status, 0, "{}\n{}", run.stdout, run.stderr);
-    let info: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap()).unwrap();
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap()).unwrap();
     assert_eq!(info["fps"], 10);
     assert_eq!(info["features"]["action"]["shape"], json!([7]));
     assert!(info["features"]["observation.eef_pose"].is_object(), "{}", info["features"]);
-    let action = common::interop("check_lerobot.py", &["dump", s(&out), "--episode", "0", "--column", "action"]).ok().json();
-    let first = action["values"].as_array().unwrap()[0].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect::<Vec<_>>();
+    let action =
+        common::interop("check_lerobot.py", &["dump", s(&out), "--episode", "0", "--column", "action"]).ok().json();
+    let first = action["values"].as_array().unwrap()[0]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect::<Vec<_>>();
     assert!((first[0] - 0.01).abs() < 1e-6 && (first[5] - 0.1).abs() < 1e-5, "{first:?}");
     let tasks = common::python_snippet(
         "import sys, pyarrow.parquet as pq; print(pq.read_table(sys.argv[1]).column('__index_level_0__').to_pylist())",
@@ -309,7 +358,10 @@ fn episodes_of_any_format_export_to_a_ros2_recording_foxglove_can_show() {
     }
     let first = &summary["first_joint_states"]["/actions"];
     assert_eq!(first["log_time"], 0);
-    assert_eq!(first["name"], json!(["actions/0", "actions/1", "actions/2", "actions/3", "actions/4", "actions/5", "actions/6"]));
+    assert_eq!(
+        first["name"],
+        json!(["actions/0", "actions/1", "actions/2", "actions/3", "actions/4", "actions/5", "actions/6"])
+    );
     assert_eq!(first["velocity"], json!([]));
     let expected = common::python_snippet(
         "import h5py, json, sys; print(json.dumps([float(v) for v in h5py.File(sys.argv[1], 'r')['data/demo_0/actions'][0]]))",
@@ -319,7 +371,8 @@ fn episodes_of_any_format_export_to_a_ros2_recording_foxglove_can_show() {
     .json();
     assert_eq!(first["position"], expected);
     let metadata = summary["metadata"].as_array().unwrap();
-    let episodes: Vec<&serde_json::Value> = metadata.iter().filter(|m| m["name"] == "scizor_episode").map(|m| &m["metadata"]).collect();
+    let episodes: Vec<&serde_json::Value> =
+        metadata.iter().filter(|m| m["name"] == "scizor_episode").map(|m| &m["metadata"]).collect();
     assert_eq!(episodes.len(), 12);
     assert_eq!(metadata.iter().filter(|m| m["name"] == "scizor_dataset").count(), 1);
     // episodes follow one another with a 1 s gap, frames over the whole of each source episode
@@ -327,7 +380,8 @@ fn episodes_of_any_format_export_to_a_ros2_recording_foxglove_can_show() {
     let mut previous_end: Option<u64> = None;
     for (i, e) in episodes.iter().enumerate() {
         assert_eq!(e["index"], i.to_string());
-        let (start, end): (u64, u64) = (e["start_ns"].as_str().unwrap().parse().unwrap(), e["end_ns"].as_str().unwrap().parse().unwrap());
+        let (start, end): (u64, u64) =
+            (e["start_ns"].as_str().unwrap().parse().unwrap(), e["end_ns"].as_str().unwrap().parse().unwrap());
         assert_eq!(start, previous_end.map_or(0, |p| p + 1_000_000_000));
         assert!(end > start);
         assert_eq!(e["source_start"], "0");
@@ -358,7 +412,13 @@ fn mapping_flags_make_episodes_alone_or_over_a_mapping_file() {
     let input = fixture(RERUN);
     // Flags alone: the same episodes as the joints mapping file of the test above.
     let info = cli(&[
-        "info", s(&input), "--map", "observation/state=/joint_state:position", "--map-reference-topic", "/joint_state", "--json",
+        "info",
+        s(&input),
+        "--map",
+        "observation/state=/joint_state:position",
+        "--map-reference-topic",
+        "/joint_state",
+        "--json",
     ])
     .ok()
     .json();
@@ -368,9 +428,20 @@ fn mapping_flags_make_episodes_alone_or_over_a_mapping_file() {
     // Over a file: the flag's time base replaces the file's, the flag's feature is added.
     let dir = tempfile::tempdir().unwrap();
     let mapping = dir.path().join("fixed.toml");
-    std::fs::write(&mapping, "[time]\nfps = 2.0\n[features]\n\"observation/state\" = { topic = \"/joint_state\", field = \"position\" }\n").unwrap();
+    std::fs::write(
+        &mapping,
+        "[time]\nfps = 2.0\n[features]\n\"observation/state\" = { topic = \"/joint_state\", field = \"position\" }\n",
+    )
+    .unwrap();
     let over = cli(&[
-        "info", s(&input), "--mapping", s(&mapping), "--map-reference-topic", "/joint_state", "--map", "observation/effort=/joint_state:effort",
+        "info",
+        s(&input),
+        "--mapping",
+        s(&mapping),
+        "--map-reference-topic",
+        "/joint_state",
+        "--map",
+        "observation/effort=/joint_state:effort",
         "--json",
     ])
     .ok()
@@ -388,7 +459,14 @@ fn mapping_flags_make_episodes_alone_or_over_a_mapping_file() {
     let middle = first + (last - first) / 2;
     let ranges = format!("ranges:{first}-{middle},{middle}-{}", last + 1);
     let split = cli(&[
-        "info", s(&input), "--map", "observation/state=/joint_state:position", "--map-reference-topic", "/joint_state", "--map-episodes", &ranges,
+        "info",
+        s(&input),
+        "--map",
+        "observation/state=/joint_state:position",
+        "--map-reference-topic",
+        "/joint_state",
+        "--map-episodes",
+        &ranges,
         "--json",
     ])
     .ok()
@@ -397,19 +475,42 @@ fn mapping_flags_make_episodes_alone_or_over_a_mapping_file() {
     assert_eq!(lengths.len(), 2, "{split}");
     assert_eq!(lengths.iter().sum::<u64>(), 15);
     assert!(lengths.iter().all(|l| *l >= 5), "{lengths:?}");
-    let bad = cli(&["info", s(&input), "--map", "observation/state=/joint_state:position", "--map-fps", "2", "--map-episodes", "ranges:9-3"]);
+    let bad = cli(&[
+        "info",
+        s(&input),
+        "--map",
+        "observation/state=/joint_state:position",
+        "--map-fps",
+        "2",
+        "--map-episodes",
+        "ranges:9-3",
+    ]);
     assert_eq!(bad.status, 1);
     assert!(bad.stderr.contains("range 9-3 is empty"), "{}", bad.stderr);
     // The action from poses by flag, as the [action] table of the poses mapping gives it.
     let (recording, _) = poses_recording(dir.path());
     let info = cli(&[
-        "info", s(&recording), "--map", "observation/eef_pose=/eef_pose:pose", "--map", "observation/gripper=/gripper:data", "--map-fps", "10",
-        "--map-max-age-ms", "150", "--map-action-from-pose", "observation/eef_pose", "--map-action-gripper", "observation/gripper", "--json",
+        "info",
+        s(&recording),
+        "--map",
+        "observation/eef_pose=/eef_pose:pose",
+        "--map",
+        "observation/gripper=/gripper:data",
+        "--map-fps",
+        "10",
+        "--map-max-age-ms",
+        "150",
+        "--map-action-from-pose",
+        "observation/eef_pose",
+        "--map-action-gripper",
+        "observation/gripper",
+        "--json",
     ])
     .ok()
     .json();
     assert_eq!(info["episode_lengths"], json!([19]));
-    let action = info["features"].as_array().unwrap().iter().find(|f| f["key"] == "action").expect("an action feature").clone();
+    let action =
+        info["features"].as_array().unwrap().iter().find(|f| f["key"] == "action").expect("an action feature").clone();
     assert_eq!(action["step_shape"], json!([7]), "{action}");
 }
 

@@ -32,9 +32,8 @@ const TABLE_KEYS: [&str; 10] = [
 
 /// Debian's chromium (or SCIZOR_CHROMIUM). Missing is a failure, not a skip.
 fn chromium() -> PathBuf {
-    let path = std::env::var_os("SCIZOR_CHROMIUM")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"));
+    let path =
+        std::env::var_os("SCIZOR_CHROMIUM").map(PathBuf::from).unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"));
     assert!(
         path.exists(),
         "{} not found: the report tests load the page in a real headless browser. \
@@ -81,7 +80,10 @@ fn headless(page: &Path, extra: &[String], work: &Path) -> String {
         if Instant::now() > deadline {
             let _ = child.kill();
             let _ = child.wait();
-            panic!("chromium did not finish in 120 s on {url}:\n{}", std::fs::read_to_string(&stderr_path).unwrap_or_default());
+            panic!(
+                "chromium did not finish in 120 s on {url}:\n{}",
+                std::fs::read_to_string(&stderr_path).unwrap_or_default()
+            );
         }
         std::thread::sleep(Duration::from_millis(50));
     };
@@ -132,7 +134,10 @@ fn attributes(mut text: &str) -> HashMap<String, String> {
         if let Some(value) = text.strip_prefix("=\"") {
             let end = value.find('"').expect("unterminated attribute");
             let raw = &value[..end];
-            map.insert(name, raw.replace("&quot;", "\"").replace("&lt;", "<").replace("&gt;", ">").replace("&amp;", "&"));
+            map.insert(
+                name,
+                raw.replace("&quot;", "\"").replace("&lt;", "<").replace("&gt;", ">").replace("&amp;", "&"),
+            );
             text = &value[end + 1..];
         } else {
             map.insert(name, String::new());
@@ -228,7 +233,9 @@ fn assert_thumbnails_are_pngs(dom: &str) -> usize {
     let images: Vec<_> = tags(dom, "img").into_iter().filter(|t| has_class(t, "thumb")).collect();
     for img in &images {
         let src = &img["src"];
-        let data = src.strip_prefix("data:image/png;base64,").unwrap_or_else(|| panic!("not a PNG data URI: {}", &src[..40.min(src.len())]));
+        let data = src
+            .strip_prefix("data:image/png;base64,")
+            .unwrap_or_else(|| panic!("not a PNG data URI: {}", &src[..40.min(src.len())]));
         let bytes = base64::engine::general_purpose::STANDARD.decode(data).expect("base64");
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "PNG signature");
         let decoded = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png).expect("decodes as PNG");
@@ -256,7 +263,8 @@ fn report_of_in_file_scores_renders_in_chromium_and_matches_prune() {
     // A timeline for every episode (12 <= 50), in dataset order.
     let info = cli(&["info", s(&testdata(SMALL)), "--json"]).ok().json();
     let keys: Vec<&str> = info["episode_keys"].as_array().unwrap().iter().map(|k| k.as_str().unwrap()).collect();
-    let timelines: Vec<&str> = svgs.iter().filter(|t| has_class(t, "timeline")).map(|t| t["data-episode"].as_str()).collect();
+    let timelines: Vec<&str> =
+        svgs.iter().filter(|t| has_class(t, "timeline")).map(|t| t["data-episode"].as_str()).collect();
     assert_eq!(timelines, keys);
     assert_eq!(n(&r.summary, "timelines"), 12);
     // Shaded removed ranges cover exactly the removed transitions (ranges are [start, end)).
@@ -284,7 +292,11 @@ fn report_of_in_file_scores_renders_in_chromium_and_matches_prune() {
     // A screenshot of the page as a researcher sees it.
     let shot = dir.path().join("report.png");
     let page = dir.path().join("report.html");
-    headless(&page, &[format!("--screenshot={}", shot.display()), "--window-size=1280,4000".into(), "--hide-scrollbars".into()], dir.path());
+    headless(
+        &page,
+        &[format!("--screenshot={}", shot.display()), "--window-size=1280,4000".into(), "--hide-scrollbars".into()],
+        dir.path(),
+    );
     let png = image::open(&shot).expect("chromium wrote a PNG screenshot").to_rgb8();
     assert_eq!((png.width(), png.height()), (1280, 4000));
     // Not blank: the page has many colours (figures, thumbnails), not one background.
@@ -301,8 +313,18 @@ fn report_of_in_file_scores_renders_in_chromium_and_matches_prune() {
 fn explicit_thresholds_and_chunking_give_prunes_decision_with_context() {
     let dir = tempfile::tempdir().unwrap();
     let options = [
-        "--subop-remove", "0.2", "--dedup-threshold", "0.99", "--alpha", "0.3",
-        "--history", "2", "--horizon", "4", "--merge-gap", "1",
+        "--subop-remove",
+        "0.2",
+        "--dedup-threshold",
+        "0.99",
+        "--alpha",
+        "0.3",
+        "--history",
+        "2",
+        "--horizon",
+        "4",
+        "--merge-gap",
+        "1",
     ];
     let r = render(dir.path(), &options, &["--thumbnails", "3"]);
     assert_table_matches_prune(&r);
@@ -311,7 +333,11 @@ fn explicit_thresholds_and_chunking_give_prunes_decision_with_context() {
     // Context frames are marked on the timelines, one dot each (every episode is scored and shown).
     let dots = tags(&r.dom, "circle").into_iter().filter(|t| has_class(t, "context")).count() as u64;
     assert_eq!(dots, context);
-    assert_eq!(tags(&r.dom, "td").iter().find(|t| t.get("data-key").map(String::as_str) == Some("dedup_threshold")).unwrap()["data-value"], "0.99");
+    assert_eq!(
+        tags(&r.dom, "td").iter().find(|t| t.get("data-key").map(String::as_str) == Some("dedup_threshold")).unwrap()
+            ["data-value"],
+        "0.99"
+    );
     assert!(r.dom.contains("history H = 2, action chunk K = 4, merge gap 1"));
     assert_eq!(tags(&r.dom, "div").into_iter().filter(|t| has_class(t, "strip")).count(), 3);
     assert!(assert_thumbnails_are_pngs(&r.dom) >= 3);
@@ -356,7 +382,14 @@ fn an_existing_report_needs_force_and_a_failed_run_leaves_nothing() {
 #[test]
 fn help_shows_examples_and_the_shared_options() {
     let help = cli(&["report", "--help"]).ok().stdout;
-    for needle in ["Examples:", "scizor-convert report demos.hdf5 --out report.html", "--subop-remove", "--history", "--scores", "--thumbnails"] {
+    for needle in [
+        "Examples:",
+        "scizor-convert report demos.hdf5 --out report.html",
+        "--subop-remove",
+        "--history",
+        "--scores",
+        "--thumbnails",
+    ] {
         assert!(help.contains(needle), "{needle} missing from:\n{help}");
     }
     let top = cli(&["--help"]).ok().stdout;

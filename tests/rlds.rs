@@ -74,11 +74,15 @@ fn our_dump(path: &Path) -> Value {
         }
         let mut metadata = serde_json::Map::new();
         for (key, value) in &episode.values {
-            metadata.insert(key.trim_start_matches("episode_metadata/").to_string(), numeric_json(value, value.step_shape.clone()));
+            metadata.insert(
+                key.trim_start_matches("episode_metadata/").to_string(),
+                numeric_json(value, value.step_shape.clone()),
+            );
         }
         for (key, value) in &episode.attributes {
             let AttrValue::Text(t) = value else { panic!("{key}: unexpected attribute {value:?}") };
-            metadata.insert(key.trim_start_matches("episode_metadata/").to_string(), bytes_json(&[t.as_bytes()], vec![]));
+            metadata
+                .insert(key.trim_start_matches("episode_metadata/").to_string(), bytes_json(&[t.as_bytes()], vec![]));
         }
         let split = source.split_name(index).to_string();
         *splits.entry(split.clone()).or_insert(0) += 1;
@@ -131,11 +135,26 @@ fn rlds_to_rlds_without_curation_is_byte_identical_and_loads() {
     assert_eq!(run["episodes_copied_whole"], 50);
     let written = out.join("bridge_dataset/1.0.0");
     for name in listing(&input) {
-        assert_eq!(std::fs::read(input.join(&name)).unwrap(), std::fs::read(written.join(&name)).unwrap(), "{name} differs");
+        assert_eq!(
+            std::fs::read(input.join(&name)).unwrap(),
+            std::fs::read(written.join(&name)).unwrap(),
+            "{name} differs"
+        );
     }
     assert_eq!(listing(&input), listing(&written));
-    let loads = tfds_check(&["loads", s(&written), "--expect-split", "train=25", "--expect-split", "val=25",
-        "--expect-steps", "train=250", "--expect-steps", "val=250"]).ok();
+    let loads = tfds_check(&[
+        "loads",
+        s(&written),
+        "--expect-split",
+        "train=25",
+        "--expect-split",
+        "val=25",
+        "--expect-steps",
+        "train=250",
+        "--expect-steps",
+        "val=250",
+    ])
+    .ok();
     assert!(loads.stdout.contains("\"train\""), "{}", loads.stdout);
 }
 
@@ -171,8 +190,20 @@ fn pruned_rlds_loads_in_tfds_with_segment_flags_provenance_and_exact_shard_lengt
     let scores = write_sidecar(dir.path(), &input);
     let out = dir.path().join("pruned");
     let run = cli(&[
-        "prune", s(&input), s(&out), "--scores", s(&scores), "--subop-remove", "0.3", "--dedup-remove", "0",
-        "--chunking", "octo", "--shard-size", "400kB", "--json",
+        "prune",
+        s(&input),
+        s(&out),
+        "--scores",
+        s(&scores),
+        "--subop-remove",
+        "0.3",
+        "--dedup-remove",
+        "0",
+        "--chunking",
+        "octo",
+        "--shard-size",
+        "400kB",
+        "--json",
     ])
     .ok()
     .json();
@@ -181,7 +212,8 @@ fn pruned_rlds_loads_in_tfds_with_segment_flags_provenance_and_exact_shard_lengt
     assert!(shards.len() > 1, "400 kB shards split the train split: {shards:?}");
     assert_eq!(shards[0], format!("bridge_dataset-train.tfrecord-00000-of-{:05}", shards.len()));
     let checked = tfds_check(&["check-prune", s(&written), "--source", s(&input)]).ok().json();
-    let total = |field: &str| checked["splits"].as_object().unwrap().values().map(|v| v[field].as_u64().unwrap()).sum::<u64>();
+    let total =
+        |field: &str| checked["splits"].as_object().unwrap().values().map(|v| v[field].as_u64().unwrap()).sum::<u64>();
     assert_eq!(total("episodes"), run["episodes_out"].as_u64().unwrap());
     assert_eq!(total("samples"), run["transitions_kept"].as_u64().unwrap());
     assert_eq!(total("steps"), run["frames_written"].as_u64().unwrap());
@@ -189,7 +221,9 @@ fn pruned_rlds_loads_in_tfds_with_segment_flags_provenance_and_exact_shard_lengt
     assert!(total("steps") < 500 && total("samples") < total("steps"));
     // The features are the source's plus the declared provenance; the name and version stay.
     let features = std::fs::read_to_string(written.join("features.json")).unwrap();
-    for key in ["scizor_source_id", "scizor_source_start", "scizor_source_end", "scizor_is_sample", "language_embedding"] {
+    for key in
+        ["scizor_source_id", "scizor_source_start", "scizor_source_end", "scizor_is_sample", "language_embedding"]
+    {
         assert!(features.contains(key), "features.json declares {key}");
     }
     let info: Value = serde_json::from_slice(&std::fs::read(written.join("dataset_info.json")).unwrap()).unwrap();
@@ -203,7 +237,16 @@ fn robomimic_converted_to_rlds_loads_in_tfds() {
     let input = testdata("robomimic_small.hdf5");
     let out = dir.path().join("rlds");
     let run = cli(&[
-        "convert", s(&input), s(&out), "--to", "rlds", "--image-format", "jpeg", "--language", "lift the cube", "--json",
+        "convert",
+        s(&input),
+        s(&out),
+        "--to",
+        "rlds",
+        "--image-format",
+        "jpeg",
+        "--language",
+        "lift the cube",
+        "--json",
     ])
     .ok()
     .json();
@@ -266,7 +309,11 @@ fn skip_corrupt_leaves_out_and_counts_the_bad_episode() {
     let input = fixture("rlds/broken/bad_data_crc/bridge_dataset");
     let out = dir.path().join("out");
     let run = cli(&["convert", s(&input), s(&out), "--skip-corrupt", "--json"]).ok();
-    assert!(run.stderr.contains("skipped corrupt episode bridge_dataset-train.tfrecord-00000-of-00002__0"), "{}", run.stderr);
+    assert!(
+        run.stderr.contains("skipped corrupt episode bridge_dataset-train.tfrecord-00000-of-00002__0"),
+        "{}",
+        run.stderr
+    );
     assert_eq!(run.json()["episodes_out"], 21);
     let written = out.join("bridge_dataset/1.0.0");
     tfds_check(&["loads", s(&written), "--expect-split", "train=10", "--expect-split", "val=11"]).ok();
@@ -280,7 +327,8 @@ fn oxe_subset_by_mixture_writes_a_data_dir_with_weights_and_reports_missing_data
     let dir = tempfile::tempdir().unwrap();
     let oxe_root = dir.path().join("oxe");
     std::fs::create_dir(&oxe_root).unwrap();
-    std::os::unix::fs::symlink(fixture("rlds/octo_bridge_debug/bridge_dataset"), oxe_root.join("bridge_dataset")).unwrap();
+    std::os::unix::fs::symlink(fixture("rlds/octo_bridge_debug/bridge_dataset"), oxe_root.join("bridge_dataset"))
+        .unwrap();
     let scores_dir = dir.path().join("scores");
     std::fs::create_dir(&scores_dir).unwrap();
     let sidecar = write_sidecar(dir.path(), &fixture(BRIDGE));
@@ -288,8 +336,19 @@ fn oxe_subset_by_mixture_writes_a_data_dir_with_weights_and_reports_missing_data
 
     let out = dir.path().join("subset");
     let run = cli(&[
-        "oxe", s(&oxe_root), s(&out), "--mixture", "rt-x", "--curate", "--scores-dir", s(&scores_dir),
-        "--subop-remove", "0.3", "--dedup-remove", "0", "--json",
+        "oxe",
+        s(&oxe_root),
+        s(&out),
+        "--mixture",
+        "rt-x",
+        "--curate",
+        "--scores-dir",
+        s(&scores_dir),
+        "--subop-remove",
+        "0.3",
+        "--dedup-remove",
+        "0",
+        "--json",
     ])
     .ok()
     .json();
@@ -325,7 +384,9 @@ fn unify_actions_writes_the_profiles_7dof_action_and_keeps_the_native_one() {
     tfds_check(&["dump", s(&out.join("bridge_dataset/1.0.0")), s(&dump_path)]).ok();
     let dump: Value = serde_json::from_slice(&std::fs::read(&dump_path).unwrap()).unwrap();
     let steps = &dump["episodes"][0]["steps"];
-    let values = |key: &str| -> Vec<f64> { steps[key]["values"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect() };
+    let values = |key: &str| -> Vec<f64> {
+        steps[key]["values"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect()
+    };
     let (action, native, state) = (values("action"), values("action_native"), values("observation/state"));
     assert_eq!(native.len(), 70);
     // bridge: xyz and rotation relabelled from state deltas, gripper binarised; last step still.
@@ -393,7 +454,8 @@ fn a_name_folder_means_its_newest_version_with_features() {
 fn write_reference_scores(name_dir: &Path) {
     let info = cli(&["info", s(name_dir), "--json"]).ok().json();
     let spec = name_dir.join("episodes.json");
-    std::fs::write(&spec, serde_json::to_vec(&json!([info["episode_keys"], info["episode_lengths"]])).unwrap()).unwrap();
+    std::fs::write(&spec, serde_json::to_vec(&json!([info["episode_keys"], info["episode_lengths"]])).unwrap())
+        .unwrap();
     python_snippet(
         "import json, pickle, sys, numpy as np\n\
          keys, lens = json.load(open(sys.argv[1] + '/episodes.json'))\n\
@@ -422,7 +484,10 @@ fn scizor_reference_oxe_scores_are_read_beside_the_dataset_and_written_by_score(
     let native = cli(&[&["prune", s(&name_dir), s(&dir.path().join("a"))][..], &flags].concat()).ok().json();
     assert!(native["scores"].as_str().unwrap().contains("subop from the dataset"), "{}", native["scores"]);
     let sidecar = write_sidecar(dir.path(), &fixture(BRIDGE));
-    let with_sidecar = cli(&[&["prune", s(&fixture(BRIDGE)), s(&dir.path().join("b")), "--scores", s(&sidecar)][..], &flags].concat()).ok().json();
+    let with_sidecar =
+        cli(&[&["prune", s(&fixture(BRIDGE)), s(&dir.path().join("b")), "--scores", s(&sidecar)][..], &flags].concat())
+            .ok()
+            .json();
     assert_eq!(native["transitions_kept"], with_sidecar["transitions_kept"]);
     assert_eq!(native["episodes_out"], with_sidecar["episodes_out"]);
 
@@ -430,7 +495,8 @@ fn scizor_reference_oxe_scores_are_read_beside_the_dataset_and_written_by_score(
     // back, scores[start:end] per tfds_id equal to the sidecar.
     let table = dir.path().join("written.parquet");
     let out = dir.path().join("native");
-    cli(&["score", s(&name_dir), "--out", s(&table), "--write-native", s(&out), "--dedup-threshold", "2", "--quiet"]).ok();
+    cli(&["score", s(&name_dir), "--out", s(&table), "--write-native", s(&out), "--dedup-threshold", "2", "--quiet"])
+        .ok();
     let checked = python_snippet(
         "import json, pickle, sys, numpy as np, pyarrow.parquet as pq\n\
          scores = np.load(sys.argv[1] + '/bridge_dataset/scores.npy')\n\
@@ -466,8 +532,12 @@ fn validate_lists_a_wrong_num_bytes_and_a_folder_octo_would_not_find() {
     let run = cli(&["validate", s(&copy), "--json"]);
     assert_eq!(run.status, 1, "{}", run.stdout);
     let report = run.json();
-    let messages: Vec<&str> = report["violations"].as_array().unwrap().iter().map(|v| v["message"].as_str().unwrap()).collect();
+    let messages: Vec<&str> =
+        report["violations"].as_array().unwrap().iter().map(|v| v["message"].as_str().unwrap()).collect();
     assert_eq!(messages.len(), 2, "{messages:?}");
-    assert!(messages.iter().any(|m| m.contains("dataset_info.json says 12345 bytes, the records hold 1075366")), "{messages:?}");
+    assert!(
+        messages.iter().any(|m| m.contains("dataset_info.json says 12345 bytes, the records hold 1075366")),
+        "{messages:?}"
+    );
     assert!(messages.iter().any(|m| m.contains("the dataset folder is \"renamed\"")), "{messages:?}");
 }

@@ -84,7 +84,11 @@ fn wrong_dtypes_are_reported_not_misread() {
 #[test]
 fn non_utf8_strings_are_an_error_naming_the_key() {
     let dir = tempfile::tempdir().unwrap();
-    let path = broken(dir.path(), "latin1.hdf5", "del f['mask/valid']\nf['mask/valid'] = np.array([b'demo_\\xff'], dtype='S6')");
+    let path = broken(
+        dir.path(),
+        "latin1.hdf5",
+        "del f['mask/valid']\nf['mask/valid'] = np.array([b'demo_\\xff'], dtype='S6')",
+    );
     prune_fails(&path, &["key mask/valid", "not valid UTF-8"]);
 }
 
@@ -119,8 +123,15 @@ fn unscored_files_are_scored_by_the_built_in_model_or_say_why_not() {
     let run = cli(&["prune", s(&path), s(&out), "--train-steps", "300", "--json"]).ok();
     let summary = run.json();
     let origin = summary["scores"].as_str().unwrap();
-    assert!(origin.contains("progress model trained here (300 steps, built-in patch embedding") && origin.contains("built-in thumbnails"), "{origin}");
-    assert!(origin.contains("state obs/robot0_eef_pos + obs/robot0_gripper_qpos"), "the model watches the robot state: {origin}");
+    assert!(
+        origin.contains("progress model trained here (300 steps, built-in patch embedding")
+            && origin.contains("built-in thumbnails"),
+        "{origin}"
+    );
+    assert!(
+        origin.contains("state obs/robot0_eef_pos + obs/robot0_gripper_qpos"),
+        "the model watches the robot state: {origin}"
+    );
     assert!(summary["transitions_kept"].as_u64().unwrap() < 557);
     h5py_check(&["check-prune", s(&path), s(&out), "--history", "1", "--horizon", "1"]).ok();
     // Without scores and without a camera there is nothing to score from.
@@ -137,17 +148,28 @@ fn unscored_files_are_scored_by_the_built_in_model_or_say_why_not() {
     let run = cli(&["prune", s(&path), s(&nostate), "--train-steps", "10", "--progress-state", "obs/robot0_joint_pos"]);
     assert_ne!(run.status, 0);
     assert!(run.stderr.contains("unscored.hdf5") && run.stderr.contains("key obs/robot0_joint_pos"), "{}", run.stderr);
-    assert!(run.stderr.contains("not a numeric feature") && run.stderr.contains("obs/robot0_eef_quat"), "lists the candidates: {}", run.stderr);
+    assert!(
+        run.stderr.contains("not a numeric feature") && run.stderr.contains("obs/robot0_eef_quat"),
+        "lists the candidates: {}",
+        run.stderr
+    );
     assert!(!nostate.exists());
     // A saved model that watched the state refuses a file without it, naming the key.
     let model = dir.path().join("model");
     let scores = dir.path().join("scores.parquet");
     cli(&["score", s(&path), "--out", s(&scores), "--train-steps", "10", "--save-model", s(&model), "--quiet"]).ok();
-    let stateless = broken(dir.path(), "stateless.hdf5", "for d in f['data']:\n    del f['data'][d]['obs']['robot0_eef_pos']");
+    let stateless =
+        broken(dir.path(), "stateless.hdf5", "for d in f['data']:\n    del f['data'][d]['obs']['robot0_eef_pos']");
     let rescored = dir.path().join("rescored.parquet");
     let run = cli(&["score", s(&stateless), "--out", s(&rescored), "--model", s(&model)]);
     assert_ne!(run.status, 0);
-    assert!(run.stderr.contains("stateless.hdf5") && run.stderr.contains("key obs/robot0_eef_pos") && run.stderr.contains("not a numeric feature"), "{}", run.stderr);
+    assert!(
+        run.stderr.contains("stateless.hdf5")
+            && run.stderr.contains("key obs/robot0_eef_pos")
+            && run.stderr.contains("not a numeric feature"),
+        "{}",
+        run.stderr
+    );
     assert!(!rescored.exists());
     // A demo whose state is wider than the others is named, not a crash.
     let ragged = broken(
@@ -158,7 +180,13 @@ fn unscored_files_are_scored_by_the_built_in_model_or_say_why_not() {
     let out = dir.path().join("ragged_scores.parquet");
     let run = cli(&["score", s(&ragged), "--out", s(&out), "--train-steps", "10"]);
     assert_ne!(run.status, 0);
-    assert!(run.stderr.contains("ragged.hdf5") && run.stderr.contains("demo_1") && run.stderr.contains("earlier episodes have 5"), "{}", run.stderr);
+    assert!(
+        run.stderr.contains("ragged.hdf5")
+            && run.stderr.contains("demo_1")
+            && run.stderr.contains("earlier episodes have 5"),
+        "{}",
+        run.stderr
+    );
     assert!(!out.exists());
 }
 
@@ -204,7 +232,19 @@ fn an_interrupted_prune_leaves_nothing_behind() {
     let generator = root().join("testdata/generate_robomimic.py");
     let made = std::process::Command::new(python())
         .arg(&generator)
-        .args(["--out", s(&input), "--demos", "12", "--min-len", "250", "--max-len", "300", "--compress", "gzip", "--with-scores"])
+        .args([
+            "--out",
+            s(&input),
+            "--demos",
+            "12",
+            "--min-len",
+            "250",
+            "--max-len",
+            "300",
+            "--compress",
+            "gzip",
+            "--with-scores",
+        ])
         .output()
         .unwrap();
     assert!(made.status.success(), "{}", String::from_utf8_lossy(&made.stderr));

@@ -141,7 +141,10 @@ print(json.dumps({'src': masks(src), 'out': masks(out),
     for (key, names) in m["out"].as_object().unwrap() {
         assert!(m["dtype"][key].as_str().unwrap().starts_with("|S"), "mask {key} must be fixed-length bytes");
         let src_names: Vec<&str> = m["src"][key].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
-        let expected: Vec<String> = plan["segments"].as_array().unwrap().iter()
+        let expected: Vec<String> = plan["segments"]
+            .as_array()
+            .unwrap()
+            .iter()
             .filter(|seg| src_names.contains(&seg["source"].as_str().unwrap()))
             .map(|seg| seg["output"].as_str().unwrap().to_string())
             .collect();
@@ -194,7 +197,10 @@ print(json.dumps({'columns': t.column_names, 'rows': t.num_rows, 'kept': sum(t.c
                   'subop_threshold': meta['subop_threshold']}))
 "#;
     let table_info = python_snippet(code, &[s(&table)]).ok().json();
-    assert_eq!(table_info["columns"], serde_json::json!(["episode", "frame", "subop_score", "dedup_max_sim", "dedup_chunk", "keep"]));
+    assert_eq!(
+        table_info["columns"],
+        serde_json::json!(["episode", "frame", "subop_score", "dedup_max_sim", "dedup_chunk", "keep"])
+    );
     assert_eq!(table_info["kept"], exported["kept"]);
     let from_file = prune(&dir.path().join("a.hdf5"), &[]);
     let from_table = prune(&dir.path().join("b.hdf5"), &["--scores", s(&table)]);

@@ -38,7 +38,11 @@ fn the_compare_check_notices_a_changed_value() {
     let src = testdata("robomimic_small.hdf5");
     let out = dir.path().join("copy.hdf5");
     cli(&["convert", s(&src), s(&out), "--quiet"]).ok();
-    python_snippet("import sys, h5py\nf = h5py.File(sys.argv[1], 'r+')\nf['data/demo_0/actions'][3, 2] += 1e-9\n", &[s(&out)]).ok();
+    python_snippet(
+        "import sys, h5py\nf = h5py.File(sys.argv[1], 'r+')\nf['data/demo_0/actions'][3, 2] += 1e-9\n",
+        &[s(&out)],
+    )
+    .ok();
     let run = h5py_check(&["compare", s(&src), s(&out)]);
     assert_eq!(run.status, 1);
     assert!(run.stdout.contains("demo_0") && run.stdout.contains("actions"), "{}", run.stdout);

@@ -28,12 +28,26 @@ fn sidecar(path: &std::path::Path) -> serde_json::Value {
 #[test]
 fn dinov2_scores_bridge_and_a_saved_model_scores_it_again() {
     let dir = tempfile::tempdir().unwrap();
-    let (first, again, model) = (dir.path().join("first.parquet"), dir.path().join("again.parquet"), dir.path().join("model"));
+    let (first, again, model) =
+        (dir.path().join("first.parquet"), dir.path().join("again.parquet"), dir.path().join("model"));
     let encoder = testdata("dinov2_tiny");
     let bridge = fixture(BRIDGE);
     let run = cli(&[
-        "score", s(&bridge), "--out", s(&first), "--encoder", s(&encoder), "--encoder-image-size", "56",
-        "--encoder-pool", "2", "--train-steps", "60", "--save-model", s(&model), "--json",
+        "score",
+        s(&bridge),
+        "--out",
+        s(&first),
+        "--encoder",
+        s(&encoder),
+        "--encoder-image-size",
+        "56",
+        "--encoder-pool",
+        "2",
+        "--train-steps",
+        "60",
+        "--save-model",
+        s(&model),
+        "--json",
     ])
     .ok();
     let summary = run.json();
@@ -45,7 +59,8 @@ fn dinov2_scores_bridge_and_a_saved_model_scores_it_again() {
     assert!(origin.contains("dedup from frame-encoder CLS tokens"), "{origin}");
 
     // The model folder records the encoder it was trained on.
-    let config: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(model.join("config.json")).unwrap()).unwrap();
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(model.join("config.json")).unwrap()).unwrap();
     assert_eq!(config["frozen_encoder"]["folder"], folder.display().to_string());
     assert_eq!(config["frozen_encoder"]["dinov2"]["hidden_size"], 32);
     assert_eq!(config["frozen_encoder"]["pool"], 2);
@@ -70,7 +85,10 @@ fn dinov2_scores_bridge_and_a_saved_model_scores_it_again() {
         .unwrap();
     assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
     let reused_summary: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
-    assert!(reused_summary["settings"]["scores"].as_str().unwrap().contains(", state observation/state)"), "{reused_summary}");
+    assert!(
+        reused_summary["settings"]["scores"].as_str().unwrap().contains(", state observation/state)"),
+        "{reused_summary}"
+    );
     let again = sidecar(&again);
     let reused: Vec<f64> = again["subop"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
     assert_eq!(reused, subop);

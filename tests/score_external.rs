@@ -93,7 +93,17 @@ fn scores_from_probabilities_and_embeddings_match_numpy_and_drive_prune() {
     python_snippet(MAKE_INPUTS, &[s(&data), s(&probs), s(&emb)]).ok();
     let table = dir.path().join("scores.parquet");
     let summary = cli(&[
-        "score", s(&data), "--out", s(&table), "--probs", s(&probs), "--embeddings", s(&emb), "--clusters", "4", "--json",
+        "score",
+        s(&data),
+        "--out",
+        s(&table),
+        "--probs",
+        s(&probs),
+        "--embeddings",
+        s(&emb),
+        "--clusters",
+        "4",
+        "--json",
     ])
     .ok()
     .json();
@@ -108,8 +118,21 @@ fn scores_from_probabilities_and_embeddings_match_numpy_and_drive_prune() {
     // --no-discount (the reference OXE scorer's --no_discount): the trailing mean alone, and
     // the setting recorded.
     let undiscounted = dir.path().join("undiscounted.parquet");
-    cli(&["score", s(&data), "--out", s(&undiscounted), "--probs", s(&probs), "--embeddings", s(&emb), "--clusters", "4", "--no-discount", "--quiet"])
-        .ok();
+    cli(&[
+        "score",
+        s(&data),
+        "--out",
+        s(&undiscounted),
+        "--probs",
+        s(&probs),
+        "--embeddings",
+        s(&emb),
+        "--clusters",
+        "4",
+        "--no-discount",
+        "--quiet",
+    ])
+    .ok();
     let flat = python_snippet(CHECK_SUBOP, &[s(&probs), s(&undiscounted), "no_discount"]).ok().json();
     assert!(flat["max_abs_diff"].as_f64().unwrap() < 1e-9, "{flat}");
     assert_eq!(flat["discount"], false, "{flat}");
@@ -141,8 +164,18 @@ print(json.dumps({'flagged': hi, 'most_similar': sim, 'columns': list(t.keys())}
     // to the same plan as the table.
     let native = dir.path().join("native.hdf5");
     cli(&[
-        "score", s(&data), "--out", s(&dir.path().join("again.parquet")), "--probs", s(&probs), "--embeddings", s(&emb),
-        "--clusters", "4", "--write-native", s(&native),
+        "score",
+        s(&data),
+        "--out",
+        s(&dir.path().join("again.parquet")),
+        "--probs",
+        s(&probs),
+        "--embeddings",
+        s(&emb),
+        "--clusters",
+        "4",
+        "--write-native",
+        s(&native),
     ])
     .ok();
     let same = python_snippet(
@@ -176,11 +209,26 @@ print(json.dumps({'worst': worst, 'rows': rows, 'idx_dtype': str(idx.dtype), 'id
 
     // The computed table drives prune: the stall goes, every sample keeps its window.
     let out = dir.path().join("pruned.hdf5");
-    let pruned = cli(&["prune", s(&data), s(&out), "--scores", s(&table), "--subop-threshold", "0.2", "--dedup-threshold", "0.99", "--json"])
-        .ok()
-        .json();
+    let pruned = cli(&[
+        "prune",
+        s(&data),
+        s(&out),
+        "--scores",
+        s(&table),
+        "--subop-threshold",
+        "0.2",
+        "--dedup-threshold",
+        "0.99",
+        "--json",
+    ])
+    .ok()
+    .json();
     assert!(pruned["removed_suboptimal"].as_u64().unwrap() >= 15, "{pruned}");
-    assert_eq!(pruned["removed_duplicate"].as_u64().unwrap() + pruned["removed_both"].as_u64().unwrap(), 40, "{pruned}");
+    assert_eq!(
+        pruned["removed_duplicate"].as_u64().unwrap() + pruned["removed_both"].as_u64().unwrap(),
+        40,
+        "{pruned}"
+    );
     h5py_check(&["check-prune", s(&data), s(&out), "--history", "1", "--horizon", "1"]).ok();
 }
 
@@ -194,7 +242,11 @@ fn incomplete_external_tables_are_clear_errors() {
     python_snippet(code, &[s(&probs)]).ok();
     let run = cli(&["score", s(&data), "--out", s(&dir.path().join("o.parquet")), "--probs", s(&probs)]);
     assert_ne!(run.status, 0);
-    assert!(run.stderr.contains("short.parquet") && run.stderr.contains("episode demo_0: no probabilities for frame 1"), "{}", run.stderr);
+    assert!(
+        run.stderr.contains("short.parquet") && run.stderr.contains("episode demo_0: no probabilities for frame 1"),
+        "{}",
+        run.stderr
+    );
     let emb = dir.path().join("emb.parquet");
     let code = "import sys, pyarrow as pa, pyarrow.parquet as pq\n\
                 pq.write_table(pa.table({'episode': ['demo_0'], 'start': [5], 'embedding': [[1.0, 2.0]]}), sys.argv[1])";
@@ -213,7 +265,8 @@ fn embeddings_from_npy_in_dataset_order_match_the_parquet_table() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("demos.hdf5");
     std::fs::copy(testdata("robomimic_small.hdf5"), &data).unwrap();
-    let (probs, emb, npy) = (dir.path().join("probs.parquet"), dir.path().join("emb.parquet"), dir.path().join("emb.npy"));
+    let (probs, emb, npy) =
+        (dir.path().join("probs.parquet"), dir.path().join("emb.parquet"), dir.path().join("emb.npy"));
     python_snippet(MAKE_INPUTS, &[s(&data), s(&probs), s(&emb)]).ok();
     python_snippet(
         r#"
@@ -227,7 +280,20 @@ np.save(sys.argv[2], np.array([r[2] for r in rows], dtype=np.float32))
     .ok();
     let run = |embeddings: &std::path::Path, out: &str| {
         let table = dir.path().join(out);
-        cli(&["score", s(&data), "--out", s(&table), "--probs", s(&probs), "--embeddings", s(embeddings), "--clusters", "4", "--quiet"]).ok();
+        cli(&[
+            "score",
+            s(&data),
+            "--out",
+            s(&table),
+            "--probs",
+            s(&probs),
+            "--embeddings",
+            s(embeddings),
+            "--clusters",
+            "4",
+            "--quiet",
+        ])
+        .ok();
         python_snippet(
             "import sys, json, pyarrow.parquet as pq; t = pq.read_table(sys.argv[1]).to_pydict(); print(json.dumps([t['dedup_max_sim'], t['dedup_most_similar']]))",
             &[s(&table)],
@@ -238,7 +304,10 @@ np.save(sys.argv[2], np.array([r[2] for r in rows], dtype=np.float32))
     // The Parquet table holds float32 values widened to float64, as np.float32 rows are.
     let (from_table, from_npy) = (run(&emb, "a.parquet"), run(&npy, "b.parquet"));
     assert_eq!(from_table, from_npy);
-    assert!(from_npy[0].as_array().unwrap().iter().any(|v| v.as_f64().is_some_and(|m| m > 0.99)), "the shared chunk is found");
+    assert!(
+        from_npy[0].as_array().unwrap().iter().any(|v| v.as_f64().is_some_and(|m| m > 0.99)),
+        "the shared chunk is found"
+    );
 
     let short = dir.path().join("short.npy");
     python_snippet("import sys, numpy as np; np.save(sys.argv[1], np.zeros((5, 64)))", &[s(&short)]).ok();

@@ -8,14 +8,14 @@ use scizor_episode::{Driver, OpenOptions, SinkOptions, Source};
 
 use super::CliError;
 use crate::curation::plan::Chunking;
-use crate::curation::progress::TrainSettings;
-use crate::curation::scores::{self, DatasetScores};
 use crate::curation::progress::state::StateChoice;
 use crate::curation::progress::ComputeDevice;
+use crate::curation::progress::TrainSettings;
+use crate::curation::scores::{self, DatasetScores};
 use crate::curation::scoring::{self, EmbeddingSource, ProgressSource, ScoringProgress, ScoringSettings};
 use crate::curation::subopt::{ScoreVariant, SuboptSettings, REFERENCE_BIN_EDGES};
-use crate::progress;
 use crate::curation::thresholds::{Preset, Rule, Thresholds};
+use crate::progress;
 use crate::registry;
 
 /// Opens an input with reading options; episodes a driver skipped are reported on stderr.
@@ -389,7 +389,12 @@ impl ScoringArgs {
                 pool: self.encoder_pool as usize,
             }),
             state: self.progress_state.clone(),
-            training: TrainSettings { steps: self.train_steps, seed: self.seed, device: self.device, ..Default::default() },
+            training: TrainSettings {
+                steps: self.train_steps,
+                seed: self.seed,
+                device: self.device,
+                ..Default::default()
+            },
             subopt: SuboptSettings {
                 variant: self.score_variant,
                 gamma: self.gamma,
@@ -409,7 +414,8 @@ impl ScoringArgs {
         }
         let training = matches!(settings.progress, Some(ProgressSource::Train { .. }));
         let bar = progress::steps_bar(settings.training.steps, quiet || !training, "training the progress model");
-        let encoding = progress::episodes_bar(source.episodes().len(), quiet || settings.encoder.is_none(), "encoding frames");
+        let encoding =
+            progress::episodes_bar(source.episodes().len(), quiet || settings.encoder.is_none(), "encoding frames");
         let mut computed = scoring::score_dataset(source, &settings, |event| match event {
             ScoringProgress::Encoding { done, .. } => {
                 encoding.set_position(done as u64);

@@ -13,7 +13,9 @@ use super::{CliError, CliResult};
 use crate::{pipeline, registry};
 
 #[derive(clap::Args, Clone)]
-#[command(after_help = "Examples:\n  scizor-convert convert demos.hdf5 copy.hdf5\n  scizor-convert convert demos.hdf5 copy.hdf5 --to robomimic --json")]
+#[command(
+    after_help = "Examples:\n  scizor-convert convert demos.hdf5 copy.hdf5\n  scizor-convert convert demos.hdf5 copy.hdf5 --to robomimic --json"
+)]
 pub struct Args {
     /// Dataset to read
     pub(super) input: PathBuf,
@@ -31,14 +33,11 @@ pub fn run(args: Args) -> CliResult {
 /// Converts `args.input` into `args.output` and reports; printing is the caller's.
 pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let started = Instant::now();
-    let (in_driver, source) = open_input_with(&args.input, args.write.file.from.as_deref(), &args.write.file.open_options())?;
+    let (in_driver, source) =
+        open_input_with(&args.input, args.write.file.from.as_deref(), &args.write.file.open_options())?;
     let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
-    let plan: Vec<Vec<Segment>> = source
-        .episodes()
-        .iter()
-        .enumerate()
-        .map(|(i, e)| vec![Segment::whole(i, &e.key, e.len)])
-        .collect();
+    let plan: Vec<Vec<Segment>> =
+        source.episodes().iter().enumerate().map(|(i, e)| vec![Segment::whole(i, &e.key, e.len)]).collect();
     let options = args.write.layout.apply(SinkOptions {
         keep_episode_keys: in_driver.name() == out_driver.name(),
         record_provenance: false,
@@ -60,8 +59,14 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     });
     let text = format!(
         "converted {} -> {} ({} -> {}): {} episodes, {} steps, {} -> {} in {elapsed:.2} s{}",
-        args.input.display(), written.path.display(), in_driver.name(), out_driver.name(),
-        written.report.episodes, written.report.steps, human_bytes(bytes_in), human_bytes(written.bytes),
+        args.input.display(),
+        written.path.display(),
+        in_driver.name(),
+        out_driver.name(),
+        written.report.episodes,
+        written.report.steps,
+        human_bytes(bytes_in),
+        human_bytes(written.bytes),
         match source.skipped().len() {
             0 => String::new(),
             n => format!(" ({n} corrupt episodes skipped)"),

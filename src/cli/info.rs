@@ -9,7 +9,9 @@ use super::common::{human_bytes, open_input_with, print_json, ReadArgs};
 use super::CliResult;
 
 #[derive(clap::Args)]
-#[command(after_help = "Examples:\n  scizor-convert info demos.hdf5\n  scizor-convert info demos.hdf5 --json | jq .steps")]
+#[command(
+    after_help = "Examples:\n  scizor-convert info demos.hdf5\n  scizor-convert info demos.hdf5 --json | jq .steps"
+)]
 pub struct Args {
     #[command(flatten)]
     input: ReadArgs,
@@ -54,9 +56,24 @@ pub fn run(args: Args) -> CliResult {
     let fps = info.fps.map(|f| format!("{f} Hz ({})", info.fps_source)).unwrap_or_else(|| "unknown fps".into());
     if !info.topics.is_empty() && info.features.is_empty() {
         // A recording without a mapping: one item of messages.
-        println!("{}: {}, {} messages on {} topics, {}", info.path.display(), info.format, steps, info.topics.len(), human_bytes(info.size_bytes));
+        println!(
+            "{}: {}, {} messages on {} topics, {}",
+            info.path.display(),
+            info.format,
+            steps,
+            info.topics.len(),
+            human_bytes(info.size_bytes)
+        );
     } else {
-        println!("{}: {}, {} episodes, {} steps, {}, {}", info.path.display(), info.format, lengths.len(), steps, fps, human_bytes(info.size_bytes));
+        println!(
+            "{}: {}, {} episodes, {} steps, {}, {}",
+            info.path.display(),
+            info.format,
+            lengths.len(),
+            steps,
+            fps,
+            human_bytes(info.size_bytes)
+        );
     }
     if let (false, Some(min), Some(max)) = (info.features.is_empty(), lengths.iter().min(), lengths.iter().max()) {
         println!("episode length: min {min}, mean {:.1}, max {max}", steps as f64 / lengths.len() as f64);
@@ -73,12 +90,19 @@ pub fn run(args: Args) -> CliResult {
             let span = match (t.first_log_time_ns, t.last_log_time_ns) {
                 (Some(a), Some(b)) if t.message_count > 1 => {
                     let seconds = (b - a) as f64 / 1e9;
-                    let rate = if seconds > 0.0 { format!(", {:.1} Hz", (t.message_count - 1) as f64 / seconds) } else { String::new() };
+                    let rate = if seconds > 0.0 {
+                        format!(", {:.1} Hz", (t.message_count - 1) as f64 / seconds)
+                    } else {
+                        String::new()
+                    };
                     format!("{seconds:.3} s{rate}")
                 }
                 _ => "-".into(),
             };
-            println!("  {:width$}  {:schema_width$}  {:6}  {:>7} msgs  {span}", t.topic, t.schema_name, t.message_encoding, t.message_count);
+            println!(
+                "  {:width$}  {:schema_width$}  {:6}  {:>7} msgs  {span}",
+                t.topic, t.schema_name, t.message_encoding, t.message_count
+            );
         }
     }
     if !info.features.is_empty() {

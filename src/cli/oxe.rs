@@ -10,7 +10,9 @@ use rayon::prelude::*;
 use scizor_rlds::oxe;
 use serde_json::{json, Value};
 
-use super::common::{print_json, ChunkingArgs, FileOutputArgs, OutputLayoutArgs, ScoringArgs, Summary, ThresholdArgs, WriteArgs};
+use super::common::{
+    print_json, ChunkingArgs, FileOutputArgs, OutputLayoutArgs, ScoringArgs, Summary, ThresholdArgs, WriteArgs,
+};
 use super::{convert, prune, CliError, CliResult};
 use crate::output::PendingOutput;
 
@@ -83,7 +85,10 @@ pub fn run(args: Args) -> CliResult {
         None => ("custom".to_string(), args.datasets.iter().map(|d| (d.clone(), 1.0)).collect()),
     };
     if !args.root.is_dir() {
-        return Err(CliError(format!("{}: not a folder (the local OXE root holding <dataset>/<version>/)", args.root.display())));
+        return Err(CliError(format!(
+            "{}: not a folder (the local OXE root holding <dataset>/<version>/)",
+            args.root.display()
+        )));
     }
     if args.layout.name.is_some() {
         return Err(CliError("--name renames one dataset; an OXE subset keeps every dataset's name".into()));
@@ -118,11 +123,20 @@ pub fn run(args: Args) -> CliResult {
         .filter_map(|o| o.result.as_ref().err().map(|e| (o.name.as_str(), e.0.clone())))
         .collect();
     if written.is_empty() {
-        let why = outcomes.iter().map(|o| format!("  {}: {}", o.name, o.result.as_ref().err().map(|e| e.0.as_str()).unwrap_or(""))).collect::<Vec<_>>();
-        return Err(CliError(format!("{}: no dataset of the subset could be written:\n{}", args.root.display(), why.join("\n"))));
+        let why = outcomes
+            .iter()
+            .map(|o| format!("  {}: {}", o.name, o.result.as_ref().err().map(|e| e.0.as_str()).unwrap_or("")))
+            .collect::<Vec<_>>();
+        return Err(CliError(format!(
+            "{}: no dataset of the subset could be written:\n{}",
+            args.root.display(),
+            why.join("\n")
+        )));
     }
-    let datasets: serde_json::Map<String, Value> =
-        written.iter().map(|o| (o.name.clone(), o.result.as_ref().map(|s| s.json.clone()).unwrap_or(Value::Null))).collect();
+    let datasets: serde_json::Map<String, Value> = written
+        .iter()
+        .map(|o| (o.name.clone(), o.result.as_ref().map(|s| s.json.clone()).unwrap_or(Value::Null)))
+        .collect();
     let mixture = json!({
         "mixture": mixture_name,
         "weights": written.iter().map(|o| json!([o.name, o.weight])).collect::<Vec<_>>(),
@@ -143,8 +157,13 @@ pub fn run(args: Args) -> CliResult {
             "failed": mixture["failed"], "weights": mixture["weights"], "elapsed_s": elapsed,
         }));
     } else if !args.file.quiet {
-        println!("OXE subset {mixture_name} -> {} in {elapsed:.1} s: {} written, {} missing, {} failed", output.display(),
-            written.len(), missing.len(), failed.len());
+        println!(
+            "OXE subset {mixture_name} -> {} in {elapsed:.1} s: {} written, {} missing, {} failed",
+            output.display(),
+            written.len(),
+            missing.len(),
+            failed.len()
+        );
         for o in &written {
             let j = &o.result.as_ref().expect("written").json;
             let steps = j.get("transitions_kept").or_else(|| j.get("steps")).cloned().unwrap_or(Value::Null);

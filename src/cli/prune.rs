@@ -10,7 +10,8 @@ use scizor_episode::{FrameRole, Segment, SinkOptions};
 use serde_json::json;
 
 use super::common::{
-    gather_scores, human_bytes, open_input_with, reconcile_keep, Summary, ChunkingArgs, ScoringArgs, ThresholdArgs, WriteArgs,
+    gather_scores, human_bytes, open_input_with, reconcile_keep, ChunkingArgs, ScoringArgs, Summary, ThresholdArgs,
+    WriteArgs,
 };
 use super::{CliError, CliResult};
 use crate::curation::plan::{self, RemovalTally};
@@ -89,7 +90,8 @@ pub fn run(args: Args) -> CliResult {
 /// Prunes `args.input` into `args.output` and reports; printing is the caller's.
 pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let started = Instant::now();
-    let (in_driver, source) = open_input_with(&args.input, args.write.file.from.as_deref(), &args.write.file.open_options())?;
+    let (in_driver, source) =
+        open_input_with(&args.input, args.write.file.from.as_deref(), &args.write.file.open_options())?;
     let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
     // A sidecar if given; else the dataset's own scores, with what it lacks computed (the
     // built-in progress model and embedding, unless tables or a saved model are named).
@@ -110,7 +112,11 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         .map(|(i, e)| match args.mode {
             Mode::Cut => plan::plan_episode(i, &e.key, &decisions.removed[i], chunking),
             Mode::Mask => vec![plan::mask_episode(
-                i, &e.key, &decisions.removed[i], scores.episodes[i].subop.as_ref(), &scores.episodes[i].dedup_chunks,
+                i,
+                &e.key,
+                &decisions.removed[i],
+                scores.episodes[i].subop.as_ref(),
+                &scores.episodes[i].dedup_chunks,
             )],
         })
         .collect();
@@ -188,17 +194,40 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let thr = |v: Option<f64>| v.map(|t| format!("{t:.4}")).unwrap_or_else(|| "off".into());
     let text = [
         format!("pruned {} -> {} in {elapsed:.2} s", args.input.display(), written.path.display()),
-        format!("  scores       {}{}", scores.origin,
-            if keep_ignored { " (its keep column ignored: decided here from the scores; --use-keep applies it)" } else { "" }),
-        format!("  thresholds   mixed subop score > {}, dedup similarity > {} (alpha {})",
-            thr(decisions.subop_threshold), thr(decisions.dedup_threshold), thresholds.alpha),
-        format!("  transitions  {} in, {} kept, {removed} removed (suboptimal {}, duplicate {}, both {}, keep mask {})",
-            counts.transitions_in, counts.transitions_kept, counts.removed_suboptimal,
-            counts.removed_duplicate, counts.removed_both, counts.removed_by_keep_mask),
-        format!("  context      {} removed frames written as history/chunk context (H {}, K {})",
-            counts.context_frames, chunking.history, chunking.horizon),
-        format!("  episodes     {} in, {} out ({} copied whole)",
-            source.episodes().len(), written.report.episodes, written.report.episodes_copied_whole),
+        format!(
+            "  scores       {}{}",
+            scores.origin,
+            if keep_ignored {
+                " (its keep column ignored: decided here from the scores; --use-keep applies it)"
+            } else {
+                ""
+            }
+        ),
+        format!(
+            "  thresholds   mixed subop score > {}, dedup similarity > {} (alpha {})",
+            thr(decisions.subop_threshold),
+            thr(decisions.dedup_threshold),
+            thresholds.alpha
+        ),
+        format!(
+            "  transitions  {} in, {} kept, {removed} removed (suboptimal {}, duplicate {}, both {}, keep mask {})",
+            counts.transitions_in,
+            counts.transitions_kept,
+            counts.removed_suboptimal,
+            counts.removed_duplicate,
+            counts.removed_both,
+            counts.removed_by_keep_mask
+        ),
+        format!(
+            "  context      {} removed frames written as history/chunk context (H {}, K {})",
+            counts.context_frames, chunking.history, chunking.horizon
+        ),
+        format!(
+            "  episodes     {} in, {} out ({} copied whole)",
+            source.episodes().len(),
+            written.report.episodes,
+            written.report.episodes_copied_whole
+        ),
         format!("  bytes        {} in, {} out", human_bytes(bytes_in), human_bytes(written.bytes)),
     ]
     .join("\n");

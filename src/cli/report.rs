@@ -8,7 +8,8 @@ use std::process::ExitCode;
 use serde_json::json;
 
 use super::common::{
-    gather_scores, human_bytes, open_input_with, print_json, reconcile_keep, ChunkingArgs, FileOutputArgs, ThresholdArgs,
+    gather_scores, human_bytes, open_input_with, print_json, reconcile_keep, ChunkingArgs, FileOutputArgs,
+    ThresholdArgs,
 };
 use super::{CliError, CliResult};
 use crate::output::PendingOutput;
@@ -113,7 +114,8 @@ pub fn run(args: Args) -> CliResult {
             "settings": { "tool": tool, "thresholds": thresholds, "chunking": chunking },
         }));
     } else if !args.output.quiet {
-        let thr = |name: &str, v: Option<f64>| v.map(|t| format!("{name} > {t:.4}")).unwrap_or_else(|| format!("{name} off"));
+        let thr =
+            |name: &str, v: Option<f64>| v.map(|t| format!("{name} > {t:.4}")).unwrap_or_else(|| format!("{name} off"));
         println!(
             "report {} ({}): {} transitions, {} kept, {} removed, {} context; episodes {} -> {}; \
              thresholds {}, {}; {timelines} timelines, {} of {} removed segments shown",

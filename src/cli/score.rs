@@ -79,7 +79,10 @@ pub fn run(args: Args) -> CliResult {
     });
     let pending = PendingOutput::prepare(&args.out, &[args.input.as_path()], args.output.force)?;
     scores::write_sidecar(
-        pending.temp_path(), source.as_ref(), &found, Some(&keep),
+        pending.temp_path(),
+        source.as_ref(),
+        &found,
+        Some(&keep),
         vec![("scizor.settings".into(), meta.to_string())],
     )?;
     let path = pending.commit()?;

@@ -9,7 +9,9 @@ use super::CliResult;
 use crate::registry;
 
 #[derive(clap::Args)]
-#[command(after_help = "Examples:\n  scizor-convert validate demos.hdf5\n  scizor-convert validate curated.hdf5 --json")]
+#[command(
+    after_help = "Examples:\n  scizor-convert validate demos.hdf5\n  scizor-convert validate curated.hdf5 --json"
+)]
 pub struct Args {
     #[command(flatten)]
     input: ReadArgs,

@@ -144,7 +144,8 @@ fn uniform_width(x: &[Vec<f32>]) -> Option<usize> {
 /// Euclidean norms in f64, or None when a row is not finite or so long that an f32 product
 /// could overflow (the reference, which then runs itself, handles those).
 fn finite_norms(x: &[Vec<f32>]) -> Option<Vec<f64>> {
-    let norms: Vec<f64> = x.par_iter().with_min_len(256).map(|r| r.iter().map(|v| (*v as f64).powi(2)).sum::<f64>().sqrt()).collect();
+    let norms: Vec<f64> =
+        x.par_iter().with_min_len(256).map(|r| r.iter().map(|v| (*v as f64).powi(2)).sum::<f64>().sqrt()).collect();
     norms.iter().all(|n| *n <= 1e18).then_some(norms)
 }
 
@@ -168,7 +169,22 @@ fn gemm_abt(m: usize, n: usize, d: usize, a: &[f32], b: &[f32], out: &mut [f32])
     // SAFETY: the asserts above keep every access of sgemm (a: m x d with strides (d, 1), b read
     // as the d x n matrix b^T with strides (1, d), out: m x n with strides (n, 1)) in bounds.
     unsafe {
-        matrixmultiply::sgemm(m, d, n, 1.0, a.as_ptr(), d as isize, 1, b.as_ptr(), 1, d as isize, 0.0, out.as_mut_ptr(), n as isize, 1);
+        matrixmultiply::sgemm(
+            m,
+            d,
+            n,
+            1.0,
+            a.as_ptr(),
+            d as isize,
+            1,
+            b.as_ptr(),
+            1,
+            d as isize,
+            0.0,
+            out.as_mut_ptr(),
+            n as isize,
+            1,
+        );
     }
 }
 
@@ -306,7 +322,16 @@ impl Quantized {
             );
         let (d32, d64) = (d as f64 / (1u64 << 24) as f64, d as f64 / (1u64 << 53) as f64);
         let gamma = if d32 >= 0.5 { f64::INFINITY } else { d32 / (1.0 - d32) };
-        Self { d, coarse, fine, scales, residuals, gamma: gamma + d64 / (1.0 - d64), absolute: Tolerance::new(d).absolute, qdot: fast_dot_i8() }
+        Self {
+            d,
+            coarse,
+            fine,
+            scales,
+            residuals,
+            gamma: gamma + d64 / (1.0 - d64),
+            absolute: Tolerance::new(d).absolute,
+            qdot: fast_dot_i8(),
+        }
     }
 
     /// Whether point i's k-means++ distance `dist` certainly stays when centre `c` (norm
@@ -432,7 +457,14 @@ fn assign(x: &[Vec<f32>], d: usize, norms: &[f64], centroids: &[f32], k: usize, 
 
 /// The reference's choice of the point that fits its cluster worst (the first smallest `dot` to
 /// its centroid), from the f32 estimates, with `dot` for every point that might be it.
-fn worst_fitting(x: &[Vec<f32>], d: usize, norms: &[f64], centroids: &[f32], nearest: &[(usize, f32)], tol: Tolerance) -> usize {
+fn worst_fitting(
+    x: &[Vec<f32>],
+    d: usize,
+    norms: &[f64],
+    centroids: &[f32],
+    nearest: &[(usize, f32)],
+    tol: Tolerance,
+) -> usize {
     let k = nearest.iter().map(|(c, _)| c + 1).max().unwrap_or(0);
     let cnorms: Vec<f64> = (0..k).map(|c| &centroids[c * d..(c + 1) * d]).map(|c| dot(c, c).sqrt()).collect();
     let err = |i: usize| tol.pair(norms[i], cnorms[nearest[i].0]);
@@ -472,7 +504,12 @@ pub struct KmeansStats {
 }
 
 /// `spherical_kmeans`, with timings and the number of Lloyd iterations it ran.
-pub fn spherical_kmeans_with_stats(x: &[Vec<f32>], k: usize, iterations: usize, seed: u64) -> (Clustering, KmeansStats) {
+pub fn spherical_kmeans_with_stats(
+    x: &[Vec<f32>],
+    k: usize,
+    iterations: usize,
+    seed: u64,
+) -> (Clustering, KmeansStats) {
     let start = std::time::Instant::now();
     let mut stats = KmeansStats::default();
     let n = x.len();
@@ -515,19 +552,27 @@ pub fn spherical_kmeans_with_stats(x: &[Vec<f32>], k: usize, iterations: usize, 
         // A point whose distance certainly stays is left as it is; the others get `dot`.
         let refine = |dist: &mut f64, p: &[f32]| *dist = dist.min((1.0 - dot(p, c)).max(0.0));
         match &screen {
-            Screen::Single(fdot) => distance.par_iter_mut().zip(x.par_iter().zip(norms.par_iter())).with_min_len(1024).for_each(|(dist, (p, norm))| {
-                if *dist > 0.0 {
-                    let stays = 1.0 - fdot(p, c) as f64 - tol.pair(*norm, c_norm) >= *dist;
-                    if !stays {
-                        refine(dist, p);
-                    }
-                }
-            }),
-            Screen::Quantized(rows) => distance.par_iter_mut().zip(norms.par_iter()).enumerate().with_min_len(1024).for_each(|(i, (dist, norm))| {
-                if *dist > 0.0 && !rows.stays(i, *norm, c, c_norm, *dist) {
-                    refine(dist, &x[i]);
-                }
-            }),
+            Screen::Single(fdot) => {
+                distance.par_iter_mut().zip(x.par_iter().zip(norms.par_iter())).with_min_len(1024).for_each(
+                    |(dist, (p, norm))| {
+                        if *dist > 0.0 {
+                            let stays = 1.0 - fdot(p, c) as f64 - tol.pair(*norm, c_norm) >= *dist;
+                            if !stays {
+                                refine(dist, p);
+                            }
+                        }
+                    },
+                )
+            }
+            Screen::Quantized(rows) => {
+                distance.par_iter_mut().zip(norms.par_iter()).enumerate().with_min_len(1024).for_each(
+                    |(i, (dist, norm))| {
+                        if *dist > 0.0 && !rows.stays(i, *norm, c, c_norm, *dist) {
+                            refine(dist, &x[i]);
+                        }
+                    },
+                )
+            }
         }
         centroids.extend_from_slice(c);
     }
@@ -562,7 +607,8 @@ pub fn spherical_kmeans_with_stats(x: &[Vec<f32>], k: usize, iterations: usize, 
             })
             .collect();
         // An empty cluster takes the point that fits its own cluster worst (by the old centroids).
-        let worst = updated.iter().any(Option::is_none).then(|| worst_fitting(x, d, &norms, &centroids, &nearest_now, tol));
+        let worst =
+            updated.iter().any(Option::is_none).then(|| worst_fitting(x, d, &norms, &centroids, &nearest_now, tol));
         for (c, new) in updated.into_iter().enumerate() {
             let new = new.as_deref().unwrap_or_else(|| &x[worst.unwrap_or(0)]);
             centroids[c * d..(c + 1) * d].copy_from_slice(new);
@@ -621,7 +667,8 @@ fn max_similarity_gathering(x: &[Vec<f32>], clustering: &Clustering, seed: u64, 
     };
     let tol = Tolerance::new(d);
     let members = shuffled_members(clustering, seed);
-    let per_cluster: Vec<Vec<(usize, Similarity)>> = members.par_iter().map(|order| cluster_similarities(x, d, &norms, tol, order, gather_cap)).collect();
+    let per_cluster: Vec<Vec<(usize, Similarity)>> =
+        members.par_iter().map(|order| cluster_similarities(x, d, &norms, tol, order, gather_cap)).collect();
     let mut out = vec![Similarity { max_sim: f64::NAN, most_similar: None }; x.len()];
     for (i, s) in per_cluster.into_iter().flatten() {
         out[i] = s;
@@ -657,7 +704,14 @@ impl RowBest {
     }
 }
 
-fn cluster_similarities(x: &[Vec<f32>], d: usize, norms: &[f64], tol: Tolerance, order: &[usize], gather_cap: usize) -> Vec<(usize, Similarity)> {
+fn cluster_similarities(
+    x: &[Vec<f32>],
+    d: usize,
+    norms: &[f64],
+    tol: Tolerance,
+    order: &[usize],
+    gather_cap: usize,
+) -> Vec<(usize, Similarity)> {
     let m = order.len();
     match m {
         0 => return vec![],
@@ -681,7 +735,8 @@ fn cluster_similarities(x: &[Vec<f32>], d: usize, norms: &[f64], tol: Tolerance,
                 &own
             }
         };
-        let mut best: Vec<RowBest> = (r0..r1).map(|p| RowBest::new(2.0 * tol.pair(norms[order[p]], max_norm))).collect();
+        let mut best: Vec<RowBest> =
+            (r0..r1).map(|p| RowBest::new(2.0 * tol.pair(norms[order[p]], max_norm))).collect();
         let (mut other, mut tile) = (Vec::new(), Vec::new());
         // Earlier members only: columns [0, r1), and in each row p only those before p.
         for c0 in (0..r1.max(1) - 1).step_by(COL_BLOCK) {
@@ -824,10 +879,13 @@ mod reference {
                     .iter()
                     .enumerate()
                     .map(|(pos, &i)| {
-                        let best = order[..pos].iter().map(|&e| (e, dot(&x[i], &x[e]))).fold(None, |best: Option<(usize, f64)>, cur| match best {
-                            Some(b) if b.1 >= cur.1 => Some(b),
-                            _ => Some(cur),
-                        });
+                        let best = order[..pos].iter().map(|&e| (e, dot(&x[i], &x[e]))).fold(
+                            None,
+                            |best: Option<(usize, f64)>, cur| match best {
+                                Some(b) if b.1 >= cur.1 => Some(b),
+                                _ => Some(cur),
+                            },
+                        );
                         let (most_similar, sim) = match best {
                             Some((e, s)) => (Some(e), s.max(0.0)),
                             None => (None, 0.0),
@@ -922,7 +980,14 @@ mod tests {
 
     /// The brief's criterion: the same assignment, or where a point's two centroids tie within
     /// 1e-6 (by the reference's f64 dot), an equally near one; max_sim within 1e-5.
-    fn assert_equivalent(z: &[Vec<f32>], fast: &Clustering, slow: &Clustering, fast_sims: &[Similarity], slow_sims: &[Similarity], what: &str) {
+    fn assert_equivalent(
+        z: &[Vec<f32>],
+        fast: &Clustering,
+        slow: &Clustering,
+        fast_sims: &[Similarity],
+        slow_sims: &[Similarity],
+        what: &str,
+    ) {
         assert_eq!(fast.assignment.len(), slow.assignment.len(), "{what}");
         for (i, (a, b)) in fast.assignment.iter().zip(&slow.assignment).enumerate() {
             if a != b {
@@ -939,7 +1004,8 @@ mod tests {
     }
 
     fn same_bits(a: &[Similarity], b: &[Similarity]) -> bool {
-        a.iter().zip(b).all(|(x, y)| x.max_sim.to_bits() == y.max_sim.to_bits() && x.most_similar == y.most_similar) && a.len() == b.len()
+        a.iter().zip(b).all(|(x, y)| x.max_sim.to_bits() == y.max_sim.to_bits() && x.most_similar == y.most_similar)
+            && a.len() == b.len()
     }
 
     /// Unit vectors around a few centres, with exact copies (ties in the Gram matrix).
@@ -981,7 +1047,8 @@ mod tests {
     fn screens_never_keep_a_distance_that_drops() {
         // For every pair, a current distance just above the exact new one must not be kept.
         for (z, what) in [(clustered(300, 64, 10, 0.5, 30), "unit"), (near_identical(200, 40, 31), "near-identical")] {
-            let scaled: Vec<Vec<f32>> = z.iter().enumerate().map(|(i, r)| r.iter().map(|v| v * (0.01 + i as f32 * 0.37)).collect()).collect();
+            let scaled: Vec<Vec<f32>> =
+                z.iter().enumerate().map(|(i, r)| r.iter().map(|v| v * (0.01 + i as f32 * 0.37)).collect()).collect();
             for (x, what) in [(z, what), (scaled, "scaled")] {
                 let d = x[0].len();
                 let norms = finite_norms(&x).unwrap();
@@ -994,7 +1061,10 @@ mod tests {
                         for delta in [1e-12, 1e-9, 1e-7, 1e-5, 1e-3] {
                             let dist = exact + delta;
                             assert!(!q.stays(i, norms[i], &x[j], norms[j], dist), "{what}: quantised, {i} {j} {delta}");
-                            assert!(1.0 - fdot(&x[i], &x[j]) as f64 - tol.pair(norms[i], norms[j]) < dist, "{what}: f32, {i} {j} {delta}");
+                            assert!(
+                                1.0 - fdot(&x[i], &x[j]) as f64 - tol.pair(norms[i], norms[j]) < dist,
+                                "{what}: f32, {i} {j} {delta}"
+                            );
                         }
                     }
                 }
@@ -1013,14 +1083,30 @@ mod tests {
             ("odd width, two iterations", features(&random_vectors(333, 5, 18), &random_vectors(333, 2, 19)), 17, 2),
             // k >= 64: the seeding screens with the quantised copy, on unit and on scaled rows.
             ("clustered 48-d, k = 70", clustered(2000, 48, 90, 0.4, 23), 70, 8),
-            ("scaled rows, k = 64", clustered(800, 20, 40, 0.6, 24).into_iter().enumerate().map(|(i, r)| r.iter().map(|v| v * (0.05 + (i % 13) as f32 * 1.7)).collect()).collect(), 64, 6),
+            (
+                "scaled rows, k = 64",
+                clustered(800, 20, 40, 0.6, 24)
+                    .into_iter()
+                    .enumerate()
+                    .map(|(i, r)| r.iter().map(|v| v * (0.05 + (i % 13) as f32 * 1.7)).collect())
+                    .collect(),
+                64,
+                6,
+            ),
             // Near-identical points: every similarity and every centroid score within f32's
             // resolution of the others, so only the f64 tie-breaks decide.
             ("near-identical points, k = 3", near_identical(400, 32, 25), 3, 10),
             ("near-identical points, k = 70", near_identical(300, 24, 26), 70, 4),
             // More clusters than distinct points: tied centroids and emptied clusters.
             ("empty rows", vec![Vec::new(); 70], 65, 3),
-            ("12 distinct points, 5 copies each", std::iter::repeat_n(features(&random_vectors(12, 8, 21), &random_vectors(12, 4, 22)), 5).flatten().collect(), 20, 10),
+            (
+                "12 distinct points, 5 copies each",
+                std::iter::repeat_n(features(&random_vectors(12, 8, 21), &random_vectors(12, 4, 22)), 5)
+                    .flatten()
+                    .collect(),
+                20,
+                10,
+            ),
         ];
         for (what, z, k, iterations) in &cases {
             for seed in [0u64, 7] {

@@ -41,7 +41,8 @@ fn read_vectors(path: &Path, source: &dyn Source, position: &str, vector: &str) 
         let batch: RecordBatch = batch.map_err(|e| table_error(path, format!("cannot read a row group: {e}")))?;
         let get = |name: &str, want: &DataType| {
             let col = batch.column_by_name(name).ok_or_else(|| table_error(path, format!("missing column {name}")))?;
-            arrow::compute::cast(col, want).map_err(|e| table_error(path, format!("column {name} cannot be read as {want}: {e}")))
+            arrow::compute::cast(col, want)
+                .map_err(|e| table_error(path, format!("column {name} cannot be read as {want}: {e}")))
         };
         let episodes = get("episode", &DataType::Utf8)?;
         let positions = get(position, &DataType::Int64)?;
@@ -54,7 +55,9 @@ fn read_vectors(path: &Path, source: &dyn Source, position: &str, vector: &str) 
                 return Err(table_error(path, format!("row {row}: null value")));
             }
             let key = episodes.value(row);
-            let &ep = index.get(key).ok_or_else(|| table_error(path, format!("episode {key} is not in {}", source.info().path.display())))?;
+            let &ep = index.get(key).ok_or_else(|| {
+                table_error(path, format!("episode {key} is not in {}", source.info().path.display()))
+            })?;
             let at = positions.value(row);
             let len = source.episodes()[ep].len;
             if at < 0 || at as usize >= len {
@@ -87,7 +90,13 @@ pub fn read_probabilities(path: &Path, source: &dyn Source) -> Result<Vec<Option
             (0..entry.len)
                 .map(|f| {
                     frames.remove(&f).ok_or_else(|| {
-                        table_error(path, format!("episode {}: no probabilities for frame {f}; a scored episode needs every frame", entry.key))
+                        table_error(
+                            path,
+                            format!(
+                                "episode {}: no probabilities for frame {f}; a scored episode needs every frame",
+                                entry.key
+                            ),
+                        )
                     })
                 })
                 .collect::<Result<Vec<_>, _>>()
@@ -98,7 +107,11 @@ pub fn read_probabilities(path: &Path, source: &dyn Source) -> Result<Vec<Option
 
 /// Per episode, the embedding of each chunk of `chunk_steps` frames, keyed by the chunk's
 /// first frame: from a Parquet table, or a `.npy` array whose rows follow the dataset's chunks.
-pub fn read_embeddings(path: &Path, source: &dyn Source, chunk_steps: usize) -> Result<Vec<HashMap<usize, Vec<f64>>>, ScoreError> {
+pub fn read_embeddings(
+    path: &Path,
+    source: &dyn Source,
+    chunk_steps: usize,
+) -> Result<Vec<HashMap<usize, Vec<f64>>>, ScoreError> {
     if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("npy")) {
         return read_embedding_array(path, source, chunk_steps);
     }
@@ -113,7 +126,8 @@ fn read_embedding_array(path: &Path, source: &dyn Source, chunk_steps: usize) ->
     };
     let mut starts = Vec::with_capacity(source.episodes().len());
     for entry in source.episodes() {
-        let chunks = crate::normalize::timeline::dedup_chunks(entry.len, chunk_steps).map_err(|e| table_error(path, e.to_string()))?;
+        let chunks = crate::normalize::timeline::dedup_chunks(entry.len, chunk_steps)
+            .map_err(|e| table_error(path, e.to_string()))?;
         starts.push(chunks.into_iter().map(|c| c.start).collect::<Vec<_>>());
     }
     let expected: usize = starts.iter().map(Vec::len).sum();
@@ -126,6 +140,8 @@ fn read_embedding_array(path: &Path, source: &dyn Source, chunk_steps: usize) ->
     let mut next = values.chunks_exact(width.max(1));
     Ok(starts
         .into_iter()
-        .map(|episode| episode.into_iter().map(|start| (start, next.next().map(<[f64]>::to_vec).unwrap_or_default())).collect())
+        .map(|episode| {
+            episode.into_iter().map(|start| (start, next.next().map(<[f64]>::to_vec).unwrap_or_default())).collect()
+        })
         .collect())
 }

@@ -156,12 +156,7 @@ pub fn frame_roles(removed: &[u8], chunking: Chunking) -> Vec<Option<FrameRole>>
 }
 
 /// Cuts one episode into segments of written frames.
-pub fn plan_episode(
-    index: usize,
-    key: &str,
-    removed: &[u8],
-    chunking: Chunking,
-) -> Vec<Segment> {
+pub fn plan_episode(index: usize, key: &str, removed: &[u8], chunking: Chunking) -> Vec<Segment> {
     let roles = frame_roles(removed, chunking);
     let mut segments = Vec::new();
     let mut t = 0;
@@ -188,7 +183,13 @@ pub fn plan_episode(
 }
 
 /// `--mode mask`: the whole episode, removed frames flagged instead of cut, scores attached.
-pub fn mask_episode(index: usize, key: &str, removed: &[u8], subop: Option<&Vec<f64>>, chunks: &[ChunkSimilarity]) -> Segment {
+pub fn mask_episode(
+    index: usize,
+    key: &str,
+    removed: &[u8],
+    subop: Option<&Vec<f64>>,
+    chunks: &[ChunkSimilarity],
+) -> Segment {
     let mut dedup = vec![f64::NAN; removed.len()];
     for c in chunks {
         let end = c.end.min(removed.len());
@@ -289,9 +290,16 @@ mod tests {
         };
         // mean 0.5 -> mixed [0.25, 0.25, 0.75, 0.75]
         let d = decide(&scores, &[4, 2], &th);
-        assert_eq!(d.removed[0], vec![0, 0, REMOVED_SUBOPTIMAL | REMOVED_DUPLICATE, REMOVED_SUBOPTIMAL | REMOVED_DUPLICATE]);
+        assert_eq!(
+            d.removed[0],
+            vec![0, 0, REMOVED_SUBOPTIMAL | REMOVED_DUPLICATE, REMOVED_SUBOPTIMAL | REMOVED_DUPLICATE]
+        );
         assert_eq!(d.removed[1], vec![0, REMOVED_BY_KEEP_MASK]);
-        let no_alpha = decide(&scores, &[4, 2], &Thresholds { alpha: 0.0, subop: Some(Rule::Absolute(0.9)), dedup: None, ..th.clone() });
+        let no_alpha = decide(
+            &scores,
+            &[4, 2],
+            &Thresholds { alpha: 0.0, subop: Some(Rule::Absolute(0.9)), dedup: None, ..th.clone() },
+        );
         assert_eq!(no_alpha.removed[0], vec![0, 0, 1, 1]);
         let ratio = decide(&scores, &[4, 2], &Thresholds { subop: Some(Rule::RemoveFraction(0.5)), dedup: None, ..th });
         // percentile 50 of [0.25, 0.25, 0.75, 0.75] = 0.5 -> both 0.75 frames removed

@@ -72,7 +72,11 @@ pub fn from_source(source: &dyn Source) -> Result<DatasetScores, ScoreError> {
     for index in 0..source.episodes().len() {
         let native = source.native_scores(index)?;
         episodes.push(match native {
-            Some(s) => EpisodeScoreSet { subop: s.subop, dedup_chunks: s.dedup_chunks.unwrap_or_default(), ..Default::default() },
+            Some(s) => EpisodeScoreSet {
+                subop: s.subop,
+                dedup_chunks: s.dedup_chunks.unwrap_or_default(),
+                ..Default::default()
+            },
             None => EpisodeScoreSet::default(),
         });
     }
@@ -104,15 +108,15 @@ pub fn from_sidecar(path: &Path, source: &dyn Source) -> Result<DatasetScores, S
         .map_err(|e| table_error(path, format!("not a Parquet file: {e}")))?
         .build()
         .map_err(|e| table_error(path, format!("cannot read: {e}")))?;
-    let index: HashMap<&str, usize> =
-        source.episodes().iter().enumerate().map(|(i, e)| (e.key.as_str(), i)).collect();
+    let index: HashMap<&str, usize> = source.episodes().iter().enumerate().map(|(i, e)| (e.key.as_str(), i)).collect();
     let mut collected: Vec<Option<Collected>> = (0..source.episodes().len()).map(|_| None).collect();
     let (mut has_subop, mut has_dedup, mut has_keep, mut has_chunk) = (false, false, false, false);
     for batch in reader {
         let batch = batch.map_err(|e| table_error(path, format!("cannot read a row group: {e}")))?;
         let episode = column(&batch, "episode", path, &DataType::Utf8)?
             .ok_or_else(|| table_error(path, "missing column episode"))?;
-        let frame = column(&batch, "frame", path, &DataType::Int64)?.ok_or_else(|| table_error(path, "missing column frame"))?;
+        let frame = column(&batch, "frame", path, &DataType::Int64)?
+            .ok_or_else(|| table_error(path, "missing column frame"))?;
         let subop = column(&batch, "subop_score", path, &DataType::Float64)?;
         let dedup = column(&batch, "dedup_max_sim", path, &DataType::Float64)?;
         let chunk = column(&batch, "dedup_chunk", path, &DataType::Int64)?;
@@ -123,7 +127,8 @@ pub fn from_sidecar(path: &Path, source: &dyn Source) -> Result<DatasetScores, S
         has_chunk |= chunk.is_some();
         let episode = episode.as_any().downcast_ref::<StringArray>().expect("cast to utf8");
         let frame = frame.as_any().downcast_ref::<Int64Array>().expect("cast to int64");
-        let f64_col = |a: &Option<ArrayRef>| a.as_ref().map(|a| a.as_any().downcast_ref::<Float64Array>().expect("cast").clone());
+        let f64_col =
+            |a: &Option<ArrayRef>| a.as_ref().map(|a| a.as_any().downcast_ref::<Float64Array>().expect("cast").clone());
         let (subop, dedup) = (f64_col(&subop), f64_col(&dedup));
         let chunk = chunk.as_ref().map(|a| a.as_any().downcast_ref::<Int64Array>().expect("cast").clone());
         let keep = keep.as_ref().map(|a| a.as_any().downcast_ref::<BooleanArray>().expect("cast").clone());
@@ -168,7 +173,10 @@ pub fn from_sidecar(path: &Path, source: &dyn Source) -> Result<DatasetScores, S
             continue;
         };
         if let Some(missing) = c.seen.iter().position(|s| !s) {
-            return Err(table_error(path, format!("episode {key}: no row for frame {missing}; a scored episode needs every frame")));
+            return Err(table_error(
+                path,
+                format!("episode {key}: no row for frame {missing}; a scored episode needs every frame"),
+            ));
         }
         let complete = |values: &[Option<f64>], name: &str| -> Result<Option<Vec<f64>>, ScoreError> {
             if values.iter().all(Option::is_none) {
@@ -182,7 +190,11 @@ pub fn from_sidecar(path: &Path, source: &dyn Source) -> Result<DatasetScores, S
                 .map(Some)
         };
         let subop = if has_subop { complete(&c.subop, "subop_score")? } else { None };
-        let dedup_frames = if has_dedup { complete(&c.dedup.iter().map(|v| v.or(Some(f64::NAN))).collect::<Vec<_>>(), "dedup_max_sim")? } else { None };
+        let dedup_frames = if has_dedup {
+            complete(&c.dedup.iter().map(|v| v.or(Some(f64::NAN))).collect::<Vec<_>>(), "dedup_max_sim")?
+        } else {
+            None
+        };
         let dedup_chunks = match dedup_frames {
             None => vec![],
             Some(values) if has_chunk && c.chunk.iter().all(Option::is_some) => {
@@ -190,10 +202,15 @@ pub fn from_sidecar(path: &Path, source: &dyn Source) -> Result<DatasetScores, S
                 chunks_from_ids(&ids, &values)
             }
             Some(values) => {
-                let fps = fps.ok_or_else(|| table_error(path, "dedup_max_sim without dedup_chunk needs the dataset's fps"))?;
+                let fps =
+                    fps.ok_or_else(|| table_error(path, "dedup_max_sim without dedup_chunk needs the dataset's fps"))?;
                 let steps = timeline::steps_for_seconds(2.0, fps).map_err(|e| table_error(path, e.to_string()))?;
-                let ranges = timeline::dedup_chunks(values.len(), steps).map_err(|e| table_error(path, e.to_string()))?;
-                ranges.into_iter().map(|r| ChunkSimilarity { max_sim: chunk_value(&values[r.clone()]), start: r.start, end: r.end }).collect()
+                let ranges =
+                    timeline::dedup_chunks(values.len(), steps).map_err(|e| table_error(path, e.to_string()))?;
+                ranges
+                    .into_iter()
+                    .map(|r| ChunkSimilarity { max_sim: chunk_value(&values[r.clone()]), start: r.start, end: r.end })
+                    .collect()
             }
         };
         let keep = if has_keep && c.keep.iter().any(Option::is_some) {

@@ -9,10 +9,12 @@ use scizor_episode::{ActionConvention, Column, Source};
 
 use super::dedup;
 use super::external;
-use super::progress::frames::{self, resize};
 use super::progress::dinov2::{self, Dinov2};
+use super::progress::frames::{self, resize};
 use super::progress::state::{self, StateChoice, StateInput};
-use super::progress::{self as progress_model, FrameStore, FrozenEncoder, ProgressConfig, ProgressModel, TrainSettings};
+use super::progress::{
+    self as progress_model, FrameStore, FrozenEncoder, ProgressConfig, ProgressModel, TrainSettings,
+};
 use super::scores::{DatasetScores, EpisodeScoreSet, ScoreError};
 use super::subopt::{self, SuboptSettings};
 use crate::normalize::{actions, timeline};
@@ -93,7 +95,8 @@ fn chunk_actions(all: &[Vec<f64>], start: usize, end: usize) -> Result<Vec<f32>,
 }
 
 fn dedup_actions(source: &dyn Source, index: usize) -> Result<Vec<Vec<f64>>, ScoreError> {
-    let info = source.info().action.clone().ok_or_else(|| error(source, "the dataset declares no action feature".into()))?;
+    let info =
+        source.info().action.clone().ok_or_else(|| error(source, "the dataset declares no action feature".into()))?;
     let episode = source.read_columns(index, &[info.key.as_str()])?;
     let key = &source.episodes()[index].key;
     let Some(Column::Numeric(col)) = episode.steps.get(&info.key) else {
@@ -107,7 +110,9 @@ fn dedup_actions(source: &dyn Source, index: usize) -> Result<Vec<Vec<f64>>, Sco
                 .map(|rows| rows.into_iter().map(|r| r.to_vec()).collect())
         }
         ActionConvention::DeltaEef if dims == 7 => Ok(values.chunks_exact(7).map(<[f64]>::to_vec).collect()),
-        ActionConvention::DeltaEef => return Err(error(source, format!("episode {key}: {} has {dims} values per step, expected 7", info.key))),
+        ActionConvention::DeltaEef => {
+            return Err(error(source, format!("episode {key}: {} has {dims} values per step, expected 7", info.key)))
+        }
         ActionConvention::Raw if dims > 0 => Ok(values.chunks_exact(dims).map(<[f64]>::to_vec).collect()),
         ActionConvention::Raw => return Err(error(source, format!("episode {key}: {} has no values", info.key))),
     };
@@ -117,19 +122,29 @@ fn dedup_actions(source: &dyn Source, index: usize) -> Result<Vec<Vec<f64>>, Sco
 fn scoring_camera(source: &dyn Source, settings: &ScoringSettings) -> Result<String, ScoreError> {
     match &settings.camera {
         Some(c) => Ok(c.clone()),
-        None => frames::default_camera(source).ok_or_else(|| error(source, "the dataset has no camera images to score".into())),
+        None => frames::default_camera(source)
+            .ok_or_else(|| error(source, "the dataset has no camera images to score".into())),
     }
 }
 
 /// Frames of the scoring camera, read once for training, prediction and thumbnails.
-fn frame_store(source: &dyn Source, settings: &ScoringSettings, size: usize) -> Result<(FrameStore, String), ScoreError> {
+fn frame_store(
+    source: &dyn Source,
+    settings: &ScoringSettings,
+    size: usize,
+) -> Result<(FrameStore, String), ScoreError> {
     let camera = scoring_camera(source, settings)?;
     Ok((FrameStore::read(source, &camera, size)?, camera))
 }
 
 /// Loads the frozen encoder `name` (for a saved model, checked against the one it was
 /// trained on).
-fn load_encoder(source: &dyn Source, settings: &ScoringSettings, name: &str, expected: Option<&FrozenEncoder>) -> Result<Dinov2, ScoreError> {
+fn load_encoder(
+    source: &dyn Source,
+    settings: &ScoringSettings,
+    name: &str,
+    expected: Option<&FrozenEncoder>,
+) -> Result<Dinov2, ScoreError> {
     let folder = dinov2::locate(name).map_err(|e| error(source, format!("--encoder {e}")))?;
     let device = settings.training.device.candle().map_err(|e| error(source, e))?;
     let encoder = Dinov2::load(&folder, &device).map_err(|e| error(source, e))?;
@@ -137,7 +152,11 @@ fn load_encoder(source: &dyn Source, settings: &ScoringSettings, name: &str, exp
         if expected.dinov2 != encoder.config {
             return Err(error(
                 source,
-                format!("the progress model was trained on the encoder in {}, and {} has another shape", expected.folder, folder.display()),
+                format!(
+                    "the progress model was trained on the encoder in {}, and {} has another shape",
+                    expected.folder,
+                    folder.display()
+                ),
             ));
         }
     }
@@ -145,7 +164,11 @@ fn load_encoder(source: &dyn Source, settings: &ScoringSettings, name: &str, exp
 }
 
 /// The encoder `choice` names, with the setup a model trained on its tokens records.
-fn new_encoder(source: &dyn Source, settings: &ScoringSettings, choice: &EncoderSettings) -> Result<(Dinov2, FrozenEncoder), ScoreError> {
+fn new_encoder(
+    source: &dyn Source,
+    settings: &ScoringSettings,
+    choice: &EncoderSettings,
+) -> Result<(Dinov2, FrozenEncoder), ScoreError> {
     let encoder = load_encoder(source, settings, &choice.name, None)?;
     let setup = FrozenEncoder {
         folder: encoder.folder.display().to_string(),
@@ -165,13 +188,22 @@ fn encoded_store(
     report: &mut impl FnMut(ScoringProgress),
 ) -> Result<(FrameStore, String), ScoreError> {
     let camera = scoring_camera(source, settings)?;
-    let store = FrameStore::read_encoded(source, &camera, 32, encoder, setup, |done, total| report(ScoringProgress::Encoding { done, total }))?;
+    let store = FrameStore::read_encoded(source, &camera, 32, encoder, setup, |done, total| {
+        report(ScoringProgress::Encoding { done, total })
+    })?;
     Ok((store, camera))
 }
 
 /// The store with the robot state `states` (read from this dataset), normalised as `input` says.
-fn with_states(source: &dyn Source, frames: FrameStore, states: Vec<Vec<Vec<f32>>>, input: &StateInput) -> Result<FrameStore, ScoreError> {
-    frames.with_states(states, input).map_err(|e| error(source, format!("progress state {}: {e}", input.keys.join(","))))
+fn with_states(
+    source: &dyn Source,
+    frames: FrameStore,
+    states: Vec<Vec<Vec<f32>>>,
+    input: &StateInput,
+) -> Result<FrameStore, ScoreError> {
+    frames
+        .with_states(states, input)
+        .map_err(|e| error(source, format!("progress state {}: {e}", input.keys.join(","))))
 }
 
 /// What the model watches beside the camera, for the summary: `, state a + b`, or nothing.
@@ -203,14 +235,16 @@ pub fn score_dataset(
     let mut origin = Vec::new();
     let mut store: Option<(FrameStore, String)> = None;
     // The goal window of a model's predictions, in steps.
-    let window = || timeline::steps_for_seconds(settings.subopt.window_seconds, fps).map_err(|e| error(source, e.to_string()));
+    let window =
+        || timeline::steps_for_seconds(settings.subopt.window_seconds, fps).map_err(|e| error(source, e.to_string()));
     let model_probs = match &settings.progress {
         Some(ProgressSource::Model(dir)) => {
             let device = settings.training.device.candle().map_err(|e| error(source, e))?;
             let model = ProgressModel::load(dir, &device).map_err(|e| error(source, e))?;
             let (frames, _) = match &model.config.frozen_encoder {
                 Some(setup) => {
-                    let name = settings.encoder.as_ref().map(|e| e.name.clone()).unwrap_or_else(|| setup.folder.clone());
+                    let name =
+                        settings.encoder.as_ref().map(|e| e.name.clone()).unwrap_or_else(|| setup.folder.clone());
                     let encoder = load_encoder(source, settings, &name, Some(setup))?;
                     encoded_store(source, settings, &encoder, setup, &mut report)?
                 }
@@ -220,8 +254,14 @@ pub fn score_dataset(
                 Some(input) => with_states(source, frames, state::read_states(source, &input.keys)?, input)?,
                 None => frames,
             };
-            let probs = progress_model::predict_probabilities(&model, &frames, window()?).map_err(|e| error(source, e))?;
-            origin.push(format!("progress model {} ({}{})", dir.display(), model.config.encoder, watched_state(&model.config)));
+            let probs =
+                progress_model::predict_probabilities(&model, &frames, window()?).map_err(|e| error(source, e))?;
+            origin.push(format!(
+                "progress model {} ({}{})",
+                dir.display(),
+                model.config.encoder,
+                watched_state(&model.config)
+            ));
             store = Some((frames, model.config.camera.clone()));
             Some(probs.into_iter().map(Some).collect::<Vec<_>>())
         }
@@ -251,12 +291,15 @@ pub fn score_dataset(
                 state,
                 ..config
             };
-            let model = progress_model::train(&frames, config, &settings.training, |step, loss| report(ScoringProgress::Training { step, loss }))
-                .map_err(|e| error(source, e))?;
+            let model = progress_model::train(&frames, config, &settings.training, |step, loss| {
+                report(ScoringProgress::Training { step, loss })
+            })
+            .map_err(|e| error(source, e))?;
             if let Some(dir) = save {
                 model.save(dir).map_err(|e| error(source, e))?;
             }
-            let probs = progress_model::predict_probabilities(&model, &frames, window()?).map_err(|e| error(source, e))?;
+            let probs =
+                progress_model::predict_probabilities(&model, &frames, window()?).map_err(|e| error(source, e))?;
             origin.push(format!(
                 "progress model trained here ({} steps, {}, camera {camera}{})",
                 settings.training.steps,
@@ -275,7 +318,8 @@ pub fn score_dataset(
     if let Some(probs) = model_probs {
         let scored: Vec<usize> = (0..n).filter(|i| probs[*i].is_some()).collect();
         let inputs: Vec<Vec<Vec<f64>>> = scored.iter().map(|i| probs[*i].clone().unwrap()).collect();
-        let result = subopt::subopt_detailed(&inputs, fps, &settings.subopt).map_err(|e| error(source, e.to_string()))?;
+        let result =
+            subopt::subopt_detailed(&inputs, fps, &settings.subopt).map_err(|e| error(source, e.to_string()))?;
         for ((i, window), s) in scored.iter().zip(result.window).zip(result.scores) {
             episodes[*i].subop = Some(s);
             episodes[*i].window = Some(window);
@@ -287,21 +331,33 @@ pub fn score_dataset(
     }
     let by_encoder = matches!(settings.embeddings, Some(EmbeddingSource::FrameEncoder));
     if by_encoder && store.as_ref().is_none_or(|(s, _)| s.features.is_none()) {
-        let choice = settings.encoder.as_ref().ok_or_else(|| error(source, "the frame-encoder chunk embedding needs --encoder".into()))?;
+        let choice = settings
+            .encoder
+            .as_ref()
+            .ok_or_else(|| error(source, "the frame-encoder chunk embedding needs --encoder".into()))?;
         let (encoder, setup) = new_encoder(source, settings, choice)?;
         store = Some(encoded_store(source, settings, &encoder, &setup, &mut report)?);
     }
     if let Some(embedding_source) = &settings.embeddings {
-        let steps = timeline::steps_for_seconds(settings.chunk_seconds, fps).map_err(|e| error(source, e.to_string()))?;
+        let steps =
+            timeline::steps_for_seconds(settings.chunk_seconds, fps).map_err(|e| error(source, e.to_string()))?;
         let (path, embeddings) = match embedding_source {
-            EmbeddingSource::Table(path) => (path.display().to_string(), external::read_embeddings(path, source, steps)?),
+            EmbeddingSource::Table(path) => {
+                (path.display().to_string(), external::read_embeddings(path, source, steps)?)
+            }
             EmbeddingSource::Thumbnails => {
                 let (frames, camera) = store.as_ref().expect("frames read above");
-                (format!("built-in thumbnails of {camera}"), thumbnail_embeddings(frames, steps).map_err(|e| error(source, e))?)
+                (
+                    format!("built-in thumbnails of {camera}"),
+                    thumbnail_embeddings(frames, steps).map_err(|e| error(source, e))?,
+                )
             }
             EmbeddingSource::FrameEncoder => {
                 let (frames, camera) = store.as_ref().expect("frames read above");
-                (format!("frame-encoder CLS tokens of {camera}"), encoder_embeddings(frames, steps).map_err(|e| error(source, e))?)
+                (
+                    format!("frame-encoder CLS tokens of {camera}"),
+                    encoder_embeddings(frames, steps).map_err(|e| error(source, e))?,
+                )
             }
         };
         // (episode, start, end) of every chunk with an embedding, in dataset order.
@@ -315,18 +371,28 @@ pub fn score_dataset(
             let moves = dedup_actions(source, i)?;
             for range in timeline::dedup_chunks(entry.len, steps).map_err(|e| error(source, e.to_string()))? {
                 let image = table.remove(&range.start).ok_or_else(|| {
-                    error(source, format!("{path}: episode {}: no embedding for the chunk starting at frame {} ({} steps per chunk)", entry.key, range.start, steps))
+                    error(
+                        source,
+                        format!(
+                            "{path}: episode {}: no embedding for the chunk starting at frame {} ({} steps per chunk)",
+                            entry.key, range.start, steps
+                        ),
+                    )
                 })?;
                 images.push(image.iter().map(|v| *v as f32).collect::<Vec<f32>>());
                 acts.push(chunk_actions(&moves, range.start, range.end).map_err(|e| error(source, e))?);
                 chunks.push((i, range.start, range.end));
             }
             if let Some(extra) = table.keys().min() {
-                return Err(error(source, format!("{path}: episode {}: frame {extra} is not the start of a {steps}-step chunk", entry.key)));
+                return Err(error(
+                    source,
+                    format!("{path}: episode {}: frame {extra} is not the start of a {steps}-step chunk", entry.key),
+                ));
             }
         }
         let w = settings.image_weight;
-        let features = dedup::joint_features(&[(&images, w), (&acts, 1.0 - w)]).map_err(|e| error(source, e.to_string()))?;
+        let features =
+            dedup::joint_features(&[(&images, w), (&acts, 1.0 - w)]).map_err(|e| error(source, e.to_string()))?;
         let k = match settings.clusters {
             0 => ((features.len() as f64).sqrt().round() as usize).max(1),
             k => k,
@@ -352,7 +418,10 @@ pub fn score_dataset(
 }
 
 /// The frame-encoder chunk embedding: the CLS tokens (the first token of each frame) of the 8 frames the reference samples from each chunk, concatenated.
-fn encoder_embeddings(store: &FrameStore, steps: usize) -> Result<Vec<std::collections::HashMap<usize, Vec<f64>>>, String> {
+fn encoder_embeddings(
+    store: &FrameStore,
+    steps: usize,
+) -> Result<Vec<std::collections::HashMap<usize, Vec<f64>>>, String> {
     let features = store.features.as_ref().ok_or("no encoder tokens were computed")?;
     features
         .iter()
@@ -374,7 +443,10 @@ fn encoder_embeddings(store: &FrameStore, steps: usize) -> Result<Vec<std::colle
 
 /// The built-in chunk embedding: the 8 frames the reference samples from each chunk, as
 /// 8 x 8 colour thumbnails scaled to [0, 1], concatenated (1536 values).
-fn thumbnail_embeddings(store: &FrameStore, steps: usize) -> Result<Vec<std::collections::HashMap<usize, Vec<f64>>>, String> {
+fn thumbnail_embeddings(
+    store: &FrameStore,
+    steps: usize,
+) -> Result<Vec<std::collections::HashMap<usize, Vec<f64>>>, String> {
     store
         .episodes
         .iter()

@@ -87,7 +87,13 @@ pub fn expected_bin(seconds: f64, edges: &[f64]) -> f64 {
 }
 
 /// The per-frame lag v_i = (g_i - sum_k k p_ik) / max(d_i, 1), before any clip.
-fn frame_lags(probs: &[Vec<f64>], fps: f64, window: usize, edges: &[f64], episode: usize) -> Result<Vec<f64>, SuboptError> {
+fn frame_lags(
+    probs: &[Vec<f64>],
+    fps: f64,
+    window: usize,
+    edges: &[f64],
+    episode: usize,
+) -> Result<Vec<f64>, SuboptError> {
     let bins = edges.len() - 1;
     let distances = goal_distances(probs.len(), window);
     probs
@@ -135,7 +141,11 @@ fn discount_forward(values: &mut [f64], lambda: f64) {
 /// Scores every transition of every episode of one dataset from per-frame probabilities.
 /// `episodes[e][i]` is the probability vector of frame i of episode e (frame i against its
 /// goal frame). Returns one score per frame.
-pub fn subopt_scores(episodes: &[Vec<Vec<f64>>], fps: f64, settings: &SuboptSettings) -> Result<Vec<Vec<f64>>, SuboptError> {
+pub fn subopt_scores(
+    episodes: &[Vec<Vec<f64>>],
+    fps: f64,
+    settings: &SuboptSettings,
+) -> Result<Vec<Vec<f64>>, SuboptError> {
     Ok(subopt_detailed(episodes, fps, settings)?.scores)
 }
 
@@ -147,12 +157,17 @@ pub struct SuboptResult {
     pub scores: Vec<Vec<f64>>,
 }
 
-pub fn subopt_detailed(episodes: &[Vec<Vec<f64>>], fps: f64, settings: &SuboptSettings) -> Result<SuboptResult, SuboptError> {
+pub fn subopt_detailed(
+    episodes: &[Vec<Vec<f64>>],
+    fps: f64,
+    settings: &SuboptSettings,
+) -> Result<SuboptResult, SuboptError> {
     let edges = &settings.bin_edges;
     if edges.len() < 3 || edges[0] != 0.0 || edges.windows(2).any(|w| w[1] <= w[0]) {
         return Err(SuboptError::BadBins(edges.clone()));
     }
-    let window = timeline::steps_for_seconds(settings.window_seconds, fps).map_err(|e| SuboptError::Timeline(e.to_string()))?;
+    let window =
+        timeline::steps_for_seconds(settings.window_seconds, fps).map_err(|e| SuboptError::Timeline(e.to_string()))?;
     if window < 2 {
         return Err(SuboptError::WindowTooShort { steps: window, fps });
     }
@@ -253,7 +268,8 @@ mod tests {
             let max = perfect_scores[0].iter().copied().fold(f64::MIN, f64::max);
             assert_eq!(max, g["perfect_max"].as_f64().unwrap(), "{case}");
             let scores = subopt_scores(&[golden_inputs(len, fps, Some(stall))], fps, &settings).unwrap().remove(0);
-            let expected: Vec<f64> = g["stall_scores"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+            let expected: Vec<f64> =
+                g["stall_scores"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
             assert_eq!(scores.len(), expected.len());
             for (i, (got, want)) in scores.iter().zip(&expected).enumerate() {
                 assert_eq!(round4(*got), *want, "{case} frame {i}: {got}");

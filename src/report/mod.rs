@@ -280,7 +280,10 @@ mod tests {
         let scores = |n: usize| DatasetScores {
             origin: "t".into(),
             episodes: (0..n)
-                .map(|i| EpisodeScoreSet { subop: Some((0..10).map(|f| if f < i % 7 { 1.0 } else { 0.0 }).collect()), ..Default::default() })
+                .map(|i| EpisodeScoreSet {
+                    subop: Some((0..10).map(|f| if f < i % 7 { 1.0 } else { 0.0 }).collect()),
+                    ..Default::default()
+                })
                 .collect(),
         };
         let n = 60;

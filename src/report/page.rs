@@ -190,10 +190,26 @@ fn deletion_table(c: &Counts) -> String {
     let n = c.transitions_in;
     data_row(&mut s, "", "transitions_in", "Transitions in", n, Some(n), "#ced4da");
     data_row(&mut s, "", "transitions_kept", "Kept as training samples", c.transitions_kept, Some(n), svg::SAMPLE);
-    data_row(&mut s, "", "removed_suboptimal", "Removed: suboptimal only", c.removed_suboptimal, Some(n), svg::SUBOPTIMAL);
+    data_row(
+        &mut s,
+        "",
+        "removed_suboptimal",
+        "Removed: suboptimal only",
+        c.removed_suboptimal,
+        Some(n),
+        svg::SUBOPTIMAL,
+    );
     data_row(&mut s, "", "removed_duplicate", "Removed: duplicate only", c.removed_duplicate, Some(n), svg::DUPLICATE);
     data_row(&mut s, "", "removed_both", "Removed: suboptimal and duplicate", c.removed_both, Some(n), svg::BOTH);
-    data_row(&mut s, "", "removed_by_keep_mask", "Removed: keep mask only", c.removed_by_keep_mask, Some(n), svg::KEEP_MASK);
+    data_row(
+        &mut s,
+        "",
+        "removed_by_keep_mask",
+        "Removed: keep mask only",
+        c.removed_by_keep_mask,
+        Some(n),
+        svg::KEEP_MASK,
+    );
     data_row(&mut s, "total", "removed_total", "Removed in total", c.removed(), Some(n), svg::THRESHOLD);
     data_row(
         &mut s,
@@ -204,13 +220,37 @@ fn deletion_table(c: &Counts) -> String {
         Some(n),
         svg::CONTEXT,
     );
-    data_row(&mut s, "total", "frames_written", "Frames written (samples + context)", c.frames_written, Some(n), "#868e96");
+    data_row(
+        &mut s,
+        "total",
+        "frames_written",
+        "Frames written (samples + context)",
+        c.frames_written,
+        Some(n),
+        "#868e96",
+    );
     s.push_str(r#"<tr class="group"><td colspan="4">Episodes</td></tr>"#);
     let e = c.episodes_in;
     data_row(&mut s, "", "episodes_in", "Episodes in", e, None, "");
     data_row(&mut s, "", "episodes_out", "Episodes out (one per segment of written frames)", c.episodes_out, None, "");
-    data_row(&mut s, "", "episodes_untouched", "Episodes with nothing removed", c.episodes_untouched, Some(e), "#ced4da");
-    data_row(&mut s, "", "episodes_fully_removed", "Episodes removed entirely", c.episodes_fully_removed, Some(e), svg::BOTH);
+    data_row(
+        &mut s,
+        "",
+        "episodes_untouched",
+        "Episodes with nothing removed",
+        c.episodes_untouched,
+        Some(e),
+        "#ced4da",
+    );
+    data_row(
+        &mut s,
+        "",
+        "episodes_fully_removed",
+        "Episodes removed entirely",
+        c.episodes_fully_removed,
+        Some(e),
+        svg::BOTH,
+    );
     s.push_str("</tbody></table>");
     s
 }
@@ -221,7 +261,9 @@ fn settings_tables(ctx: &Context, c: &Curation) -> String {
     let row = |s: &mut String, label: &str, value: String| {
         let _ = write!(s, "<tr><td>{}</td><td>{value}</td></tr>", esc(label));
     };
-    let mut left = String::from(r#"<table class="settings"><thead><tr><th colspan="2">Dataset and scores</th></tr></thead><tbody>"#);
+    let mut left = String::from(
+        r#"<table class="settings"><thead><tr><th colspan="2">Dataset and scores</th></tr></thead><tbody>"#,
+    );
     row(&mut left, "input", format!(r#"<span class="mono">{}</span>"#, esc(&info.path.display().to_string())));
     row(&mut left, "format", esc(&info.format));
     row(&mut left, "episodes", group(ctx.episodes.len()));
@@ -246,9 +288,14 @@ fn settings_tables(ctx: &Context, c: &Curation) -> String {
     );
     left.push_str("</tbody></table>");
 
-    let mut right = String::from(r#"<table class="settings"><thead><tr><th colspan="2">Decision</th></tr></thead><tbody>"#);
+    let mut right =
+        String::from(r#"<table class="settings"><thead><tr><th colspan="2">Decision</th></tr></thead><tbody>"#);
     row(&mut right, "preset", preset_name(ctx.preset).into());
-    row(&mut right, "alpha", format!("{} <span class=\"empty\">weight of the episode mean: m = α·mean(S) + (1 − α)·S</span>", th.alpha));
+    row(
+        &mut right,
+        "alpha",
+        format!("{} <span class=\"empty\">weight of the episode mean: m = α·mean(S) + (1 − α)·S</span>", th.alpha),
+    );
     row(&mut right, "suboptimality rule", esc(&subop_rule(th.subop)));
     let _ = write!(
         right,
@@ -300,7 +347,9 @@ fn histograms(c: &Curation) -> String {
     let mixed = c.mixed_values();
     let mut s = String::from(r#"<div class="two">"#);
     if mixed.is_empty() {
-        s.push_str(r#"<figure><p class="empty">No suboptimality scores: nothing is removed as suboptimal.</p></figure>"#);
+        s.push_str(
+            r#"<figure><p class="empty">No suboptimality scores: nothing is removed as suboptimal.</p></figure>"#,
+        );
     } else {
         let removed = mixed.iter().filter(|v| v.1).count();
         let _ = write!(
@@ -397,7 +446,9 @@ fn timelines(ctx: &Context, c: &Curation) -> String {
         let total = c.removed_in(i);
         let context = c.roles[i].iter().filter(|r| **r == Some(scizor_episode::FrameRole::Context)).count();
         let mut reasons = Vec::new();
-        for (bit, name) in [(REMOVED_SUBOPTIMAL, "suboptimal"), (REMOVED_DUPLICATE, "duplicate"), (REMOVED_BY_KEEP_MASK, "keep mask")] {
+        for (bit, name) in
+            [(REMOVED_SUBOPTIMAL, "suboptimal"), (REMOVED_DUPLICATE, "duplicate"), (REMOVED_BY_KEEP_MASK, "keep mask")]
+        {
             let k = count(bit);
             if k > 0 {
                 reasons.push(format!("{} {name}", group(k)));
@@ -430,7 +481,9 @@ fn timelines(ctx: &Context, c: &Curation) -> String {
 fn thumbnails(ctx: &Context, c: &Curation) -> String {
     let mut s = String::new();
     let Some(camera) = ctx.camera else {
-        s.push_str(r#"<p class="empty">This dataset has no camera (no raw image feature), so there are no thumbnails.</p>"#);
+        s.push_str(
+            r#"<p class="empty">This dataset has no camera (no raw image feature), so there are no thumbnails.</p>"#,
+        );
         return s;
     };
     if ctx.runs_total == 0 {
@@ -463,7 +516,11 @@ fn thumbnails(ctx: &Context, c: &Curation) -> String {
             run.start,
             run.end,
             esc(&ctx.episodes[run.episode].key),
-            if run.len() == 1 { format!("frame {}", run.start) } else { format!("frames {}–{}", run.start, run.end - 1) },
+            if run.len() == 1 {
+                format!("frame {}", run.start)
+            } else {
+                format!("frames {}–{}", run.start, run.end - 1)
+            },
             svg::reason_color(run.reasons),
             reason_label(run.reasons),
             if run.len() == 1 { "1 frame".to_string() } else { format!("{} frames", group(run.len())) },
@@ -577,7 +634,13 @@ mod tests {
 
     #[test]
     fn the_deletion_table_carries_exact_values() {
-        let counts = Counts { transitions_in: 1500, transitions_kept: 1000, removed_suboptimal: 500, episodes_in: 3, ..Default::default() };
+        let counts = Counts {
+            transitions_in: 1500,
+            transitions_kept: 1000,
+            removed_suboptimal: 500,
+            episodes_in: 3,
+            ..Default::default()
+        };
         let html = deletion_table(&counts);
         assert!(html.contains(r#"data-key="transitions_in" data-value="1500">1,500<"#));
         assert!(html.contains(r#"data-key="removed_total" data-value="500">500<"#));

@@ -184,7 +184,12 @@ pub fn histogram(h: &Histogram) -> String {
         let _ = write!(s, "<g><title>{}</title>", esc(&tip));
         if *kept > 0 {
             let (y0, y1) = (y(0.0), y(*kept as f64));
-            let _ = write!(s, r#"<rect x="{bx:.1}" y="{y1:.1}" width="{:.1}" height="{:.1}" fill="{KEPT}"/>"#, (bw - 1.0).max(0.5), y0 - y1);
+            let _ = write!(
+                s,
+                r#"<rect x="{bx:.1}" y="{y1:.1}" width="{:.1}" height="{:.1}" fill="{KEPT}"/>"#,
+                (bw - 1.0).max(0.5),
+                y0 - y1
+            );
         }
         if *removed > 0 {
             let (y0, y1) = (y(*kept as f64), y((kept + removed) as f64));
@@ -419,7 +424,8 @@ fn decimate(values: &[f64], max_points: usize) -> Vec<(f64, f64)> {
     let buckets = (max_points / 2).max(1);
     let mut out = Vec::with_capacity(buckets * 2);
     for b in 0..buckets {
-        let (start, end) = (b * values.len() / buckets, ((b + 1) * values.len() / buckets).max(b * values.len() / buckets + 1));
+        let (start, end) =
+            (b * values.len() / buckets, ((b + 1) * values.len() / buckets).max(b * values.len() / buckets + 1));
         let slice = &values[start..end.min(values.len())];
         let (mut imin, mut imax) = (0, 0);
         for (i, v) in slice.iter().enumerate() {

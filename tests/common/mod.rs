@@ -17,9 +17,8 @@ pub fn testdata(name: &str) -> PathBuf {
 
 /// ../shared/fixtures beside the checkout (CI always has it), or SCIZOR_FIXTURES.
 pub fn fixture(relative: &str) -> PathBuf {
-    let base = std::env::var_os("SCIZOR_FIXTURES")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join("../shared/fixtures"));
+    let base =
+        std::env::var_os("SCIZOR_FIXTURES").map(PathBuf::from).unwrap_or_else(|| root().join("../shared/fixtures"));
     let path = base.join(relative);
     assert!(
         path.exists(),
@@ -31,9 +30,8 @@ pub fn fixture(relative: &str) -> PathBuf {
 
 /// The interop venv made by scripts/test.sh (h5py, numpy, pyarrow), or SCIZOR_PYTHON.
 pub fn python() -> PathBuf {
-    let path = std::env::var_os("SCIZOR_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join("target/venv/bin/python"));
+    let path =
+        std::env::var_os("SCIZOR_PYTHON").map(PathBuf::from).unwrap_or_else(|| root().join("target/venv/bin/python"));
     assert!(
         path.exists(),
         "{} not found: the interop tests need the venv that scripts/test.sh creates (or set SCIZOR_PYTHON)",

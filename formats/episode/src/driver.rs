@@ -298,12 +298,7 @@ pub trait Driver: Sync {
     }
     /// Creates an output at `path` (a temporary name chosen by the caller, renamed on
     /// success) shaped after `source`.
-    fn create(
-        &self,
-        path: &Path,
-        source: &dyn Source,
-        options: &SinkOptions,
-    ) -> Result<Box<dyn Sink>, DriverError>;
+    fn create(&self, path: &Path, source: &dyn Source, options: &SinkOptions) -> Result<Box<dyn Sink>, DriverError>;
     /// Checks the format's invariants; an empty list means valid.
     fn validate(&self, path: &Path) -> Result<Vec<Violation>, DriverError>;
 }

@@ -63,11 +63,7 @@ impl Episode {
     /// Columns whose length disagrees with `len`: a neutral-model invariant every driver
     /// must uphold before handing the episode on.
     pub fn inconsistent_columns(&self) -> Vec<(String, usize)> {
-        self.steps
-            .iter()
-            .filter(|(_, c)| c.len() != self.len)
-            .map(|(k, c)| (k.clone(), c.len()))
-            .collect()
+        self.steps.iter().filter(|(_, c)| c.len() != self.len).map(|(k, c)| (k.clone(), c.len())).collect()
     }
 }
 
@@ -78,10 +74,7 @@ mod tests {
     #[test]
     fn inconsistent_columns_are_reported() {
         let mut ep = Episode { key: "demo_0".into(), len: 3, ..Default::default() };
-        ep.steps.insert(
-            "actions".into(),
-            Column::Numeric(NumericColumn::from_f64(vec![2], &[0.0; 6])),
-        );
+        ep.steps.insert("actions".into(), Column::Numeric(NumericColumn::from_f64(vec![2], &[0.0; 6])));
         ep.steps.insert("rewards".into(), Column::Numeric(NumericColumn::from_f64(vec![], &[0.0; 2])));
         assert_eq!(ep.inconsistent_columns(), vec![("rewards".to_string(), 2)]);
         assert_eq!(ep.numeric("actions").unwrap().len(), 3);

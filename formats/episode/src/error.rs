@@ -79,12 +79,7 @@ mod tests {
 
     #[test]
     fn message_names_file_episode_and_key() {
-        let err = DriverError::new("in.hdf5", "expected 10 rows, found 9")
-            .episode("demo_3")
-            .key("obs/agentview_image");
-        assert_eq!(
-            err.to_string(),
-            "in.hdf5: episode demo_3: key obs/agentview_image: expected 10 rows, found 9"
-        );
+        let err = DriverError::new("in.hdf5", "expected 10 rows, found 9").episode("demo_3").key("obs/agentview_image");
+        assert_eq!(err.to_string(), "in.hdf5: episode demo_3: key obs/agentview_image: expected 10 rows, found 9");
     }
 }

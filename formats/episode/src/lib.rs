@@ -16,8 +16,8 @@ pub mod segment;
 
 pub use column::{Column, NumericColumn};
 pub use driver::{
-    ActionConvention, ActionInfo, DatasetInfo, Driver, EpisodeEntry, EpisodeScores, FeatureInfo, FeatureKind, MappingFlags, OpenOptions, Probe,
-    Sink, SinkOptions, SinkReport, SkippedEpisode, Source, TopicInfo, Violation,
+    ActionConvention, ActionInfo, DatasetInfo, Driver, EpisodeEntry, EpisodeScores, FeatureInfo, FeatureKind,
+    MappingFlags, OpenOptions, Probe, Sink, SinkOptions, SinkReport, SkippedEpisode, Source, TopicInfo, Violation,
 };
 pub use dtype::DType;
 pub use episode::{AttrValue, Episode, Provenance};

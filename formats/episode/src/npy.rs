@@ -37,10 +37,8 @@ pub fn read(bytes: &[u8]) -> Result<(Vec<usize>, Vec<f64>), String> {
         2 | 3 if bytes.len() >= 12 => (u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes")) as usize, 12),
         v => return Err(format!("NPY version {v} is not supported")),
     };
-    let header = bytes
-        .get(start..start + header_len)
-        .and_then(|h| std::str::from_utf8(h).ok())
-        .ok_or("truncated NPY header")?;
+    let header =
+        bytes.get(start..start + header_len).and_then(|h| std::str::from_utf8(h).ok()).ok_or("truncated NPY header")?;
     let descr = field(header, "descr").ok_or("NPY header without descr")?;
     if field(header, "fortran_order").is_some_and(|f| f.starts_with("True")) {
         return Err("Fortran-ordered arrays are not supported".into());
@@ -68,7 +66,13 @@ pub fn read(bytes: &[u8]) -> Result<(Vec<usize>, Vec<f64>), String> {
     }
     let values = data
         .chunks_exact(width)
-        .map(|c| if width == 8 { f64::from_le_bytes(c.try_into().expect("8")) } else { f32::from_le_bytes(c.try_into().expect("4")) as f64 })
+        .map(|c| {
+            if width == 8 {
+                f64::from_le_bytes(c.try_into().expect("8"))
+            } else {
+                f32::from_le_bytes(c.try_into().expect("4")) as f64
+            }
+        })
         .collect();
     Ok((dims, values))
 }

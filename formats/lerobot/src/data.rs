@@ -10,8 +10,9 @@ use std::path::Path;
 use std::sync::Arc;
 
 use arrow::array::{
-    Array, ArrayRef, AsArray, BinaryArray, BooleanArray, FixedSizeListArray, Float32Array, Float64Array, Int16Array, Int32Array,
-    Int64Array, Int8Array, RecordBatch, StringArray, StructArray, UInt16Array, UInt32Array, UInt64Array, UInt8Array,
+    Array, ArrayRef, AsArray, BinaryArray, BooleanArray, FixedSizeListArray, Float32Array, Float64Array, Int16Array,
+    Int32Array, Int64Array, Int8Array, RecordBatch, StringArray, StructArray, UInt16Array, UInt32Array, UInt64Array,
+    UInt8Array,
 };
 use arrow::buffer::{BooleanBuffer, Buffer, ScalarBuffer};
 use arrow::datatypes::{DataType, Field, Fields};
@@ -48,9 +49,12 @@ pub fn read_episode_rows(path: &Path, episode: i64) -> Result<Option<RecordBatch
         let index = batch
             .column_by_name("episode_index")
             .ok_or_else(|| DriverError::new(path, "no episode_index column").key("episode_index"))?;
-        let index = arrow::compute::cast(index, &DataType::Int64).map_err(|e| DriverError::new(path, e.to_string()).key("episode_index"))?;
-        let mask: BooleanArray = index.as_primitive::<arrow::datatypes::Int64Type>().iter().map(|v| Some(v == Some(episode))).collect();
-        let filtered = arrow::compute::filter_record_batch(&batch, &mask).map_err(|e| DriverError::new(path, e.to_string()))?;
+        let index = arrow::compute::cast(index, &DataType::Int64)
+            .map_err(|e| DriverError::new(path, e.to_string()).key("episode_index"))?;
+        let mask: BooleanArray =
+            index.as_primitive::<arrow::datatypes::Int64Type>().iter().map(|v| Some(v == Some(episode))).collect();
+        let filtered =
+            arrow::compute::filter_record_batch(&batch, &mask).map_err(|e| DriverError::new(path, e.to_string()))?;
         if filtered.num_rows() > 0 {
             parts.push(filtered);
         }
@@ -106,14 +110,20 @@ pub fn column_from_arrow(array: &dyn Array) -> Result<Column, String> {
         return Err(format!("{} null values", array.null_count()));
     }
     match array.data_type() {
-        DataType::Utf8 => Ok(Column::Text(array.as_string::<i32>().iter().map(|s| s.unwrap_or_default().to_string()).collect())),
-        DataType::LargeUtf8 => Ok(Column::Text(array.as_string::<i64>().iter().map(|s| s.unwrap_or_default().to_string()).collect())),
+        DataType::Utf8 => {
+            Ok(Column::Text(array.as_string::<i32>().iter().map(|s| s.unwrap_or_default().to_string()).collect()))
+        }
+        DataType::LargeUtf8 => {
+            Ok(Column::Text(array.as_string::<i64>().iter().map(|s| s.unwrap_or_default().to_string()).collect()))
+        }
         DataType::Struct(_) => {
             let s = array.as_struct();
             let bytes = s.column_by_name("bytes").ok_or("an image struct without a bytes field")?;
             let frames: Vec<Vec<u8>> = match bytes.data_type() {
                 DataType::Binary => bytes.as_binary::<i32>().iter().map(|b| b.unwrap_or_default().to_vec()).collect(),
-                DataType::LargeBinary => bytes.as_binary::<i64>().iter().map(|b| b.unwrap_or_default().to_vec()).collect(),
+                DataType::LargeBinary => {
+                    bytes.as_binary::<i64>().iter().map(|b| b.unwrap_or_default().to_vec()).collect()
+                }
                 t => return Err(format!("image bytes of type {t}")),
             };
             let format = frames.first().map(|f| image_format(f)).unwrap_or("png").to_string();
@@ -157,7 +167,9 @@ fn flatten_numeric(array: &dyn Array) -> Result<(DType, Vec<usize>, Vec<u8>), St
 }
 
 /// The values of a variable list whose rows all have one length, and that length.
-fn uniform_list<O: arrow::array::OffsetSizeTrait>(l: &arrow::array::GenericListArray<O>) -> Result<(ArrayRef, Option<usize>), String> {
+fn uniform_list<O: arrow::array::OffsetSizeTrait>(
+    l: &arrow::array::GenericListArray<O>,
+) -> Result<(ArrayRef, Option<usize>), String> {
     let offsets: Vec<usize> = l.value_offsets().iter().map(|o| o.as_usize()).collect();
     let n = offsets.windows(2).next().map_or(0, |w| w[1] - w[0]);
     if offsets.windows(2).any(|w| w[1] - w[0] != n) {
@@ -206,12 +218,17 @@ pub fn numeric_to_arrow(col: &NumericColumn) -> ArrayRef {
 fn primitive_array(dtype: DType, data: &[u8]) -> ArrayRef {
     macro_rules! prim {
         ($t:ty, $a:ty) => {{
-            let values: Vec<$t> = data.chunks_exact(std::mem::size_of::<$t>()).map(|b| <$t>::from_le_bytes(b.try_into().unwrap())).collect();
+            let values: Vec<$t> = data
+                .chunks_exact(std::mem::size_of::<$t>())
+                .map(|b| <$t>::from_le_bytes(b.try_into().unwrap()))
+                .collect();
             Arc::new(<$a>::new(ScalarBuffer::from(values), None)) as ArrayRef
         }};
     }
     match dtype {
-        DType::Bool => Arc::new(BooleanArray::new(BooleanBuffer::from(data.iter().map(|&b| b != 0).collect::<Vec<_>>()), None)),
+        DType::Bool => {
+            Arc::new(BooleanArray::new(BooleanBuffer::from(data.iter().map(|&b| b != 0).collect::<Vec<_>>()), None))
+        }
         DType::U8 => Arc::new(UInt8Array::new(ScalarBuffer::from(Buffer::from_slice_ref(data)), None)),
         DType::U16 => prim!(u16, UInt16Array),
         DType::U32 => prim!(u32, UInt32Array),
@@ -238,7 +255,8 @@ fn primitive_array(dtype: DType, data: &[u8]) -> ArrayRef {
 pub fn images_to_arrow(frames: &[Vec<u8>]) -> ArrayRef {
     let bytes: ArrayRef = Arc::new(BinaryArray::from_iter_values(frames.iter().map(|f| f.as_slice())));
     let path: ArrayRef = Arc::new(StringArray::from(vec![None::<&str>; frames.len()]));
-    let fields = Fields::from(vec![Field::new("bytes", DataType::Binary, true), Field::new("path", DataType::Utf8, true)]);
+    let fields =
+        Fields::from(vec![Field::new("bytes", DataType::Binary, true), Field::new("path", DataType::Utf8, true)]);
     Arc::new(StructArray::new(fields, vec![bytes, path], None))
 }
 
@@ -256,11 +274,16 @@ mod tests {
         let col = NumericColumn::new(DType::F32, vec![3], values.iter().flat_map(|v| v.to_le_bytes()).collect());
         let array = numeric_to_arrow(&col);
         assert_eq!(array.len(), 4);
-        assert_eq!(array.data_type(), &DataType::FixedSizeList(Arc::new(Field::new("element", DataType::Float32, true)), 3));
+        assert_eq!(
+            array.data_type(),
+            &DataType::FixedSizeList(Arc::new(Field::new("element", DataType::Float32, true)), 3)
+        );
         let Column::Numeric(back) = column_from_arrow(array.as_ref()).unwrap() else { panic!("not numeric") };
         assert_eq!(back, col);
         // The same values as a variable list (the v2.1 -> v3.0 converter's form) read alike.
-        let list = arrow::compute::cast(&array, &DataType::List(Arc::new(Field::new("element", DataType::Float32, true)))).unwrap();
+        let list =
+            arrow::compute::cast(&array, &DataType::List(Arc::new(Field::new("element", DataType::Float32, true))))
+                .unwrap();
         let Column::Numeric(from_list) = column_from_arrow(list.as_ref()).unwrap() else { panic!("not numeric") };
         assert_eq!(from_list, col);
         // Rows of different lengths are refused, not silently reshaped.

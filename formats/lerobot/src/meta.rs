@@ -130,9 +130,13 @@ impl Info {
             return Err(DriverError::new(path, "info.json is not a JSON object"));
         };
         let bad = |key: &str, what: &str| DriverError::new(path, what.to_string()).key(key);
-        let version_text = raw.get("codebase_version").and_then(Value::as_str).ok_or_else(|| bad("codebase_version", "missing"))?;
+        let version_text =
+            raw.get("codebase_version").and_then(Value::as_str).ok_or_else(|| bad("codebase_version", "missing"))?;
         let version = Version::parse(version_text).ok_or_else(|| {
-            bad("codebase_version", &format!("{version_text:?} is not a LeRobot version this driver reads (v2.0, v2.1, v3.0)"))
+            bad(
+                "codebase_version",
+                &format!("{version_text:?} is not a LeRobot version this driver reads (v2.0, v2.1, v3.0)"),
+            )
         })?;
         // Older v2.0 files store fps as a float; lerobot requires an integral rate > 0.
         let fps_value = raw.get("fps").and_then(Value::as_f64).ok_or_else(|| bad("fps", "missing or not a number"))?;
@@ -154,7 +158,8 @@ impl Info {
                 .ok_or_else(|| bad(&key, "shape is not a list of non-negative integers"))?;
             features.push(Feature { name: name.clone(), dtype, shape, raw: entry.clone() });
         }
-        let data_path = raw.get("data_path").and_then(Value::as_str).ok_or_else(|| bad("data_path", "missing"))?.to_string();
+        let data_path =
+            raw.get("data_path").and_then(Value::as_str).ok_or_else(|| bad("data_path", "missing"))?.to_string();
         let video_path = raw.get("video_path").and_then(Value::as_str).map(str::to_string);
         if features.iter().any(Feature::is_video) && video_path.is_none() {
             return Err(bad("video_path", "missing although the dataset has video features"));
@@ -291,7 +296,12 @@ fn read_episodes_v2(root: &Path, info: &Info) -> Result<Vec<EpisodeMeta>, Driver
             .unwrap_or_default();
         let extra = row
             .as_object()
-            .map(|o| o.iter().filter(|(k, _)| !["episode_index", "tasks", "length"].contains(&k.as_str())).map(|(k, v)| (k.clone(), v.clone())).collect())
+            .map(|o| {
+                o.iter()
+                    .filter(|(k, _)| !["episode_index", "tasks", "length"].contains(&k.as_str()))
+                    .map(|(k, v)| (k.clone(), v.clone()))
+                    .collect()
+            })
             .unwrap_or_default();
         episodes.push(EpisodeMeta {
             episode_index,
@@ -374,7 +384,8 @@ fn episode_row_v3(path: &Path, batch: &RecordBatch, row: usize) -> Result<Episod
     let schema = batch.schema();
     let int = |name: &str| -> Result<i64, DriverError> {
         let col = batch.column_by_name(name).ok_or_else(|| DriverError::new(path, "missing column").key(name))?;
-        scalar_i64(col.as_ref(), row).ok_or_else(|| DriverError::new(path, format!("row {row}: not an integer")).key(name))
+        scalar_i64(col.as_ref(), row)
+            .ok_or_else(|| DriverError::new(path, format!("row {row}: not an integer")).key(name))
     };
     let episode_index = int("episode_index")?;
     let length = int("length")?;
@@ -397,7 +408,12 @@ fn episode_row_v3(path: &Path, batch: &RecordBatch, row: usize) -> Result<Episod
         if let Some(rest) = name.strip_prefix("videos/") {
             // Keys contain dots and maybe slashes; the statistic is after the last slash.
             let Some((key, what)) = rest.rsplit_once('/') else { continue };
-            let span = videos.entry(key.to_string()).or_insert(VideoSpan { chunk_index: 0, file_index: 0, from_timestamp: 0.0, to_timestamp: 0.0 });
+            let span = videos.entry(key.to_string()).or_insert(VideoSpan {
+                chunk_index: 0,
+                file_index: 0,
+                from_timestamp: 0.0,
+                to_timestamp: 0.0,
+            });
             match what {
                 "chunk_index" => span.chunk_index = scalar_i64(col, row).unwrap_or(0),
                 "file_index" => span.file_index = scalar_i64(col, row).unwrap_or(0),
@@ -488,7 +504,9 @@ pub fn read_tasks(root: &Path, info: &Info) -> Result<BTreeMap<i64, String>, Dri
         let path = root.join(TASKS_PARQUET);
         let mut tasks = BTreeMap::new();
         for batch in read_parquet(&path)? {
-            let index_col = batch.column_by_name("task_index").ok_or_else(|| DriverError::new(&path, "missing column").key("task_index"))?;
+            let index_col = batch
+                .column_by_name("task_index")
+                .ok_or_else(|| DriverError::new(&path, "missing column").key("task_index"))?;
             // lerobot >= 0.5 names the index column `task`; older writers leave pandas'
             // `__index_level_0__`; failing both, the pandas metadata names it.
             let task_name = ["task", "__index_level_0__"]
@@ -499,8 +517,9 @@ pub fn read_tasks(root: &Path, info: &Info) -> Result<BTreeMap<i64, String>, Dri
                 .ok_or_else(|| DriverError::new(&path, "no string column holds the task text (looked for task, __index_level_0__ and the pandas index)"))?;
             let text_col = batch.column_by_name(&task_name).unwrap();
             for row in 0..batch.num_rows() {
-                let index = scalar_i64(index_col.as_ref(), row)
-                    .ok_or_else(|| DriverError::new(&path, format!("row {row}: task_index is null")).key("task_index"))?;
+                let index = scalar_i64(index_col.as_ref(), row).ok_or_else(|| {
+                    DriverError::new(&path, format!("row {row}: task_index is null")).key("task_index")
+                })?;
                 let text = json_cell(text_col.as_ref(), row).as_str().unwrap_or_default().to_string();
                 tasks.insert(index, text);
             }
@@ -535,7 +554,8 @@ pub fn read_global_stats(root: &Path) -> Result<Option<BTreeMap<String, FeatureS
         return Ok(None);
     }
     let text = fs::read_to_string(&path).map_err(|e| DriverError::new(&path, format!("cannot read: {e}")))?;
-    let value: Value = serde_json::from_str(&text).map_err(|e| DriverError::new(&path, format!("not valid JSON: {e}")))?;
+    let value: Value =
+        serde_json::from_str(&text).map_err(|e| DriverError::new(&path, format!("not valid JSON: {e}")))?;
     let mut stats = BTreeMap::new();
     for (feature, v) in value.as_object().into_iter().flatten() {
         let parsed = FeatureStats::from_json(v).map_err(|e| DriverError::new(&path, e).key(feature.clone()))?;
@@ -549,7 +569,8 @@ pub fn write_json(path: &Path, value: &Value) -> Result<(), DriverError> {
     let mut buf = Vec::new();
     let formatter = serde_json::ser::PrettyFormatter::with_indent(b"    ");
     let mut ser = serde_json::Serializer::with_formatter(&mut buf, formatter);
-    serde::Serialize::serialize(value, &mut ser).map_err(|e| DriverError::new(path, format!("cannot encode JSON: {e}")))?;
+    serde::Serialize::serialize(value, &mut ser)
+        .map_err(|e| DriverError::new(path, format!("cannot encode JSON: {e}")))?;
     if let Some(dir) = path.parent() {
         fs::create_dir_all(dir).map_err(|e| DriverError::new(dir, format!("cannot create: {e}")))?;
     }

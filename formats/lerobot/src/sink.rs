@@ -13,15 +13,20 @@ use std::fs::{self, File};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use arrow::array::{Array, ArrayRef, BooleanArray, Float32Array, Float64Array, Int64Array, ListArray, RecordBatch, StringArray};
+use arrow::array::{
+    Array, ArrayRef, BooleanArray, Float32Array, Float64Array, Int64Array, ListArray, RecordBatch, StringArray,
+};
 use arrow::buffer::OffsetBuffer;
 use arrow::datatypes::{DataType, Field, Schema};
 use parquet::arrow::ArrowWriter;
 use parquet::basic::Compression;
 use parquet::file::properties::WriterProperties;
 use rayon::prelude::*;
-use scizor_episode::{Column, DType, DriverError, Episode, FeatureKind, FrameRole, NumericColumn, Segment, Sink, SinkOptions, SinkReport, Source};
-use scizor_video::{EncoderSettings, Encoder};
+use scizor_episode::{
+    Column, DType, DriverError, Episode, FeatureKind, FrameRole, NumericColumn, Segment, Sink, SinkOptions, SinkReport,
+    Source,
+};
+use scizor_video::{Encoder, EncoderSettings};
 use serde_json::{json, Map, Value};
 
 use crate::data::{column_from_arrow, images_to_arrow, numeric_to_arrow, text_to_arrow};
@@ -160,7 +165,10 @@ impl LeRobotSink {
             None | Some("v3.0") | Some("3.0") | Some("v3") => Version::V30,
             Some("v2.1") | Some("2.1") => Version::V21,
             Some(other) => {
-                return Err(DriverError::new(path, format!("LeRobot version {other:?} is not written; choose v3.0 or v2.1")))
+                return Err(DriverError::new(
+                    path,
+                    format!("LeRobot version {other:?} is not written; choose v3.0 or v2.1"),
+                ))
             }
         };
         let images_as_video = match options.images_as.as_deref() {
@@ -177,10 +185,16 @@ impl LeRobotSink {
             Some(s) => s.info.fps,
             None => {
                 let fps = source.info().fps.ok_or_else(|| {
-                    DriverError::new(&source.info().path, "the source has no control frequency; LeRobot needs an integral fps")
+                    DriverError::new(
+                        &source.info().path,
+                        "the source has no control frequency; LeRobot needs an integral fps",
+                    )
                 })?;
                 if fps.fract() != 0.0 || fps <= 0.0 {
-                    return Err(DriverError::new(&source.info().path, format!("fps {fps} is not a positive whole number, which LeRobot requires")));
+                    return Err(DriverError::new(
+                        &source.info().path,
+                        format!("fps {fps} is not a positive whole number, which LeRobot requires"),
+                    ));
                 }
                 fps as u32
             }
@@ -234,7 +248,8 @@ impl LeRobotSink {
         let (a, b) = (segment.start, segment.end);
         let n = b - a;
         if n == 0 {
-            return Err(DriverError::new(&self.root, "an empty segment cannot be a LeRobot episode").episode(segment.source_key.clone()));
+            return Err(DriverError::new(&self.root, "an empty segment cannot be a LeRobot episode")
+                .episode(segment.source_key.clone()));
         }
         let from_index = self.next_index;
         self.next_index += n as i64;
@@ -260,12 +275,16 @@ impl LeRobotSink {
         if let Some(src) = source.as_any().downcast_ref::<LeRobotSource>() {
             let rows = src.episode_rows(segment.source_index)?.slice(a, n);
             let src_meta = src.episode_meta(segment.source_index).clone();
-            let ts_src: Vec<f64> = match column_from_arrow(rows.column_by_name("timestamp").map(|c| c.as_ref()).ok_or_else(|| {
-                DriverError::new(src.root(), "no timestamp column").episode(segment.source_key.clone())
-            })?) {
-                Ok(Column::Numeric(c)) => c.to_f64(),
-                _ => return Err(DriverError::new(src.root(), "timestamp is not numeric").episode(segment.source_key.clone())),
-            };
+            let ts_src: Vec<f64> =
+                match column_from_arrow(rows.column_by_name("timestamp").map(|c| c.as_ref()).ok_or_else(|| {
+                    DriverError::new(src.root(), "no timestamp column").episode(segment.source_key.clone())
+                })?) {
+                    Ok(Column::Numeric(c)) => c.to_f64(),
+                    _ => {
+                        return Err(DriverError::new(src.root(), "timestamp is not numeric")
+                            .episode(segment.source_key.clone()))
+                    }
+                };
             // Every output episode starts at time 0: its video is either the source MP4 (v3.0
             // spans, v2.1 segments that start at source frame 0) or an exact re-encode.
             timestamps = ts_src.iter().map(|t| t - ts_src[0]).collect();
@@ -276,7 +295,8 @@ impl LeRobotSink {
             let mut remapped = Vec::with_capacity(n);
             for t in src_tasks {
                 let text = src.tasks.get(&t).cloned().ok_or_else(|| {
-                    DriverError::new(src.root(), format!("task_index {t} is not in the task table")).episode(segment.source_key.clone())
+                    DriverError::new(src.root(), format!("task_index {t} is not in the task table"))
+                        .episode(segment.source_key.clone())
                 })?;
                 remapped.push(self.task_index(&text));
             }
@@ -326,13 +346,14 @@ impl LeRobotSink {
         } else {
             let episode = source.read_episode(segment.source_index)?;
             if episode.len < b {
-                return Err(DriverError::new(&source.info().path, format!("segment ends at {b} but the episode has {} steps", episode.len))
-                    .episode(segment.source_key.clone()));
+                return Err(DriverError::new(
+                    &source.info().path,
+                    format!("segment ends at {b} but the episode has {} steps", episode.len),
+                )
+                .episode(segment.source_key.clone()));
             }
             timestamps = (0..n).map(|t| t as f64 / self.fps as f64).collect();
-            let task = language(&episode, a)
-                .or(self.options.language_instruction.clone())
-                .unwrap_or_default();
+            let task = language(&episode, a).or(self.options.language_instruction.clone()).unwrap_or_default();
             let t = self.task_index(&task);
             task_indices = vec![t; n];
             for feature in self.features.clone() {
@@ -341,12 +362,22 @@ impl LeRobotSink {
                         .episode(segment.source_key.clone())
                         .key(feature.source_key.clone()));
                 };
-                let fail = |m: String| DriverError::new(&source.info().path, m).episode(segment.source_key.clone()).key(feature.source_key.clone());
+                let fail = |m: String| {
+                    DriverError::new(&source.info().path, m)
+                        .episode(segment.source_key.clone())
+                        .key(feature.source_key.clone())
+                };
                 match (&feature.storage, column) {
                     (Storage::Numeric(dtype, shape), Column::Numeric(c)) => {
                         let mut part = c.slice(a, b);
                         if part.dtype != *dtype || &part.step_shape != shape {
-                            return Err(fail(format!("{} {:?} here, {} {:?} in the first episode", part.dtype.numpy_name(), part.step_shape, dtype.numpy_name(), shape)));
+                            return Err(fail(format!(
+                                "{} {:?} here, {} {:?} in the first episode",
+                                part.dtype.numpy_name(),
+                                part.step_shape,
+                                dtype.numpy_name(),
+                                shape
+                            )));
                         }
                         stats_map.insert(feature.name.clone(), column_stats(&part));
                         // LeRobot's shape [1] is a scalar column (HF `Value`), not a list of one.
@@ -373,17 +404,24 @@ impl LeRobotSink {
                             .map_err(fail)?;
                         let array = images_to_arrow(&frames);
                         columns.push((Field::new(&feature.name, array.data_type().clone(), true), array));
-                        let sampled: Vec<&[u8]> = stats::image_sample_indices(n).into_iter().map(|i| c.step(a + i).unwrap()).collect();
+                        let sampled: Vec<&[u8]> =
+                            stats::image_sample_indices(n).into_iter().map(|i| c.step(a + i).unwrap()).collect();
                         stats_map.insert(feature.name.clone(), stats::image_stats(&sampled, h, w, ch));
                     }
                     (Storage::Video, Column::Numeric(c)) => {
                         let (h, w, ch) = hwc(c).ok_or_else(|| fail("not an H x W x C uint8 image".into()))?;
                         let data = c.slice(a, b).data;
-                        videos.push((feature.name.clone(), VideoPlan::Encode { frames: FrameSource::Raw { data, height: h, width: w, channels: ch } }));
+                        videos.push((
+                            feature.name.clone(),
+                            VideoPlan::Encode { frames: FrameSource::Raw { data, height: h, width: w, channels: ch } },
+                        ));
                         visual_stats_needed.push(feature.name.clone());
                     }
                     (Storage::Video, Column::EncodedImages { frames, .. }) => {
-                        videos.push((feature.name.clone(), VideoPlan::Encode { frames: FrameSource::Encoded(frames[a..b].to_vec()) }));
+                        videos.push((
+                            feature.name.clone(),
+                            VideoPlan::Encode { frames: FrameSource::Encoded(frames[a..b].to_vec()) },
+                        ));
                         visual_stats_needed.push(feature.name.clone());
                     }
                     (Storage::Video, Column::VideoFrames { file, timestamps }) => {
@@ -391,7 +429,9 @@ impl LeRobotSink {
                         videos.push((feature.name.clone(), VideoPlan::Encode { frames }));
                         visual_stats_needed.push(feature.name.clone());
                     }
-                    (_, other) => return Err(fail(format!("a {} column cannot be written as declared", column_kind(other)))),
+                    (_, other) => {
+                        return Err(fail(format!("a {} column cannot be written as declared", column_kind(other))))
+                    }
                 }
             }
         }
@@ -414,7 +454,11 @@ impl LeRobotSink {
                 "index" => index.iter().map(|&v| v as f64).collect(),
                 _ => task_indices.iter().map(|&v| v as f64).collect(),
             };
-            let feature_stats = if name == "timestamp" { stats::numeric_stats_f32(&ts32, &[1]) } else { stats::numeric_stats(&values, &[1]) };
+            let feature_stats = if name == "timestamp" {
+                stats::numeric_stats_f32(&ts32, &[1])
+            } else {
+                stats::numeric_stats(&values, &[1])
+            };
             stats_map.insert(name.to_string(), feature_stats);
             columns.push((Field::new(name, array.data_type().clone(), true), array));
         }
@@ -446,13 +490,17 @@ impl LeRobotSink {
                 if !metadata.contains_key("huggingface") && !metadata.contains_key("pandas") {
                     metadata.insert("huggingface".to_string(), hf_metadata(&columns, &self.features).to_string());
                 }
-                let schema = Arc::new(Schema::new_with_metadata(columns.iter().map(|(f, _)| f.clone()).collect::<Vec<_>>(), metadata));
+                let schema = Arc::new(Schema::new_with_metadata(
+                    columns.iter().map(|(f, _)| f.clone()).collect::<Vec<_>>(),
+                    metadata,
+                ));
                 self.schema = Some(schema.clone());
                 schema
             }
         };
         let batch = RecordBatch::try_new(schema, columns.into_iter().map(|(_, a)| a).collect()).map_err(|e| {
-            DriverError::new(&self.root, format!("episode columns differ from the first episode's: {e}")).episode(segment.source_key.clone())
+            DriverError::new(&self.root, format!("episode columns differ from the first episode's: {e}"))
+                .episode(segment.source_key.clone())
         })?;
         Ok(Pending { meta, batch, videos, stats: stats_map, visual_stats_needed, provenance, frames: n })
     }
@@ -468,7 +516,9 @@ impl LeRobotSink {
     ) -> Result<VideoPlan, DriverError> {
         let file = src.video_file(src_meta, key)?;
         if !file.is_file() {
-            return Err(DriverError::new(&file, "missing video file").episode(src_meta.episode_index.to_string()).key(key.to_string()));
+            return Err(DriverError::new(&file, "missing video file")
+                .episode(src_meta.episode_index.to_string())
+                .key(key.to_string()));
         }
         let fps = self.fps as f64;
         let src_from = match src.info.version {
@@ -483,8 +533,15 @@ impl LeRobotSink {
         Ok(match (self.version, src.info.version) {
             (Version::V30, Version::V30) => {
                 let span = &src_meta.videos[key];
-                let relative = file.strip_prefix(src.root()).map(|p| p.to_string_lossy().into_owned()).unwrap_or_default();
-                VideoPlan::Reuse { source_file: file, relative, from: src_from + first, chunk: span.chunk_index, file: span.file_index }
+                let relative =
+                    file.strip_prefix(src.root()).map(|p| p.to_string_lossy().into_owned()).unwrap_or_default();
+                VideoPlan::Reuse {
+                    source_file: file,
+                    relative,
+                    from: src_from + first,
+                    chunk: span.chunk_index,
+                    file: span.file_index,
+                }
             }
             (Version::V30, _) => VideoPlan::Append { mp4: file, start: first, temporary: false },
             (Version::V21, Version::V30) => {
@@ -518,7 +575,8 @@ impl LeRobotSink {
                 let (key, plan) = &pending.videos[v];
                 let wants_stats = pending.visual_stats_needed.contains(key);
                 let out = staging.join(format!("{}-{}.mp4", pending.meta.episode_index, v));
-                run_video_plan(plan, &out, fps, &settings, wants_stats).map_err(|e| e.episode(pending.meta.episode_index.to_string()).key(key.clone()))
+                run_video_plan(plan, &out, fps, &settings, wants_stats)
+                    .map_err(|e| e.episode(pending.meta.episode_index.to_string()).key(key.clone()))
             })
             .collect();
         let mut encoded = encoded.into_iter();
@@ -536,7 +594,13 @@ impl LeRobotSink {
         Ok(())
     }
 
-    fn place_video(&mut self, pending: &mut Pending, key: &str, plan: VideoPlan, result: Option<Encoded>) -> Result<(), DriverError> {
+    fn place_video(
+        &mut self,
+        pending: &mut Pending,
+        key: &str,
+        plan: VideoPlan,
+        result: Option<Encoded>,
+    ) -> Result<(), DriverError> {
         let episode_index = pending.meta.episode_index;
         let n = pending.frames as f64 / self.fps as f64;
         if let Some(enc) = &result {
@@ -552,7 +616,15 @@ impl LeRobotSink {
                     self.reused.insert(source_file.clone(), relative.clone());
                     self.note_video_info(key, &target)?;
                 }
-                pending.meta.videos.insert(key.to_string(), meta::VideoSpan { chunk_index: chunk, file_index: file, from_timestamp: from, to_timestamp: from + n });
+                pending.meta.videos.insert(
+                    key.to_string(),
+                    meta::VideoSpan {
+                        chunk_index: chunk,
+                        file_index: file,
+                        from_timestamp: from,
+                        to_timestamp: from + n,
+                    },
+                );
                 // Keep our own new files from colliding with reused ones.
                 let counter = self.video_counter.entry(key.to_string()).or_insert((0, 0));
                 if (chunk, file) >= *counter {
@@ -583,7 +655,15 @@ impl LeRobotSink {
         Ok(())
     }
 
-    fn append_v3(&mut self, pending: &mut Pending, key: &str, mp4: &Path, start: f64, temporary: bool, duration: f64) -> Result<(), DriverError> {
+    fn append_v3(
+        &mut self,
+        pending: &mut Pending,
+        key: &str,
+        mp4: &Path,
+        start: f64,
+        temporary: bool,
+        duration: f64,
+    ) -> Result<(), DriverError> {
         let size = fs::metadata(mp4).map(|m| m.len()).unwrap_or(0);
         let limit = VIDEO_FILE_MB * 1024 * 1024;
         let needs_new = match self.videos.get(key) {
@@ -602,7 +682,9 @@ impl LeRobotSink {
         let current = self.videos.get_mut(key).unwrap();
         // Several segments of one source episode share its appended MP4.
         let offset = match current.inputs.iter().position(|p| p == mp4) {
-            Some(_) if current.inputs.last().is_some_and(|p| p == mp4) => current.duration - last_input_duration(mp4, fps)?,
+            Some(_) if current.inputs.last().is_some_and(|p| p == mp4) => {
+                current.duration - last_input_duration(mp4, fps)?
+            }
             _ => {
                 let d = last_input_duration(mp4, fps)?;
                 let offset = current.duration;
@@ -618,7 +700,12 @@ impl LeRobotSink {
         let from = offset + start;
         pending.meta.videos.insert(
             key.to_string(),
-            meta::VideoSpan { chunk_index: current.chunk, file_index: current.file, from_timestamp: from, to_timestamp: from + duration },
+            meta::VideoSpan {
+                chunk_index: current.chunk,
+                file_index: current.file,
+                from_timestamp: from,
+                to_timestamp: from + duration,
+            },
         );
         Ok(())
     }
@@ -630,7 +717,11 @@ impl LeRobotSink {
         }
         let relative = fill_template(
             V3_VIDEO_PATH,
-            &[("video_key", TemplateValue::Text(key.into())), ("chunk_index", TemplateValue::Int(file.chunk)), ("file_index", TemplateValue::Int(file.file))],
+            &[
+                ("video_key", TemplateValue::Text(key.into())),
+                ("chunk_index", TemplateValue::Int(file.chunk)),
+                ("file_index", TemplateValue::Int(file.file)),
+            ],
         )
         .map_err(|e| DriverError::new(&self.root, e))?;
         let target = self.root.join(relative);
@@ -640,10 +731,17 @@ impl LeRobotSink {
         if file.inputs.len() == 1 && file.temporaries.len() == 1 {
             fs::rename(&file.inputs[0], &target).map_err(|e| io_error(&target, "cannot move the encoded video", e))?;
         } else {
-            let starts = scizor_video::concat_copy(&file.inputs, &target).map_err(|e| DriverError::new(&target, e.to_string()))?;
+            let starts = scizor_video::concat_copy(&file.inputs, &target)
+                .map_err(|e| DriverError::new(&target, e.to_string()))?;
             let expected = file.duration - last_input_duration(file.inputs.last().unwrap(), self.fps as f64)?;
             if starts.last().is_some_and(|s| (s - expected).abs() > 0.5 / self.fps as f64) {
-                return Err(DriverError::new(&target, format!("concatenation placed the last input at {:.4} s, expected {expected:.4} s", starts.last().unwrap())));
+                return Err(DriverError::new(
+                    &target,
+                    format!(
+                        "concatenation placed the last input at {:.4} s, expected {expected:.4} s",
+                        starts.last().unwrap()
+                    ),
+                ));
             }
             for t in &file.temporaries {
                 let _ = fs::remove_file(t);
@@ -689,19 +787,27 @@ impl LeRobotSink {
     }
 
     fn write_rows(&mut self, mut pending: Pending) -> Result<(), DriverError> {
-        let props = || WriterProperties::builder().set_compression(Compression::SNAPPY).set_dictionary_enabled(true).build();
+        let props =
+            || WriterProperties::builder().set_compression(Compression::SNAPPY).set_dictionary_enabled(true).build();
         let schema = pending.batch.schema();
         let (path, chunk, file) = match self.version {
             Version::V30 => {
                 let limit = DATA_FILE_MB * 1024 * 1024;
-                if self.data.as_ref().is_some_and(|d| d.writer.bytes_written() as u64 + d.writer.in_progress_size() as u64 > limit) {
+                if self
+                    .data
+                    .as_ref()
+                    .is_some_and(|d| d.writer.bytes_written() as u64 + d.writer.in_progress_size() as u64 > limit)
+                {
                     self.close_data()?;
                 }
                 if self.data.is_none() {
                     let (chunk, file) = self.data_counter;
                     self.data_counter = next_file(chunk, file);
-                    let relative = fill_template(V3_DATA_PATH, &[("chunk_index", TemplateValue::Int(chunk)), ("file_index", TemplateValue::Int(file))])
-                        .map_err(|e| DriverError::new(&self.root, e))?;
+                    let relative = fill_template(
+                        V3_DATA_PATH,
+                        &[("chunk_index", TemplateValue::Int(chunk)), ("file_index", TemplateValue::Int(file))],
+                    )
+                    .map_err(|e| DriverError::new(&self.root, e))?;
                     let path = self.root.join(relative);
                     let writer = new_writer(&path, schema.clone(), props())?;
                     self.data = Some(DataFile { writer, path, chunk, file });
@@ -713,11 +819,19 @@ impl LeRobotSink {
                 let i = pending.meta.episode_index;
                 let relative = fill_template(
                     V2_DATA_PATH,
-                    &[("episode_chunk", TemplateValue::Int(i / CHUNKS_SIZE as i64)), ("episode_index", TemplateValue::Int(i))],
+                    &[
+                        ("episode_chunk", TemplateValue::Int(i / CHUNKS_SIZE as i64)),
+                        ("episode_index", TemplateValue::Int(i)),
+                    ],
                 )
                 .map_err(|e| DriverError::new(&self.root, e))?;
                 let path = self.root.join(relative);
-                self.data = Some(DataFile { writer: new_writer(&path, schema.clone(), props())?, path: path.clone(), chunk: i / CHUNKS_SIZE as i64, file: i });
+                self.data = Some(DataFile {
+                    writer: new_writer(&path, schema.clone(), props())?,
+                    path: path.clone(),
+                    chunk: i / CHUNKS_SIZE as i64,
+                    file: i,
+                });
                 (path, i / CHUNKS_SIZE as i64, i)
             }
         };
@@ -766,10 +880,9 @@ impl LeRobotSink {
         }
         let base_features = self.base_info.as_ref().and_then(|i| i.get("features")).and_then(Value::as_object).cloned();
         for name in DEFAULT_FEATURES {
-            let entry = base_features
-                .as_ref()
-                .and_then(|b| b.get(name).cloned())
-                .unwrap_or_else(|| json!({"dtype": if name == "timestamp" { "float32" } else { "int64" }, "shape": [1], "names": null}));
+            let entry = base_features.as_ref().and_then(|b| b.get(name).cloned()).unwrap_or_else(
+                || json!({"dtype": if name == "timestamp" { "float32" } else { "int64" }, "shape": [1], "names": null}),
+            );
             features.insert(name.to_string(), entry);
         }
         if self.options.record_provenance {
@@ -809,8 +922,21 @@ impl LeRobotSink {
         info.insert("features".into(), Value::Object(features));
         // Reorder so the file reads like lerobot's: the known keys first, in its order.
         let order = [
-            "codebase_version", "robot_type", "total_episodes", "total_frames", "total_tasks", "total_videos", "total_chunks",
-            "chunks_size", "data_files_size_in_mb", "video_files_size_in_mb", "fps", "splits", "data_path", "video_path", "features",
+            "codebase_version",
+            "robot_type",
+            "total_episodes",
+            "total_frames",
+            "total_tasks",
+            "total_videos",
+            "total_chunks",
+            "chunks_size",
+            "data_files_size_in_mb",
+            "video_files_size_in_mb",
+            "fps",
+            "splits",
+            "data_path",
+            "video_path",
+            "features",
         ];
         let mut ordered = Map::new();
         for k in order {
@@ -865,8 +991,13 @@ impl LeRobotSink {
             "pandas_version": "2.2.3"
         });
         let schema = Arc::new(Schema::new_with_metadata(
-            vec![Field::new("task_index", DataType::Int64, true), Field::new("__index_level_0__", DataType::Utf8, true)],
-            [("pandas".to_string(), pandas.to_string())].into_iter().collect::<std::collections::HashMap<String, String>>(),
+            vec![
+                Field::new("task_index", DataType::Int64, true),
+                Field::new("__index_level_0__", DataType::Utf8, true),
+            ],
+            [("pandas".to_string(), pandas.to_string())]
+                .into_iter()
+                .collect::<std::collections::HashMap<String, String>>(),
         ));
         let batch = RecordBatch::try_new(
             schema.clone(),
@@ -888,7 +1019,9 @@ impl LeRobotSink {
             fields.push(Field::new(name, array.data_type().clone(), true));
             arrays.push(array);
         };
-        let ints = |f: &dyn Fn(&EpisodeMeta) -> i64| -> ArrayRef { Arc::new(Int64Array::from(rows.iter().map(f).collect::<Vec<_>>())) };
+        let ints = |f: &dyn Fn(&EpisodeMeta) -> i64| -> ArrayRef {
+            Arc::new(Int64Array::from(rows.iter().map(f).collect::<Vec<_>>()))
+        };
         push("episode_index", ints(&|e| e.episode_index));
         push("data/chunk_index", ints(&|e| e.data_chunk));
         push("data/file_index", ints(&|e| e.data_file));
@@ -896,13 +1029,27 @@ impl LeRobotSink {
         push("dataset_to_index", ints(&|e| e.to_index));
         for f in self.features.iter().filter(|f| matches!(f.storage, Storage::Video)) {
             let k = &f.name;
-            let span = |e: &EpisodeMeta| e.videos.get(k).cloned().unwrap_or(meta::VideoSpan { chunk_index: 0, file_index: 0, from_timestamp: 0.0, to_timestamp: 0.0 });
+            let span = |e: &EpisodeMeta| {
+                e.videos.get(k).cloned().unwrap_or(meta::VideoSpan {
+                    chunk_index: 0,
+                    file_index: 0,
+                    from_timestamp: 0.0,
+                    to_timestamp: 0.0,
+                })
+            };
             push(&format!("videos/{k}/chunk_index"), ints(&|e| span(e).chunk_index));
             push(&format!("videos/{k}/file_index"), ints(&|e| span(e).file_index));
-            push(&format!("videos/{k}/from_timestamp"), Arc::new(Float64Array::from(rows.iter().map(|e| span(e).from_timestamp).collect::<Vec<_>>())));
-            push(&format!("videos/{k}/to_timestamp"), Arc::new(Float64Array::from(rows.iter().map(|e| span(e).to_timestamp).collect::<Vec<_>>())));
+            push(
+                &format!("videos/{k}/from_timestamp"),
+                Arc::new(Float64Array::from(rows.iter().map(|e| span(e).from_timestamp).collect::<Vec<_>>())),
+            );
+            push(
+                &format!("videos/{k}/to_timestamp"),
+                Arc::new(Float64Array::from(rows.iter().map(|e| span(e).to_timestamp).collect::<Vec<_>>())),
+            );
         }
-        let tasks: Vec<Option<Vec<Option<String>>>> = rows.iter().map(|e| Some(e.tasks.iter().cloned().map(Some).collect())).collect();
+        let tasks: Vec<Option<Vec<Option<String>>>> =
+            rows.iter().map(|e| Some(e.tasks.iter().cloned().map(Some).collect())).collect();
         let mut tasks_builder = arrow::array::ListBuilder::new(arrow::array::StringBuilder::new());
         for t in tasks.into_iter().flatten() {
             for s in t {
@@ -924,14 +1071,25 @@ impl LeRobotSink {
         for feature in &stat_features {
             let Some(template) = rows.iter().find_map(|e| e.stats.get(feature)) else { continue };
             for (stat, _, shape) in template.columns() {
-                let values: Vec<Option<Vec<f64>>> = rows.iter().map(|e| e.stats.get(feature).and_then(|s| s.columns().into_iter().find(|c| c.0 == stat).map(|c| c.1))).collect();
+                let values: Vec<Option<Vec<f64>>> = rows
+                    .iter()
+                    .map(|e| {
+                        e.stats.get(feature).and_then(|s| s.columns().into_iter().find(|c| c.0 == stat).map(|c| c.1))
+                    })
+                    .collect();
                 push(&format!("stats/{feature}/{stat}"), nested_list(&values, &shape, stat == "count"));
             }
         }
         push("meta/episodes/chunk_index", ints(&|_| 0));
         push("meta/episodes/file_index", ints(&|_| 0));
         if self.options.record_provenance {
-            push(SOURCE_EPISODE, Arc::new(StringArray::from_iter_values(rows.iter().map(|e| e.extra.get(SOURCE_EPISODE).and_then(Value::as_str).unwrap_or_default().to_string()))));
+            push(
+                SOURCE_EPISODE,
+                Arc::new(StringArray::from_iter_values(
+                    rows.iter()
+                        .map(|e| e.extra.get(SOURCE_EPISODE).and_then(Value::as_str).unwrap_or_default().to_string()),
+                )),
+            );
             push(SOURCE_START, ints(&|e| e.extra.get(SOURCE_START).and_then(Value::as_i64).unwrap_or(0)));
             push(SOURCE_END, ints(&|e| e.extra.get(SOURCE_END).and_then(Value::as_i64).unwrap_or(0)));
         }
@@ -957,8 +1115,11 @@ impl LeRobotSink {
             stats_lines.push_str(&json!({"episode_index": e.episode_index, "stats": stats}).to_string());
             stats_lines.push('\n');
         }
-        let tasks: String = self.tasks.iter().enumerate().map(|(i, t)| format!("{}\n", json!({"task_index": i, "task": t}))).collect();
-        for (file, text) in [(meta::EPISODES_JSONL, episodes), (meta::EPISODES_STATS_JSONL, stats_lines), (meta::TASKS_JSONL, tasks)] {
+        let tasks: String =
+            self.tasks.iter().enumerate().map(|(i, t)| format!("{}\n", json!({"task_index": i, "task": t}))).collect();
+        for (file, text) in
+            [(meta::EPISODES_JSONL, episodes), (meta::EPISODES_STATS_JSONL, stats_lines), (meta::TASKS_JSONL, tasks)]
+        {
             let path = self.root.join(file);
             fs::write(&path, text).map_err(|e| io_error(&path, "cannot write", e))?;
         }
@@ -1022,7 +1183,10 @@ fn nested_list(values: &[Option<Vec<f64>>], shape: &[usize], integer: bool) -> A
     for (level, &dim) in dims.iter().enumerate().rev() {
         let groups = if level == 0 { values.len() } else { count / dim.max(1) };
         let lengths: Vec<usize> = if level == 0 {
-            values.iter().map(|v| v.as_ref().map_or(0, |v| v.len() / dims[1..].iter().product::<usize>().max(1))).collect()
+            values
+                .iter()
+                .map(|v| v.as_ref().map_or(0, |v| v.len() / dims[1..].iter().product::<usize>().max(1)))
+                .collect()
         } else {
             vec![dim; groups]
         };
@@ -1045,22 +1209,34 @@ fn link_or_copy(from: &Path, to: &Path) -> Result<(), DriverError> {
 
 /// lerobot's image stats of one camera over a segment of a LeRobot source episode (rows with
 /// timestamps `ts_src`): its sampled frames decoded from the source video at lerobot's times.
-fn segment_visual_stats(src: &LeRobotSource, src_meta: &EpisodeMeta, key: &str, ts_src: &[f64]) -> Result<FeatureStats, DriverError> {
+fn segment_visual_stats(
+    src: &LeRobotSource,
+    src_meta: &EpisodeMeta,
+    key: &str,
+    ts_src: &[f64],
+) -> Result<FeatureStats, DriverError> {
     let file = src.video_file(src_meta, key)?;
     let from = match src.info.version {
         Version::V30 => src_meta.videos.get(key).map(|s| s.from_timestamp).unwrap_or(0.0),
         _ => 0.0,
     };
     let times: Vec<f64> = stats::image_sample_indices(ts_src.len()).into_iter().map(|i| from + ts_src[i]).collect();
-    let frames = scizor_video::decode_at(&file, &times, 1e-4)
-        .map_err(|e| DriverError::new(&file, e.to_string()).episode(src_meta.episode_index.to_string()).key(key.to_string()))?;
+    let frames = scizor_video::decode_at(&file, &times, 1e-4).map_err(|e| {
+        DriverError::new(&file, e.to_string()).episode(src_meta.episode_index.to_string()).key(key.to_string())
+    })?;
     let (height, width) = frames.first().map(|f| (f.height as usize, f.width as usize)).unwrap_or((0, 0));
     let refs: Vec<&[u8]> = frames.iter().map(|f| f.data.as_slice()).collect();
     Ok(stats::image_stats(&refs, height, width, 3))
 }
 
 /// Encodes or trims one camera of one episode; None when the plan needs no new file.
-fn run_video_plan(plan: &VideoPlan, out: &Path, fps: u32, settings: &EncoderSettings, wants_stats: bool) -> Result<Option<Encoded>, DriverError> {
+fn run_video_plan(
+    plan: &VideoPlan,
+    out: &Path,
+    fps: u32,
+    settings: &EncoderSettings,
+    wants_stats: bool,
+) -> Result<Option<Encoded>, DriverError> {
     let fail = |e: scizor_video::VideoError| DriverError::new(out, e.to_string());
     match plan {
         VideoPlan::Reuse { .. } | VideoPlan::Append { .. } => Ok(None),
@@ -1070,9 +1246,12 @@ fn run_video_plan(plan: &VideoPlan, out: &Path, fps: u32, settings: &EncoderSett
         }
         VideoPlan::Encode { frames } => {
             let (n, height, width) = match frames {
-                FrameSource::Raw { data, height, width, channels } => (data.len() / (height * width * channels).max(1), *height, *width),
+                FrameSource::Raw { data, height, width, channels } => {
+                    (data.len() / (height * width * channels).max(1), *height, *width)
+                }
                 FrameSource::Encoded(f) => {
-                    let first = image::load_from_memory(f.first().map(|v| v.as_slice()).unwrap_or(&[])).map_err(|e| DriverError::new(out, format!("frame 0: {e}")))?;
+                    let first = image::load_from_memory(f.first().map(|v| v.as_slice()).unwrap_or(&[]))
+                        .map_err(|e| DriverError::new(out, format!("frame 0: {e}")))?;
                     (f.len(), first.height() as usize, first.width() as usize)
                 }
                 FrameSource::Video { file, timestamps } => {
@@ -1104,9 +1283,14 @@ fn run_video_plan(plan: &VideoPlan, out: &Path, fps: u32, settings: &EncoderSett
                 }
                 FrameSource::Encoded(list) => {
                     for (t, bytes) in list.iter().enumerate() {
-                        let img = image::load_from_memory(bytes).map_err(|e| DriverError::new(out, format!("frame {t}: {e}")))?.to_rgb8();
+                        let img = image::load_from_memory(bytes)
+                            .map_err(|e| DriverError::new(out, format!("frame {t}: {e}")))?
+                            .to_rgb8();
                         if img.width() as usize != width || img.height() as usize != height {
-                            return Err(DriverError::new(out, format!("frame {t} is {}x{}, frame 0 {width}x{height}", img.width(), img.height())));
+                            return Err(DriverError::new(
+                                out,
+                                format!("frame {t} is {}x{}, frame 0 {width}x{height}", img.width(), img.height()),
+                            ));
                         }
                         push(t, img.as_raw(), &mut encoder)?;
                     }
@@ -1259,11 +1443,14 @@ fn foreign_features(source: &dyn Source, images_as_video: bool) -> Result<Vec<Ou
         let camera = matches!(f.kind, FeatureKind::RawImage | FeatureKind::EncodedImage | FeatureKind::Video);
         let name = lerobot_name(&f.key, camera);
         if out.iter().any(|o| o.name == name) || DEFAULT_FEATURES.contains(&name.as_str()) {
-            return Err(DriverError::new(&info.path, format!("two features map to the LeRobot name {name:?}")).key(f.key.clone()));
+            return Err(DriverError::new(&info.path, format!("two features map to the LeRobot name {name:?}"))
+                .key(f.key.clone()));
         }
         let (storage, entry) = match f.kind {
             FeatureKind::Numeric => {
-                let dtype = f.dtype.ok_or_else(|| DriverError::new(&info.path, "numeric feature without a dtype").key(f.key.clone()))?;
+                let dtype = f.dtype.ok_or_else(|| {
+                    DriverError::new(&info.path, "numeric feature without a dtype").key(f.key.clone())
+                })?;
                 (
                     Storage::Numeric(dtype, f.step_shape.clone()),
                     json!({"dtype": dtype.numpy_name(), "shape": lerobot_shape(&f.step_shape), "names": null}),
@@ -1283,7 +1470,11 @@ fn foreign_features(source: &dyn Source, images_as_video: bool) -> Result<Vec<Ou
     }
     // Shapes of encoded cameras are known only from a frame; fill them from the first episode.
     if out.iter().any(|o| o.entry["shape"].as_array().is_some_and(|s| s.is_empty())) && !source.episodes().is_empty() {
-        let keys: Vec<String> = out.iter().filter(|o| o.entry["shape"].as_array().is_some_and(|s| s.is_empty())).map(|o| o.source_key.clone()).collect();
+        let keys: Vec<String> = out
+            .iter()
+            .filter(|o| o.entry["shape"].as_array().is_some_and(|s| s.is_empty()))
+            .map(|o| o.source_key.clone())
+            .collect();
         let refs: Vec<&str> = keys.iter().map(|s| s.as_str()).collect();
         let episode = source.read_columns(0, &refs)?;
         for o in out.iter_mut() {
@@ -1292,7 +1483,8 @@ fn foreign_features(source: &dyn Source, images_as_video: bool) -> Result<Vec<Ou
             }
             let shape = match episode.steps.get(&o.source_key) {
                 Some(Column::EncodedImages { frames, .. }) if !frames.is_empty() => {
-                    let img = image::load_from_memory(&frames[0]).map_err(|e| DriverError::new(&info.path, format!("frame 0: {e}")).key(o.source_key.clone()))?;
+                    let img = image::load_from_memory(&frames[0])
+                        .map_err(|e| DriverError::new(&info.path, format!("frame 0: {e}")).key(o.source_key.clone()))?;
                     vec![img.height() as usize, img.width() as usize, 3]
                 }
                 Some(Column::VideoFrames { file, .. }) => {
@@ -1324,7 +1516,9 @@ fn hf_metadata(columns: &[(Field, ArrayRef)], features: &[OutFeature]) -> Value 
 
 fn hf_type(t: &DataType) -> Value {
     match t {
-        DataType::FixedSizeList(inner, n) => json!({"feature": hf_type(inner.data_type()), "length": n, "_type": "List"}),
+        DataType::FixedSizeList(inner, n) => {
+            json!({"feature": hf_type(inner.data_type()), "length": n, "_type": "List"})
+        }
         DataType::List(inner) => json!({"feature": hf_type(inner.data_type()), "_type": "List"}),
         DataType::Boolean => json!({"dtype": "bool", "_type": "Value"}),
         other => {

@@ -10,12 +10,14 @@ use std::path::{Path, PathBuf};
 
 use arrow::array::RecordBatch;
 use scizor_episode::{
-    ActionConvention, ActionInfo, AttrValue, Column, DatasetInfo, DriverError, Episode, EpisodeEntry, EpisodeScores, FeatureInfo, FeatureKind, OpenOptions,
-    Provenance, SkippedEpisode, Source,
+    ActionConvention, ActionInfo, AttrValue, Column, DatasetInfo, DriverError, Episode, EpisodeEntry, EpisodeScores,
+    FeatureInfo, FeatureKind, OpenOptions, Provenance, SkippedEpisode, Source,
 };
 
 use crate::data::{column_from_arrow, dtype_from_name, read_episode_rows};
-use crate::meta::{fill_template, read_episodes, read_global_stats, read_tasks, EpisodeMeta, Info, TemplateValue, Version};
+use crate::meta::{
+    fill_template, read_episodes, read_global_stats, read_tasks, EpisodeMeta, Info, TemplateValue, Version,
+};
 use crate::stats::FeatureStats;
 
 /// The neutral column holding each frame's task text (the language instruction VLA
@@ -62,7 +64,10 @@ impl LeRobotSource {
             if options.skip_corrupt {
                 if let Ok(p) = data_file(root, &info, &meta) {
                     if !p.is_file() {
-                        skipped.push(SkippedEpisode { key: meta.episode_index.to_string(), reason: format!("missing episode file {}", p.display()) });
+                        skipped.push(SkippedEpisode {
+                            key: meta.episode_index.to_string(),
+                            reason: format!("missing episode file {}", p.display()),
+                        });
                         continue;
                     }
                 }
@@ -76,11 +81,17 @@ impl LeRobotSource {
             let absent: Vec<String> = info
                 .video_keys()
                 .into_iter()
-                .filter(|key| !episodes.is_empty() && episodes.iter().all(|m| video_file(root, &info, m, key).map_or(true, |p| !p.is_file())))
+                .filter(|key| {
+                    !episodes.is_empty()
+                        && episodes.iter().all(|m| video_file(root, &info, m, key).map_or(true, |p| !p.is_file()))
+                })
                 .map(str::to_string)
                 .collect();
             for key in &absent {
-                skipped.push(SkippedEpisode { key: format!("feature {key}"), reason: "its video file is missing for every episode; left out".into() });
+                skipped.push(SkippedEpisode {
+                    key: format!("feature {key}"),
+                    reason: "its video file is missing for every episode; left out".into(),
+                });
             }
             info.features.retain(|f| !absent.contains(&f.name));
             episodes.retain(|m| {
@@ -91,7 +102,8 @@ impl LeRobotSource {
                 reason.is_none()
             });
         }
-        let entries = episodes.iter().map(|e| EpisodeEntry { key: e.episode_index.to_string(), len: e.length }).collect();
+        let entries =
+            episodes.iter().map(|e| EpisodeEntry { key: e.episode_index.to_string(), len: e.length }).collect();
         let dataset = dataset_info(root, &info, &episodes);
         Ok(LeRobotSource { root: root.to_path_buf(), info, episodes, tasks, global_stats, entries, dataset, skipped })
     }
@@ -118,7 +130,12 @@ impl LeRobotSource {
 
     /// Where frame t of a camera is decoded: the file and, per frame, the time inside it
     /// (v3.0: `from_timestamp + timestamp[t]` in the shared file; v2.x: `timestamp[t]`).
-    pub fn video_times(&self, meta: &EpisodeMeta, key: &str, timestamps: &[f64]) -> Result<(PathBuf, Vec<f64>), DriverError> {
+    pub fn video_times(
+        &self,
+        meta: &EpisodeMeta,
+        key: &str,
+        timestamps: &[f64],
+    ) -> Result<(PathBuf, Vec<f64>), DriverError> {
         let file = self.video_file(meta, key)?;
         let offset = match self.info.version {
             Version::V30 => {
@@ -144,7 +161,8 @@ impl LeRobotSource {
             return Err(DriverError::new(&path, "missing episode file").episode(meta.episode_index.to_string()));
         }
         let rows = read_episode_rows(&path, meta.episode_index)?.ok_or_else(|| {
-            DriverError::new(&path, "the data file holds no rows of this episode").episode(meta.episode_index.to_string())
+            DriverError::new(&path, "the data file holds no rows of this episode")
+                .episode(meta.episode_index.to_string())
         })?;
         if rows.num_rows() != meta.length {
             return Err(DriverError::new(
@@ -161,7 +179,9 @@ impl LeRobotSource {
         let episode_key = meta.episode_index.to_string();
         let rows = self.episode_rows(index)?;
         let path = self.data_file(meta)?;
-        let fail = |key: &str, message: String| DriverError::new(&path, message).episode(episode_key.clone()).key(key.to_string());
+        let fail = |key: &str, message: String| {
+            DriverError::new(&path, message).episode(episode_key.clone()).key(key.to_string())
+        };
         let timestamps: Vec<f64> = match rows.column_by_name("timestamp") {
             Some(col) => match column_from_arrow(col.as_ref()).map_err(|e| fail("timestamp", e))? {
                 Column::Numeric(c) => c.to_f64(),
@@ -194,30 +214,43 @@ impl LeRobotSource {
             if feature.is_video() {
                 let (file, times) = self.video_times(meta, &feature.name, &timestamps)?;
                 if !file.is_file() {
-                    return Err(DriverError::new(&file, "missing video file").episode(episode_key.clone()).key(feature.name.clone()));
+                    return Err(DriverError::new(&file, "missing video file")
+                        .episode(episode_key.clone())
+                        .key(feature.name.clone()));
                 }
                 episode.steps.insert(neutral, Column::VideoFrames { file, timestamps: times });
                 continue;
             }
-            let col = rows.column_by_name(&feature.name).ok_or_else(|| fail(&feature.name, "declared in info.json but not in the data file".into()))?;
+            let col = rows
+                .column_by_name(&feature.name)
+                .ok_or_else(|| fail(&feature.name, "declared in info.json but not in the data file".into()))?;
             let column = column_from_arrow(col.as_ref()).map_err(|e| fail(&feature.name, e))?;
             if let Column::Numeric(c) = &column {
                 let declared = dtype_from_name(&feature.dtype);
                 if declared.is_some_and(|d| d != c.dtype) {
-                    return Err(fail(&feature.name, format!("stored as {}, declared {}", c.dtype.numpy_name(), feature.dtype)));
+                    return Err(fail(
+                        &feature.name,
+                        format!("stored as {}, declared {}", c.dtype.numpy_name(), feature.dtype),
+                    ));
                 }
             }
             episode.steps.insert(neutral, column);
         }
         if wanted(LANGUAGE_COLUMN) {
             if let Some(col) = rows.column_by_name("task_index") {
-                let Column::Numeric(indices) = column_from_arrow(col.as_ref()).map_err(|e| fail("task_index", e))? else {
+                let Column::Numeric(indices) = column_from_arrow(col.as_ref()).map_err(|e| fail("task_index", e))?
+                else {
                     return Err(fail("task_index", "not numeric".into()));
                 };
                 let texts = indices
                     .to_f64()
                     .into_iter()
-                    .map(|i| self.tasks.get(&(i as i64)).cloned().ok_or_else(|| fail("task_index", format!("{i} is not in the task table"))))
+                    .map(|i| {
+                        self.tasks
+                            .get(&(i as i64))
+                            .cloned()
+                            .ok_or_else(|| fail("task_index", format!("{i} is not in the task table")))
+                    })
                     .collect::<Result<Vec<_>, _>>()?;
                 episode.steps.insert(LANGUAGE_COLUMN.to_string(), Column::Text(texts));
             }
@@ -228,7 +261,10 @@ impl LeRobotSource {
 
 pub(crate) fn data_file(root: &Path, info: &Info, meta: &EpisodeMeta) -> Result<PathBuf, DriverError> {
     let values = match info.version {
-        Version::V30 => vec![("chunk_index", TemplateValue::Int(meta.data_chunk)), ("file_index", TemplateValue::Int(meta.data_file))],
+        Version::V30 => vec![
+            ("chunk_index", TemplateValue::Int(meta.data_chunk)),
+            ("file_index", TemplateValue::Int(meta.data_file)),
+        ],
         _ => vec![
             ("episode_chunk", TemplateValue::Int(meta.episode_index / info.chunks_size as i64)),
             ("episode_index", TemplateValue::Int(meta.episode_index)),
@@ -295,8 +331,16 @@ fn dataset_info(root: &Path, info: &Info, episodes: &[EpisodeMeta]) -> DatasetIn
                 _ => FeatureKind::Numeric,
             };
             let storage = Info::video_info(f).map(|v| {
-                let get = |k: &str| v.get(k).map(|x| x.to_string().trim_matches('"').to_string()).unwrap_or_else(|| "?".into());
-                format!("{} {} {}x{}", get("video.codec"), get("video.pix_fmt"), get("video.width"), get("video.height"))
+                let get = |k: &str| {
+                    v.get(k).map(|x| x.to_string().trim_matches('"').to_string()).unwrap_or_else(|| "?".into())
+                };
+                format!(
+                    "{} {} {}x{}",
+                    get("video.codec"),
+                    get("video.pix_fmt"),
+                    get("video.width"),
+                    get("video.height")
+                )
             });
             FeatureInfo {
                 key: neutral_key(&f.name),

@@ -92,13 +92,7 @@ pub struct Quantiles {
 
 impl Quantiles {
     fn from_levels([q01, q10, q50, q90, q99]: [Vec<f64>; 5]) -> Self {
-        Quantiles {
-            q01,
-            q10,
-            q50,
-            q90,
-            q99,
-        }
+        Quantiles { q01, q10, q50, q90, q99 }
     }
 
     fn levels(&self) -> [&Vec<f64>; 5] {
@@ -108,14 +102,7 @@ impl Quantiles {
 
 /// The float type numpy reduces in: lerobot keeps a float32 column in float32.
 trait Real:
-    Copy
-    + PartialOrd
-    + Send
-    + Sync
-    + Add<Output = Self>
-    + Sub<Output = Self>
-    + Mul<Output = Self>
-    + Div<Output = Self>
+    Copy + PartialOrd + Send + Sync + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self>
 {
     const ZERO: Self;
     const ONE: Self;
@@ -168,14 +155,7 @@ struct Reduced {
 impl Reduced {
     /// `_compute_basic_stats`, lerobot's path for fewer than 2 values.
     fn single(x: f64) -> Self {
-        Reduced {
-            min: x,
-            max: x,
-            mean: x,
-            std: 0.0,
-            quantiles: [x; 5],
-            edge: [false; 5],
-        }
+        Reduced { min: x, max: x, mean: x, std: 0.0, quantiles: [x; 5], edge: [false; 5] }
     }
 
     fn map(self, f: impl Fn(f64) -> f64) -> Self {
@@ -223,11 +203,7 @@ fn numeric<T: Real>(values: &[T], step_shape: &[usize]) -> FeatureStats {
         return undefined(vec![width]);
     }
     if steps == 1 {
-        let shape = if step_shape.is_empty() {
-            vec![1]
-        } else {
-            step_shape.to_vec()
-        };
+        let shape = if step_shape.is_empty() { vec![1] } else { step_shape.to_vec() };
         let per_element = values.iter().map(|x| Reduced::single(x.to_f64())).collect();
         return assemble(shape, 1, per_element);
     }
@@ -246,40 +222,19 @@ fn reduce_column<T: Real>(column: &[T], pairwise: bool) -> Reduced {
     let (sum, sum_sq) = if pairwise {
         (pairwise_sum(column, |x| x), pairwise_sum(column, |x| x * x))
     } else {
-        column
-            .iter()
-            .fold((T::ZERO, T::ZERO), |(s, q), &x| (s + x, q + x * x))
+        column.iter().fold((T::ZERO, T::ZERO), |(s, q), &x| (s + x, q + x * x))
     };
-    let (min, max) = column
-        .iter()
-        .skip(1)
-        .fold((column[0], column[0]), |(lo, hi), &x| {
-            (np_min(lo, x), np_max(hi, x))
-        });
-    finish(
-        min,
-        max,
-        mean_of(sum, column.len()),
-        mean_of(sum_sq, column.len()),
-        column.len(),
-        |edges, hist| {
-            for &x in column {
-                hist[bin_of(edges, x)] += 1;
-            }
-        },
-    )
+    let (min, max) = column.iter().skip(1).fold((column[0], column[0]), |(lo, hi), &x| (np_min(lo, x), np_max(hi, x)));
+    finish(min, max, mean_of(sum, column.len()), mean_of(sum_sq, column.len()), column.len(), |edges, hist| {
+        for &x in column {
+            hist[bin_of(edges, x)] += 1;
+        }
+    })
 }
 
 /// The statistics of one update from its min, max, mean, mean of squares and value count; `fill`
 /// adds the values to a histogram over the given bin edges.
-fn finish<T: Real>(
-    min: T,
-    max: T,
-    mean: T,
-    mean_sq: T,
-    count: usize,
-    fill: impl FnOnce(&[T], &mut [u64]),
-) -> Reduced {
+fn finish<T: Real>(min: T, max: T, mean: T, mean_sq: T, count: usize, fill: impl FnOnce(&[T], &mut [u64])) -> Reduced {
     // lerobot folds the batch into its fresh running state, `m + (m - m) * 1`: an identity except
     // that -0.0 becomes 0.0 and an infinite mean NaN.
     #[allow(clippy::eq_op)]
@@ -287,11 +242,7 @@ fn finish<T: Real>(
     #[allow(clippy::eq_op)]
     let mean_sq = mean_sq + (mean_sq - mean_sq) * T::ONE;
     let variance = mean_sq - mean * mean;
-    let std = if variance.is_nan() || variance > T::ZERO {
-        variance.sqrt()
-    } else {
-        T::ZERO
-    };
+    let std = if variance.is_nan() || variance > T::ZERO { variance.sqrt() } else { T::ZERO };
     let quantiles = if min.is_nan() || max.is_nan() {
         [(f64::NAN, false); 5]
     } else {
@@ -385,10 +336,7 @@ fn linspace<T: Real>(start: T, stop: T, num: usize) -> Vec<T> {
 
 /// The bin `np.histogram` counts `x` in: `[e_k, e_k+1)`, the last bin closed on the right.
 fn bin_of<T: Real>(edges: &[T], x: T) -> usize {
-    edges
-        .partition_point(|&e| e <= x)
-        .saturating_sub(1)
-        .min(NUM_BINS - 1)
+    edges.partition_point(|&e| e <= x).saturating_sub(1).min(NUM_BINS - 1)
 }
 
 /// `_compute_quantiles` / `_compute_single_quantile`: interpolation within the histogram bin
@@ -417,10 +365,7 @@ fn histogram_quantiles<T: Real>(hist: &[u64], edges: &[T], count: usize) -> [(f6
             return (edges[idx].to_f64(), true);
         }
         let fraction = (target - before) / in_bin;
-        (
-            edges[idx].to_f64() + fraction * (edges[idx + 1] - edges[idx]).to_f64(),
-            false,
-        )
+        (edges[idx].to_f64() + fraction * (edges[idx + 1] - edges[idx]).to_f64(), false)
     })
 }
 
@@ -429,10 +374,7 @@ fn histogram_quantiles<T: Real>(hist: &[u64], edges: &[T], count: usize) -> [(f6
 pub fn image_sample_indices(n: usize) -> Vec<usize> {
     let wanted = ((n as f64).powf(SAMPLE_POWER) as usize).min(MAX_SAMPLES);
     let samples = n.min(MIN_SAMPLES).max(wanted);
-    linspace(0.0, n as f64 - 1.0, samples)
-        .into_iter()
-        .map(|x| x.round_ties_even() as usize)
-        .collect()
+    linspace(0.0, n as f64 - 1.0, samples).into_iter().map(|x| x.round_ties_even() as usize).collect()
 }
 
 /// The stride `auto_downsample_height_width` applies to both axes.
@@ -469,22 +411,11 @@ pub fn image_stats(frames: &[&[u8]], height: usize, width: usize, channels: usiz
 ///
 /// # Panics
 /// If a frame does not hold `height * width * channels` bytes.
-pub fn image_stats_v04(
-    frames: &[&[u8]],
-    height: usize,
-    width: usize,
-    channels: usize,
-) -> FeatureStats {
+pub fn image_stats_v04(frames: &[&[u8]], height: usize, width: usize, channels: usize) -> FeatureStats {
     images(frames, height, width, channels, ImageVersion::V04)
 }
 
-fn images(
-    frames: &[&[u8]],
-    height: usize,
-    width: usize,
-    channels: usize,
-    version: ImageVersion,
-) -> FeatureStats {
+fn images(frames: &[&[u8]], height: usize, width: usize, channels: usize, version: ImageVersion) -> FeatureStats {
     let shape = vec![channels, 1, 1];
     for (i, frame) in frames.iter().enumerate() {
         assert!(
@@ -500,10 +431,7 @@ fn images(
     }
     if pixels == 1 {
         // lerobot's basic path, on the uint8 values in both versions.
-        let per_channel = frames[0]
-            .iter()
-            .map(|&v| Reduced::single(v as f64 / 255.0))
-            .collect();
+        let per_channel = frames[0].iter().map(|&v| Reduced::single(v as f64 / 255.0)).collect();
         return assemble(shape, 1, per_channel);
     }
     let per_channel = (0..channels)
@@ -513,9 +441,7 @@ fn images(
             let values = || {
                 frames.iter().flat_map(move |frame| {
                     (0..height).step_by(step).flat_map(move |y| {
-                        (0..width)
-                            .step_by(step)
-                            .map(move |x| frame[(y * width + x) * channels + channel])
+                        (0..width).step_by(step).map(move |x| frame[(y * width + x) * channels + channel])
                     })
                 })
             };
@@ -523,10 +449,7 @@ fn images(
         })
         .collect::<Vec<_>>();
     let per_channel = match version {
-        ImageVersion::V04 => per_channel
-            .into_iter()
-            .map(|r| r.map(|x| x / 255.0))
-            .collect(),
+        ImageVersion::V04 => per_channel.into_iter().map(|r| r.map(|x| x / 255.0)).collect(),
         ImageVersion::V06 => {
             // Stats numpy holds in float32 are divided by 255 in float32: min, max, mean, std, and
             // a quantile level whose every channel is a bare histogram edge.
@@ -570,51 +493,28 @@ fn reduce_channel<I: Iterator<Item = u8>>(
         ImageVersion::V04 => {
             // Integer sums are exact in f64, whatever order numpy adds them in.
             let sum: u64 = counts.iter().enumerate().map(|(v, &c)| v as u64 * c).sum();
-            let wrapped_sq: u64 = counts
-                .iter()
-                .enumerate()
-                .map(|(v, &c)| (v * v % 256) as u64 * c)
-                .sum();
+            let wrapped_sq: u64 = counts.iter().enumerate().map(|(v, &c)| (v * v % 256) as u64 * c).sum();
             let n = pixels as f64;
             let histogram = |edges: &[f64], hist: &mut [u64]| {
                 for (v, &c) in counts.iter().enumerate().filter(|(_, &c)| c > 0) {
                     hist[bin_of(edges, v as f64)] += c;
                 }
             };
-            finish(
-                min as f64,
-                max as f64,
-                sum as f64 / n,
-                wrapped_sq as f64 / n,
-                pixels,
-                histogram,
-            )
+            finish(min as f64, max as f64, sum as f64 / n, wrapped_sq as f64 / n, pixels, histogram)
         }
         ImageVersion::V06 => {
             let (sum, sum_sq) = if channels == 1 {
                 let column: Vec<f32> = values().map(f32::from).collect();
-                (
-                    pairwise_sum(&column, |x| x),
-                    pairwise_sum(&column, |x| x * x),
-                )
+                (pairwise_sum(&column, |x| x), pairwise_sum(&column, |x| x * x))
             } else {
-                values()
-                    .map(f32::from)
-                    .fold((0.0, 0.0), |(s, q), x| (s + x, q + x * x))
+                values().map(f32::from).fold((0.0, 0.0), |(s, q), x| (s + x, q + x * x))
             };
             let histogram = |edges: &[f32], hist: &mut [u64]| {
                 for (v, &c) in counts.iter().enumerate().filter(|(_, &c)| c > 0) {
                     hist[bin_of(edges, v as f32)] += c;
                 }
             };
-            finish(
-                min as f32,
-                max as f32,
-                mean_of(sum, pixels),
-                mean_of(sum_sq, pixels),
-                pixels,
-                histogram,
-            )
+            finish(min as f32, max as f32, mean_of(sum, pixels), mean_of(sum_sq, pixels), pixels, histogram)
         }
     }
 }
@@ -635,15 +535,7 @@ fn assemble(shape: Vec<usize>, count: u64, per_element: Vec<Reduced>) -> Feature
 
 fn undefined(shape: Vec<usize>) -> FeatureStats {
     let nan = vec![f64::NAN; shape.iter().product()];
-    FeatureStats {
-        shape,
-        min: nan.clone(),
-        max: nan.clone(),
-        mean: nan.clone(),
-        std: nan,
-        count: 0,
-        quantiles: None,
-    }
+    FeatureStats { shape, min: nan.clone(), max: nan.clone(), mean: nan.clone(), std: nan, count: 0, quantiles: None }
 }
 
 /// lerobot's aggregation over episodes (`aggregate_feature_stats`). Parts with `count` 0 weigh
@@ -664,10 +556,7 @@ pub fn aggregate(parts: &[FeatureStats]) -> FeatureStats {
         let quantiles = p.quantiles.iter().flat_map(Quantiles::levels);
         assert!(
             p.shape == first.shape
-                && [&p.min, &p.max, &p.mean, &p.std]
-                    .into_iter()
-                    .chain(quantiles)
-                    .all(|v| v.len() == len),
+                && [&p.min, &p.max, &p.mean, &p.std].into_iter().chain(quantiles).all(|v| v.len() == len),
             "aggregate: stats of shape {:?} and {:?} do not aggregate",
             first.shape,
             p.shape
@@ -685,9 +574,7 @@ pub fn aggregate(parts: &[FeatureStats]) -> FeatureStats {
             terms.iter().fold(0.0, |s, &x| s + x)
         }
     };
-    let mean: Vec<f64> = (0..len)
-        .map(|i| sum(&|p| p.mean[i] * p.count as f64) / total)
-        .collect();
+    let mean: Vec<f64> = (0..len).map(|i| sum(&|p| p.mean[i] * p.count as f64) / total).collect();
     let std = (0..len)
         .map(|i| {
             let variance = sum(&|p| {
@@ -698,23 +585,15 @@ pub fn aggregate(parts: &[FeatureStats]) -> FeatureStats {
         })
         .collect();
     let extreme = |pick: fn(&FeatureStats) -> &Vec<f64>, better: fn(f64, f64) -> f64| -> Vec<f64> {
-        (0..len)
-            .map(|i| parts.iter().map(|p| pick(p)[i]).fold(f64::NAN, better))
-            .collect()
+        (0..len).map(|i| parts.iter().map(|p| pick(p)[i]).fold(f64::NAN, better)).collect()
     };
-    let quantiles =
-        (!weighted.is_empty() && weighted.iter().all(|p| p.quantiles.is_some())).then(|| {
-            Quantiles::from_levels(std::array::from_fn(|level| {
-                (0..len)
-                    .map(|i| {
-                        sum(&|p| {
-                            p.quantiles.as_ref().map_or(0.0, |q| q.levels()[level][i])
-                                * p.count as f64
-                        }) / total
-                    })
-                    .collect()
-            }))
-        });
+    let quantiles = (!weighted.is_empty() && weighted.iter().all(|p| p.quantiles.is_some())).then(|| {
+        Quantiles::from_levels(std::array::from_fn(|level| {
+            (0..len)
+                .map(|i| sum(&|p| p.quantiles.as_ref().map_or(0.0, |q| q.levels()[level][i]) * p.count as f64) / total)
+                .collect()
+        }))
+    });
     FeatureStats {
         shape: first.shape.clone(),
         min: extreme(|p| &p.min, f64::min),
@@ -729,12 +608,7 @@ pub fn aggregate(parts: &[FeatureStats]) -> FeatureStats {
 impl FeatureStats {
     /// (stat name, values) in lerobot's key order: min, max, mean, std, then the quantiles.
     fn vectors(&self) -> Vec<(&'static str, &Vec<f64>)> {
-        let mut out = vec![
-            ("min", &self.min),
-            ("max", &self.max),
-            ("mean", &self.mean),
-            ("std", &self.std),
-        ];
+        let mut out = vec![("min", &self.min), ("max", &self.max), ("mean", &self.mean), ("std", &self.std)];
         if let Some(q) = &self.quantiles {
             out.extend(QUANTILE_KEYS.into_iter().zip(q.levels()));
         }
@@ -761,25 +635,18 @@ impl FeatureStats {
     pub fn from_json(value: &Value) -> Result<FeatureStats, String> {
         let map = value.as_object().ok_or("stats: expected a JSON object")?;
         let read = |key: &str| -> Result<Option<Nested>, String> {
-            map.get(key)
-                .map(|v| unnest(v, 0).map_err(|e| format!("stats `{key}`: {e}")))
-                .transpose()
+            map.get(key).map(|v| unnest(v, 0).map_err(|e| format!("stats `{key}`: {e}"))).transpose()
         };
         let (min, shape) = read("min")?.ok_or("stats: `min` is missing")?;
         let vector = |key: &str| -> Result<Vec<f64>, String> {
             let (values, s) = read(key)?.ok_or_else(|| format!("stats: `{key}` is missing"))?;
             if s != shape {
-                return Err(format!(
-                    "stats: `{key}` has shape {s:?}, `min` has {shape:?}"
-                ));
+                return Err(format!("stats: `{key}` has shape {s:?}, `min` has {shape:?}"));
             }
             Ok(values)
         };
         let (max, mean, std) = (vector("max")?, vector("mean")?, vector("std")?);
-        let present = QUANTILE_KEYS
-            .iter()
-            .filter(|k| map.contains_key(**k))
-            .count();
+        let present = QUANTILE_KEYS.iter().filter(|k| map.contains_key(**k)).count();
         let quantiles = match present {
             0 => None,
             5 => {
@@ -790,37 +657,22 @@ impl FeatureStats {
                 let levels: [Vec<f64>; 5] = levels.try_into().expect("five quantile levels");
                 Some(Quantiles::from_levels(levels))
             }
-            _ => {
-                return Err(format!(
-                    "stats: {present} of the quantiles {QUANTILE_KEYS:?} present"
-                ))
-            }
+            _ => return Err(format!("stats: {present} of the quantiles {QUANTILE_KEYS:?} present")),
         };
         let count = match map.get("count") {
             None => 0,
             Some(Value::Array(items)) if items.len() == 1 => count_of(&items[0])?,
             Some(v) => count_of(v)?,
         };
-        Ok(FeatureStats {
-            shape,
-            min,
-            max,
-            mean,
-            std,
-            count,
-            quantiles,
-        })
+        Ok(FeatureStats { shape, min, max, mean, std, count, quantiles })
     }
 
     /// The flattened v3 episodes-parquet form, for a writer to turn into `stats/<feature>/<name>`
     /// columns: (stat name, flat values, shape) in lerobot's column order (min, max, mean, std,
     /// count, q01 … q99). lerobot's `count` column is int64 and so are min/max of integer features.
     pub fn columns(&self) -> Vec<(&'static str, Vec<f64>, Vec<usize>)> {
-        let mut out: Vec<_> = self
-            .vectors()
-            .into_iter()
-            .map(|(name, v)| (name, v.clone(), self.shape.clone()))
-            .collect();
+        let mut out: Vec<_> =
+            self.vectors().into_iter().map(|(name, v)| (name, v.clone(), self.shape.clone())).collect();
         out.insert(4, ("count", vec![self.count as f64], vec![1]));
         out
     }
@@ -831,10 +683,7 @@ type Nested = (Vec<f64>, Vec<usize>);
 
 fn nest(values: &[f64], shape: &[usize]) -> Value {
     match shape.split_first() {
-        None => values
-            .first()
-            .and_then(|&x| Number::from_f64(x))
-            .map_or(Value::Null, Value::Number),
+        None => values.first().and_then(|&x| Number::from_f64(x)).map_or(Value::Null, Value::Number),
         Some((&n, inner)) => {
             let chunk: usize = inner.iter().product();
             // Too few values (hand-built stats) become nulls rather than a panic.
@@ -859,9 +708,7 @@ fn unnest(value: &Value, depth: usize) -> Result<Nested, String> {
             for item in items {
                 let (values, shape) = unnest(item, depth + 1)?;
                 match &inner {
-                    Some(s) if *s != shape => {
-                        return Err(format!("ragged nesting ({s:?} next to {shape:?})"))
-                    }
+                    Some(s) if *s != shape => return Err(format!("ragged nesting ({s:?} next to {shape:?})")),
                     Some(_) => {}
                     None => inner = Some(shape),
                 }
@@ -881,11 +728,7 @@ fn count_of(value: &Value) -> Result<u64, String> {
     match value {
         Value::Number(n) => n
             .as_u64()
-            .or_else(|| {
-                n.as_f64()
-                    .filter(|x| x.fract() == 0.0 && (0.0..1.8e19).contains(x))
-                    .map(|x| x as u64)
-            })
+            .or_else(|| n.as_f64().filter(|x| x.fract() == 0.0 && (0.0..1.8e19).contains(x)).map(|x| x as u64))
             .ok_or_else(bad),
         _ => Err(bad()),
     }
@@ -905,21 +748,14 @@ mod tests {
     fn assert_close(got: &[f64], want: &[f64], rel: f64) {
         assert_eq!(got.len(), want.len());
         for (g, w) in got.iter().zip(want) {
-            assert!(
-                (g - w).abs() <= rel * w.abs().max(1e-300),
-                "{got:?} vs {want:?}"
-            );
+            assert!((g - w).abs() <= rel * w.abs().max(1e-300), "{got:?} vs {want:?}");
         }
     }
 
     /// Rows of three columns with a known answer, plain rationals so every language computes the
     /// same inputs.
     fn grid() -> Vec<f64> {
-        (0..50)
-            .flat_map(|i| {
-                (0..3).map(move |j| ((i * 37 + j * 11) % 101) as f64 / 7.0 - 3.0 + j as f64)
-            })
-            .collect()
+        (0..50).flat_map(|i| (0..3).map(move |j| ((i * 37 + j * 11) % 101) as f64 / 7.0 - 3.0 + j as f64)).collect()
     }
 
     #[test]
@@ -945,14 +781,8 @@ mod tests {
     #[test]
     fn quantiles_are_lerobots_histogram_estimate() {
         let s = numeric_stats(&grid(), &[3]);
-        assert_eq!(
-            s.mean,
-            vec![4.145714285714286, 4.985714285714286, 6.114285714285713]
-        );
-        assert_eq!(
-            s.std,
-            vec![4.231031137890138, 4.199343972088778, 4.167316956057567]
-        );
+        assert_eq!(s.mean, vec![4.145714285714286, 4.985714285714286, 6.114285714285713]);
+        assert_eq!(s.std, vec![4.231031137890138, 4.199343972088778, 4.167316956057567]);
         let want: [Vec<f64>; 5] = [
             vec![-3.0000000001, -2.0000000001, -0.8571428572428572],
             vec![-1.7114285715105313, -0.99760000008568, 0.14525714277146284],
@@ -967,23 +797,12 @@ mod tests {
 
     #[test]
     fn single_column_is_summed_pairwise() {
-        let x: Vec<f64> = (0..300)
-            .map(|i| (((i * 53) % 211) as f64 / 13.0).powi(2) / 10.0 - 5.0)
-            .collect();
+        let x: Vec<f64> = (0..300).map(|i| (((i * 53) % 211) as f64 / 13.0).powi(2) / 10.0 - 5.0).collect();
         let s = numeric_stats(&x, &[1]);
         assert_eq!((s.shape.clone(), s.count), (vec![1], 300));
         assert_eq!((s.min[0], s.max[0]), (-5.0, 21.094674556213015));
-        assert_eq!(
-            (s.mean[0], s.std[0]),
-            (3.1556232741617354, 7.522267760709248)
-        );
-        let want = [
-            -5.0000000001,
-            -4.8799644971405005,
-            1.4036331360437524,
-            14.174366863952281,
-            20.35880473382216,
-        ];
+        assert_eq!((s.mean[0], s.std[0]), (3.1556232741617354, 7.522267760709248));
+        let want = [-5.0000000001, -4.8799644971405005, 1.4036331360437524, 14.174366863952281, 20.35880473382216];
         assert_eq!(quantiles(&s).map(|q| q[0]), want);
         assert_eq!(numeric_stats(&x, &[]), s);
     }
@@ -993,21 +812,11 @@ mod tests {
         let g: Vec<f32> = grid().iter().map(|&x| x as f32).collect();
         let s = numeric_stats_f32(&g, &[3]);
         assert_eq!(s.min, vec![-3.0, -2.0, -0.8571428656578064]);
-        assert_eq!(
-            s.mean,
-            vec![4.145714282989502, 4.985714435577393, 6.114285469055176]
-        );
-        assert_eq!(
-            s.std,
-            vec![4.23103141784668, 4.199344158172607, 4.167316436767578]
-        );
+        assert_eq!(s.mean, vec![4.145714282989502, 4.985714435577393, 6.114285469055176]);
+        assert_eq!(s.std, vec![4.23103141784668, 4.199344158172607, 4.167316436767578]);
         let want: [Vec<f64>; 5] = [
             vec![-3.0, -2.0, -0.8571428656578064],
-            vec![
-                -1.7114286422729492,
-                -0.9976000785827637,
-                0.14525705575942993,
-            ],
+            vec![-1.7114286422729492, -0.9976000785827637, 0.14525705575942993],
             vec![4.002857208251953, 4.857199668884277, 5.857256889343262],
             vec![9.859999656677246, 10.571999549865723, 11.71485710144043],
             vec![11.284285545349121, 11.998599529266357, 13.141457080841064],
@@ -1018,46 +827,26 @@ mod tests {
     #[test]
     fn one_step_and_multidim_follow_lerobot() {
         let s = numeric_stats(&[2.5, -1.0], &[2]);
-        assert_eq!(
-            (s.count, s.std.clone(), s.mean.clone()),
-            (1, vec![0.0, 0.0], vec![2.5, -1.0])
-        );
+        assert_eq!((s.count, s.std.clone(), s.mean.clone()), (1, vec![0.0, 0.0], vec![2.5, -1.0]));
         assert_eq!(quantiles(&s), [&s.mean; 5]);
         // Shape (2, 3) is reduced over steps and rows: stats of shape [3], count = steps.
         let x: Vec<f64> = (0..24).map(|i| (i as f64).powf(1.5)).collect();
         let s = numeric_stats(&x, &[2, 3]);
         assert_eq!((s.shape.clone(), s.count), (vec![3], 4));
-        assert_eq!(
-            s.mean,
-            vec![39.894835302048726, 44.502928625444504, 49.41773748633045]
-        );
-        assert_eq!(
-            s.std,
-            vec![32.47155857396449, 34.21241505299783, 35.817415062119295]
-        );
-        assert_eq!(
-            s.quantiles.as_ref().unwrap().q50,
-            vec![27.003285540052907, 31.636306185451367, 36.48981571057383]
-        );
+        assert_eq!(s.mean, vec![39.894835302048726, 44.502928625444504, 49.41773748633045]);
+        assert_eq!(s.std, vec![32.47155857396449, 34.21241505299783, 35.817415062119295]);
+        assert_eq!(s.quantiles.as_ref().unwrap().q50, vec![27.003285540052907, 31.636306185451367, 36.48981571057383]);
         let empty = numeric_stats(&[], &[4]);
-        assert_eq!(
-            (empty.count, empty.shape.clone(), empty.mean.len()),
-            (0, vec![4], 4)
-        );
+        assert_eq!((empty.count, empty.shape.clone(), empty.mean.len()), (0, vec![4], 4));
         assert!(empty.mean.iter().all(|x| x.is_nan()));
     }
 
     #[test]
     fn nan_spoils_only_its_element() {
         let s = numeric_stats(&[1.0, 2.0, f64::NAN, 3.0, 2.0, 5.0], &[2]);
-        assert!([s.min[0], s.max[0], s.mean[0], s.std[0]]
-            .iter()
-            .all(|x| x.is_nan()));
+        assert!([s.min[0], s.max[0], s.mean[0], s.std[0]].iter().all(|x| x.is_nan()));
         assert!(quantiles(&s).iter().all(|q| q[0].is_nan()));
-        assert_eq!(
-            (s.min[1], s.max[1], s.mean[1]),
-            (2.0, 5.0, 3.3333333333333335)
-        );
+        assert_eq!((s.min[1], s.max[1], s.mean[1]), (2.0, 5.0, 3.3333333333333335));
         assert_eq!(s.std[1], 1.2472191289246464);
         assert_eq!(s.quantiles.as_ref().unwrap().q50[1], 2.99989999996666);
     }
@@ -1069,28 +858,18 @@ mod tests {
         assert_eq!(image_sample_indices(10), (0..10).collect::<Vec<_>>());
         assert_eq!(image_sample_indices(100), (0..100).collect::<Vec<_>>());
         let want_393 = [
-            0, 4, 8, 12, 16, 20, 24, 28, 32, 36, 40, 44, 48, 51, 55, 59, 63, 67, 71, 75, 79, 83,
-            87, 91, 95, 99, 103, 107, 111, 115, 119, 123, 127, 131, 135, 139, 143, 147, 150, 154,
-            158, 162, 166, 170, 174, 178, 182, 186, 190, 194, 198, 202, 206, 210, 214, 218, 222,
-            226, 230, 234, 238, 242, 245, 249, 253, 257, 261, 265, 269, 273, 277, 281, 285, 289,
-            293, 297, 301, 305, 309, 313, 317, 321, 325, 329, 333, 337, 341, 344, 348, 352, 356,
-            360, 364, 368, 372, 376, 380, 384, 388, 392,
+            0, 4, 8, 12, 16, 20, 24, 28, 32, 36, 40, 44, 48, 51, 55, 59, 63, 67, 71, 75, 79, 83, 87, 91, 95, 99, 103,
+            107, 111, 115, 119, 123, 127, 131, 135, 139, 143, 147, 150, 154, 158, 162, 166, 170, 174, 178, 182, 186,
+            190, 194, 198, 202, 206, 210, 214, 218, 222, 226, 230, 234, 238, 242, 245, 249, 253, 257, 261, 265, 269,
+            273, 277, 281, 285, 289, 293, 297, 301, 305, 309, 313, 317, 321, 325, 329, 333, 337, 341, 344, 348, 352,
+            356, 360, 364, 368, 372, 376, 380, 384, 388, 392,
         ];
         assert_eq!(image_sample_indices(393), want_393);
         let s = image_sample_indices(1000);
         assert_eq!((s.len(), s.iter().sum::<usize>(), s[88]), (177, 88412, 500));
         let s = image_sample_indices(20000);
-        assert_eq!(
-            (s.len(), s.iter().sum::<usize>(), s[840]),
-            (1681, 16809159, 10000)
-        );
-        assert_eq!(
-            (&s[..5], &s[1676..]),
-            (
-                &[0, 12, 24, 36, 48][..],
-                &[19951, 19963, 19975, 19987, 19999][..]
-            )
-        );
+        assert_eq!((s.len(), s.iter().sum::<usize>(), s[840]), (1681, 16809159, 10000));
+        assert_eq!((&s[..5], &s[1676..]), (&[0, 12, 24, 36, 48][..], &[19951, 19963, 19975, 19987, 19999][..]));
     }
 
     #[test]
@@ -1100,42 +879,20 @@ mod tests {
         let parts = [numeric_stats(a, &[3]), numeric_stats(b, &[3])];
         let agg = aggregate(&parts);
         let whole = numeric_stats(&g, &[3]);
-        assert_eq!(
-            (agg.count, &agg.min, &agg.max, &agg.shape),
-            (50, &whole.min, &whole.max, &whole.shape)
-        );
+        assert_eq!((agg.count, &agg.min, &agg.max, &agg.shape), (50, &whole.min, &whole.max, &whole.shape));
         assert_close(&agg.mean, &whole.mean, 1e-15);
         assert_close(&agg.std, &whole.std, 1e-15);
         // lerobot v0.4.4's aggregate_feature_stats on the same parts.
-        assert_eq!(
-            agg.mean,
-            vec![4.145714285714286, 4.985714285714286, 6.114285714285713]
-        );
-        assert_eq!(
-            agg.std,
-            vec![4.231031137890138, 4.199343972088778, 4.167316956057566]
-        );
+        assert_eq!(agg.mean, vec![4.145714285714286, 4.985714285714286, 6.114285714285713]);
+        assert_eq!(agg.std, vec![4.231031137890138, 4.199343972088778, 4.167316956057566]);
         let q = agg.quantiles.as_ref().unwrap();
-        assert_eq!(
-            q.q01,
-            vec![
-                -2.8285714286714283,
-                -1.7714285715285714,
-                -0.6285714286714286
-            ]
-        );
-        assert_eq!(
-            q.q50,
-            vec![3.886137142853463, 4.77257714285275, 5.686611428563627]
-        );
+        assert_eq!(q.q01, vec![-2.8285714286714283, -1.7714285715285714, -0.6285714286714286]);
+        assert_eq!(q.q50, vec![3.886137142853463, 4.77257714285275, 5.686611428563627]);
         // Quantiles survive only when every part has them; empty parts weigh nothing.
         let mut old = parts[0].clone();
         old.quantiles = None;
         assert!(aggregate(&[old, parts[1].clone()]).quantiles.is_none());
-        assert_eq!(
-            aggregate(&[parts[0].clone(), numeric_stats(&[], &[3]), parts[1].clone()]),
-            agg
-        );
+        assert_eq!(aggregate(&[parts[0].clone(), numeric_stats(&[], &[3]), parts[1].clone()]), agg);
     }
 
     /// Deterministic test frames, HWC.
@@ -1146,10 +903,7 @@ mod tests {
                 for y in 0..h {
                     for x in 0..w {
                         for c in 0..3 {
-                            img.push(
-                                ((y * 3 + x * 5 + c * 70 + f * 11 + seed + (x * y) % 7) % 256)
-                                    as u8,
-                            );
+                            img.push(((y * 3 + x * 5 + c * 70 + f * 11 + seed + (x * y) % 7) % 256) as u8);
                         }
                     }
                 }
@@ -1169,77 +923,28 @@ mod tests {
         let s = image_stats(&refs(&f), 200, 320, 3);
         assert_eq!((s.shape.clone(), s.count), (vec![3, 1, 1], 3));
         assert_eq!((s.min.clone(), s.max.clone()), (vec![0.0; 3], vec![1.0; 3]));
-        assert_eq!(
-            s.mean,
-            vec![0.4988262951374054, 0.5002903938293457, 0.5008968710899353]
-        );
-        assert_eq!(
-            s.std,
-            vec![0.2894833981990814, 0.28923770785331726, 0.29032018780708313]
-        );
+        assert_eq!(s.mean, vec![0.4988262951374054, 0.5002903938293457, 0.5008968710899353]);
+        assert_eq!(s.std, vec![0.2894833981990814, 0.28923770785331726, 0.29032018780708313]);
         let q = s.quantiles.as_ref().unwrap();
-        assert_eq!(
-            q.q01,
-            vec![
-                0.007899999852273978,
-                0.007899999852273978,
-                0.007896116357200967
-            ]
-        );
-        assert_eq!(
-            q.q50,
-            vec![0.49806783120848963, 0.5018679528968938, 0.5018888785169016]
-        );
-        assert_eq!(
-            q.q99,
-            vec![0.992081338585156, 0.9920704350327001, 0.992075805729819]
-        );
+        assert_eq!(q.q01, vec![0.007899999852273978, 0.007899999852273978, 0.007896116357200967]);
+        assert_eq!(q.q50, vec![0.49806783120848963, 0.5018679528968938, 0.5018888785169016]);
+        assert_eq!(q.q99, vec![0.992081338585156, 0.9920704350327001, 0.992075805729819]);
         // The true (numpy float64) std of those pixels, which v0.6 gets to float32 rounding.
-        assert_close(
-            &s.std,
-            &[0.2894553567564713, 0.2892096315173885, 0.2902919231186659],
-            1e-4,
-        );
+        assert_close(&s.std, &[0.2894553567564713, 0.2892096315173885, 0.2902919231186659], 1e-4);
 
         let v04 = image_stats_v04(&refs(&f), 200, 320, 3);
-        assert_eq!(
-            v04.mean,
-            vec![0.4988263071895425, 0.5002903594771242, 0.5008968954248366]
-        );
+        assert_eq!(v04.mean, vec![0.4988263071895425, 0.5002903594771242, 0.5008968954248366]);
         assert_eq!(v04.std, vec![0.0; 3]);
         let q = v04.quantiles.as_ref().unwrap();
-        assert_eq!(
-            q.q10,
-            vec![
-                0.09812727272695752,
-                0.09813882352909657,
-                0.09809122806986022
-            ]
-        );
-        assert_eq!(
-            q.q90,
-            vec![0.9018507772023876, 0.901845918367662, 0.9019089108914042]
-        );
+        assert_eq!(q.q10, vec![0.09812727272695752, 0.09813882352909657, 0.09809122806986022]);
+        assert_eq!(q.q90, vec![0.9018507772023876, 0.901845918367662, 0.9019089108914042]);
 
         // Below 300 pixels nothing is strided.
         let f = frames(2, 5, 4, 9);
         let s = image_stats(&refs(&f), 5, 4, 3);
-        assert_eq!(
-            s.min,
-            vec![0.03529411926865578, 0.30980393290519714, 0.5843137502670288]
-        );
-        assert_eq!(
-            s.mean,
-            vec![0.11745098233222961, 0.3919607698917389, 0.6664705872535706]
-        );
-        assert_eq!(
-            s.std,
-            vec![
-                0.03999181464314461,
-                0.03999193757772446,
-                0.03999193757772446
-            ]
-        );
+        assert_eq!(s.min, vec![0.03529411926865578, 0.30980393290519714, 0.5843137502670288]);
+        assert_eq!(s.mean, vec![0.11745098233222961, 0.3919607698917389, 0.6664705872535706]);
+        assert_eq!(s.std, vec![0.03999181464314461, 0.03999193757772446, 0.03999193757772446]);
         assert_eq!(
             s.quantiles.as_ref().unwrap().q90,
             vec![0.16864471435546874, 0.4431545182770374, 0.7176642922794118]
@@ -1248,14 +953,8 @@ mod tests {
         // Taller than wide: the height sets the stride (310 / 150 = 2).
         let f = frames(2, 310, 100, 1);
         let v04 = image_stats_v04(&refs(&f), 310, 100, 3);
-        assert_eq!(
-            v04.mean,
-            vec![0.5011051233396585, 0.49989272612270713, 0.5001700189753321]
-        );
-        assert_eq!(
-            v04.quantiles.as_ref().unwrap().q50,
-            vec![0.5018825396825412, 0.49819661016949, 0.4981929824561388]
-        );
+        assert_eq!(v04.mean, vec![0.5011051233396585, 0.49989272612270713, 0.5001700189753321]);
+        assert_eq!(v04.quantiles.as_ref().unwrap().q50, vec![0.5018825396825412, 0.49819661016949, 0.4981929824561388]);
     }
 
     #[test]
@@ -1270,46 +969,26 @@ mod tests {
         assert_eq!(v04.std, vec![0.0, 0.007444509717560594, 0.0]);
         assert_eq!(
             v04.quantiles.as_ref().unwrap().q99,
-            vec![
-                0.06666644705921568,
-                0.12155695686313717,
-                1.5529411764703618e-16
-            ]
+            vec![0.06666644705921568, 0.12155695686313717, 1.5529411764703618e-16]
         );
         let s = image_stats(&refs(&dark), 4, 6, 3);
         assert_eq!(s.std, vec![0.027450980618596077, 0.017363177612423897, 0.0]);
-        assert_eq!(
-            s.mean,
-            vec![0.03921568766236305, 0.0025326795876026154, 0.0]
-        );
+        assert_eq!(s.mean, vec![0.03921568766236305, 0.0025326795876026154, 0.0]);
         // float32 edges: 3 - 1e-10 rounds back to 3.
         assert_eq!(
             s.quantiles.as_ref().unwrap().q01,
-            vec![
-                0.011764705882352941,
-                -3.921568679809537e-13,
-                1.5684621357694615e-18
-            ]
+            vec![0.011764705882352941, -3.921568679809537e-13, 1.5684621357694615e-18]
         );
 
         // One pixel: lerobot's basic path, quantiles = mean.
         let one = [7u8, 8, 9];
         let s = image_stats(&[&one[..]], 1, 1, 3);
-        let want = vec![
-            0.027450980392156862,
-            0.03137254901960784,
-            0.03529411764705882,
-        ];
-        assert_eq!(
-            (s.count, &s.min, &s.mean, &s.std),
-            (1, &want, &want, &vec![0.0; 3])
-        );
+        let want = vec![0.027450980392156862, 0.03137254901960784, 0.03529411764705882];
+        assert_eq!((s.count, &s.min, &s.mean, &s.std), (1, &want, &want, &vec![0.0; 3]));
         assert_eq!(s, image_stats_v04(&[&one[..]], 1, 1, 3));
 
         // One channel is summed pairwise.
-        let gray: Vec<Vec<u8>> = (0..3)
-            .map(|f| (0..12).map(|i| ((i * 23 + f) % 256) as u8).collect())
-            .collect();
+        let gray: Vec<Vec<u8>> = (0..3).map(|f| (0..12).map(|i| ((i * 23 + f) % 256) as u8).collect()).collect();
         let s = image_stats(&refs(&gray), 3, 4, 1);
         assert_eq!(
             (s.shape.clone(), s.mean.clone(), s.std.clone()),
@@ -1317,13 +996,7 @@ mod tests {
         );
         assert_eq!(
             quantiles(&s).map(|q| q[0]),
-            [
-                -3.921568744649079e-13,
-                0.09011999691233916,
-                0.4589999928193934,
-                0.9098799881280637,
-                0.9999279856962315
-            ]
+            [-3.921568744649079e-13, 0.09011999691233916, 0.4589999928193934, 0.9098799881280637, 0.9999279856962315]
         );
 
         assert_eq!(image_stats(&[], 10, 10, 3).count, 0);
@@ -1339,14 +1012,7 @@ mod tests {
         let f = frames(2, 5, 4, 9);
         let image = image_stats(&refs(&f), 5, 4, 3);
         let j = image.to_json();
-        assert_eq!(
-            j["max"],
-            json!([
-                [[0.20392157137393951]],
-                [[0.47843137383461]],
-                [[0.7529411911964417]]
-            ])
-        );
+        assert_eq!(j["max"], json!([[[0.20392157137393951]], [[0.47843137383461]], [[0.7529411911964417]]]));
         assert_eq!(FeatureStats::from_json(&j).unwrap(), image);
         // Through text, serde_json's default float parser may land 1 ulp off (its `float_roundtrip`
         // feature makes it exact); the numbers it prints are exact.
@@ -1354,11 +1020,7 @@ mod tests {
         let back = FeatureStats::from_json(&serde_json::from_str(&text).unwrap()).unwrap();
         assert_eq!((&back.shape, back.count), (&image.shape, image.count));
         assert_close(&back.mean, &image.mean, 1e-15);
-        assert_close(
-            &back.quantiles.unwrap().q50,
-            &image.quantiles.as_ref().unwrap().q50,
-            1e-15,
-        );
+        assert_close(&back.quantiles.unwrap().q50, &image.quantiles.as_ref().unwrap().q50, 1e-15);
     }
 
     #[test]
@@ -1366,10 +1028,7 @@ mod tests {
         // v2.1 (episodes_stats.jsonl): integers, no quantiles.
         let v21 = json!({"min": [479], "max": [871], "mean": [675.0], "std": [113.44896062400336], "count": [393]});
         let s = FeatureStats::from_json(&v21).unwrap();
-        assert_eq!(
-            (s.shape, s.min, s.count, s.quantiles),
-            (vec![1], vec![479.0], 393, None)
-        );
+        assert_eq!((s.shape, s.min, s.count, s.quantiles), (vec![1], vec![479.0], 393, None));
         // v2.0 (stats.json): no count.
         let v20 = json!({"mean": [[[0.5]]], "std": [[[0.2]]], "max": [[[1.0]]], "min": [[[0.0]]]});
         let s = FeatureStats::from_json(&v20).unwrap();
@@ -1407,18 +1066,12 @@ mod tests {
     fn columns_in_lerobot_order() {
         let s = numeric_stats(&grid(), &[3]);
         let names: Vec<_> = s.columns().iter().map(|c| c.0).collect();
-        assert_eq!(
-            names,
-            ["min", "max", "mean", "std", "count", "q01", "q10", "q50", "q90", "q99"]
-        );
+        assert_eq!(names, ["min", "max", "mean", "std", "count", "q01", "q10", "q50", "q90", "q99"]);
         let c = s.columns();
         assert_eq!((&c[4].1, &c[4].2), (&vec![50.0], &vec![1]));
         assert_eq!((&c[2].1, &c[2].2), (&s.mean, &vec![3]));
         let f = frames(1, 2, 2, 0);
-        assert_eq!(
-            image_stats(&refs(&f), 2, 2, 3).columns()[0].2,
-            vec![3, 1, 1]
-        );
+        assert_eq!(image_stats(&refs(&f), 2, 2, 3).columns()[0].2, vec![3, 1, 1]);
     }
 
     /// /work/shared/fixtures/lerobot/v21_g1: episode 1 (393 frames) of a Unitree G1 dataset whose
@@ -1427,34 +1080,20 @@ mod tests {
     #[test]
     fn g1_fixture_episode_1() {
         let s = numeric_stats(&G1_EP1_ACTION0.map(f64::from), &[1]);
-        assert_eq!(
-            (s.count, s.min[0], s.max[0]),
-            (393, -0.5790455937385559, -0.5266774892807007)
-        );
+        assert_eq!((s.count, s.min[0], s.max[0]), (393, -0.5790455937385559, -0.5266774892807007));
         assert_close(&s.mean, &[-0.5450454950332642], 1e-6);
         assert_close(&s.std, &[0.011982524767518044], 1e-6);
         // What lerobot v0.4.4 writes for the same float32 column.
         let s = numeric_stats_f32(&G1_EP1_ACTION0, &[1]);
-        assert_eq!(
-            (s.mean[0], s.std[0]),
-            (-0.5450453758239746, 0.011981559917330742)
-        );
-        let want = [
-            -0.5788473081588745,
-            -0.5622008562088012,
-            -0.5416076183319092,
-            -0.531425166130066,
-            -0.5268128961324692,
-        ];
+        assert_eq!((s.mean[0], s.std[0]), (-0.5450453758239746, 0.011981559917330742));
+        let want =
+            [-0.5788473081588745, -0.5622008562088012, -0.5416076183319092, -0.531425166130066, -0.5268128961324692];
         assert_eq!(quantiles(&s).map(|q| q[0]), want);
 
         // timestamp = frame_index / 30 in float64, index 479..=871: the fixture's values.
         let ts: Vec<f64> = (0..393).map(|i| i as f64 / 30.0).collect();
         let s = numeric_stats(&ts, &[1]);
-        assert_eq!(
-            (s.min[0], s.max[0], s.mean[0]),
-            (0.0, 13.066666666666666, 6.533333333333334)
-        );
+        assert_eq!((s.min[0], s.max[0], s.mean[0]), (0.0, 13.066666666666666, 6.533333333333334));
         assert_close(&s.std, &[3.7816320208001124], 1e-15);
         let index: Vec<f64> = (479..=871).map(f64::from).collect();
         let s = numeric_stats(&index, &[]);

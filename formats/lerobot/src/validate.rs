@@ -40,23 +40,47 @@ pub fn validate(root: &Path) -> Result<Vec<Violation>, DriverError> {
     let frames: u64 = episodes.iter().map(|e| e.length as u64).sum();
     let total = |k: &str| info.total(k);
     if total("total_episodes") != Some(n) {
-        out.push(violation(None, Some("total_episodes"), format!("info.json says {}, the episode table has {n} rows", shown(total("total_episodes")))));
+        out.push(violation(
+            None,
+            Some("total_episodes"),
+            format!("info.json says {}, the episode table has {n} rows", shown(total("total_episodes"))),
+        ));
     }
     if total("total_frames") != Some(frames) {
-        out.push(violation(None, Some("total_frames"), format!("info.json says {}, the episode lengths sum to {frames}", shown(total("total_frames")))));
+        out.push(violation(
+            None,
+            Some("total_frames"),
+            format!("info.json says {}, the episode lengths sum to {frames}", shown(total("total_frames"))),
+        ));
     }
     if total("total_tasks") != Some(source.tasks.len() as u64) {
-        out.push(violation(None, Some("total_tasks"), format!("info.json says {}, the task table has {} rows", shown(total("total_tasks")), source.tasks.len())));
+        out.push(violation(
+            None,
+            Some("total_tasks"),
+            format!("info.json says {}, the task table has {} rows", shown(total("total_tasks")), source.tasks.len()),
+        ));
     }
     let train = info.raw.get("splits").and_then(|s| s.get("train")).and_then(|v| v.as_str()).map(str::to_string);
     if train.as_deref() != Some(&format!("0:{n}")) {
-        out.push(violation(None, Some("splits.train"), format!("{}, expected \"0:{n}\"", train.as_deref().map(|t| format!("\"{t}\"")).unwrap_or_else(|| "missing".into()))));
+        out.push(violation(
+            None,
+            Some("splits.train"),
+            format!(
+                "{}, expected \"0:{n}\"",
+                train.as_deref().map(|t| format!("\"{t}\"")).unwrap_or_else(|| "missing".into())
+            ),
+        ));
     }
     if info.version == Version::V21 && total("total_videos") != Some(info.video_keys().len() as u64 * n) {
         out.push(violation(
             None,
             Some("total_videos"),
-            format!("info.json says {}, {} cameras x {n} episodes = {}", shown(total("total_videos")), info.video_keys().len(), info.video_keys().len() as u64 * n),
+            format!(
+                "info.json says {}, {} cameras x {n} episodes = {}",
+                shown(total("total_videos")),
+                info.video_keys().len(),
+                info.video_keys().len() as u64 * n
+            ),
         ));
     }
     // Stats for every non-string feature (§11.9): the global file in v2.0 / v3.0, per episode
@@ -80,13 +104,20 @@ pub fn validate(root: &Path) -> Result<Vec<Violation>, DriverError> {
     for (position, meta) in episodes.iter().enumerate() {
         let e = Some(meta.episode_index);
         if meta.episode_index != position as i64 {
-            out.push(violation(e, Some("episode_index"), format!("at row {position}: episodes must be numbered 0..N-1 in order")));
+            out.push(violation(
+                e,
+                Some("episode_index"),
+                format!("at row {position}: episodes must be numbered 0..N-1 in order"),
+            ));
         }
         if meta.from_index != expected_from || meta.to_index - meta.from_index != meta.length as i64 {
             out.push(violation(
                 e,
                 Some("dataset_from_index"),
-                format!("index range [{}, {}) for length {}; expected to start at {expected_from}", meta.from_index, meta.to_index, meta.length),
+                format!(
+                    "index range [{}, {}) for length {}; expected to start at {expected_from}",
+                    meta.from_index, meta.to_index, meta.length
+                ),
             ));
         }
         expected_from = meta.from_index + meta.length as i64;
@@ -110,28 +141,61 @@ pub fn validate(root: &Path) -> Result<Vec<Violation>, DriverError> {
             if info.version == Version::V30 {
                 let span = &meta.videos[key];
                 if !(span.from_timestamp < span.to_timestamp) {
-                    out.push(violation(e, Some(key), format!("from_timestamp {} is not before to_timestamp {}", span.from_timestamp, span.to_timestamp)));
+                    out.push(violation(
+                        e,
+                        Some(key),
+                        format!(
+                            "from_timestamp {} is not before to_timestamp {}",
+                            span.from_timestamp, span.to_timestamp
+                        ),
+                    ));
                 }
                 let expected = meta.length as f64 / info.fps as f64;
                 if ((span.to_timestamp - span.from_timestamp) - expected).abs() > tolerance {
-                    out.push(violation(e, Some(key), format!("video span {:.4} s for {} frames ({expected:.4} s)", span.to_timestamp - span.from_timestamp, meta.length)));
+                    out.push(violation(
+                        e,
+                        Some(key),
+                        format!(
+                            "video span {:.4} s for {} frames ({expected:.4} s)",
+                            span.to_timestamp - span.from_timestamp,
+                            meta.length
+                        ),
+                    ));
                 }
                 let slot = (key.to_string(), span.chunk_index, span.file_index);
                 if let Some(&end) = last_video_end.get(&slot) {
                     if span.from_timestamp + 1e-4 < end {
-                        out.push(violation(e, Some(key), format!("starts at {:.4} s, before the previous episode in the file ends ({end:.4} s)", span.from_timestamp)));
+                        out.push(violation(
+                            e,
+                            Some(key),
+                            format!(
+                                "starts at {:.4} s, before the previous episode in the file ends ({end:.4} s)",
+                                span.from_timestamp
+                            ),
+                        ));
                     }
                 }
                 last_video_end.insert(slot, span.to_timestamp);
                 if let Ok(stream) = scizor_video::probe(&file) {
                     let duration = stream.frame_count as f64 / info.fps as f64;
                     if span.to_timestamp > duration + tolerance {
-                        out.push(violation(e, Some(key), format!("to_timestamp {:.4} s is past the video's end ({duration:.4} s)", span.to_timestamp)));
+                        out.push(violation(
+                            e,
+                            Some(key),
+                            format!(
+                                "to_timestamp {:.4} s is past the video's end ({duration:.4} s)",
+                                span.to_timestamp
+                            ),
+                        ));
                     }
                 }
             } else if let Ok(stream) = scizor_video::probe(&file) {
                 if (stream.frame_count as usize) < meta.length {
-                    out.push(violation(e, Some(key), format!("{} video frames for {} rows", stream.frame_count, meta.length)));
+                    out.push(violation(
+                        e,
+                        Some(key),
+                        format!("{} video frames for {} rows", stream.frame_count, meta.length),
+                    ));
                 }
             }
         }
@@ -146,7 +210,11 @@ pub fn validate(root: &Path) -> Result<Vec<Violation>, DriverError> {
                 };
                 for feature in &info.features {
                     if !feature.is_video() && rows.column_by_name(&feature.name).is_none() {
-                        out.push(violation(e, Some(&feature.name), "declared in info.json but missing from the data file"));
+                        out.push(violation(
+                            e,
+                            Some(&feature.name),
+                            "declared in info.json but missing from the data file",
+                        ));
                     }
                     if feature.is_video() && rows.column_by_name(&feature.name).is_some() {
                         out.push(violation(e, Some(&feature.name), "a video feature is stored as a data column"));
@@ -159,13 +227,22 @@ pub fn validate(root: &Path) -> Result<Vec<Violation>, DriverError> {
                 }
                 if let Some(index) = ints("index") {
                     if index.iter().enumerate().any(|(i, &v)| v != (meta.from_index + i as i64) as f64) {
-                        out.push(violation(e, Some("index"), format!("does not run {}..{}", meta.from_index, meta.to_index)));
+                        out.push(violation(
+                            e,
+                            Some("index"),
+                            format!("does not run {}..{}", meta.from_index, meta.to_index),
+                        ));
                     }
                 }
                 if let (Some(ts), Some(fi)) = (ints("timestamp"), ints("frame_index")) {
                     let base = ts.first().copied().unwrap_or(0.0);
-                    if let Some(i) = ts.iter().zip(&fi).position(|(t, f)| (t - base - f / info.fps as f64).abs() > 1e-4) {
-                        out.push(violation(e, Some("timestamp"), format!("frame {i}: {} s is not frame_index / fps", ts[i])));
+                    if let Some(i) = ts.iter().zip(&fi).position(|(t, f)| (t - base - f / info.fps as f64).abs() > 1e-4)
+                    {
+                        out.push(violation(
+                            e,
+                            Some("timestamp"),
+                            format!("frame {i}: {} s is not frame_index / fps", ts[i]),
+                        ));
                     }
                 }
                 if let Some(tasks) = ints("task_index") {

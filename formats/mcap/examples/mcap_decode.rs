@@ -58,10 +58,7 @@ fn run(path: &std::path::Path) -> Result<(), String> {
             continue;
         };
         let where_ = |e: scizor_mcap::cdr::CdrError| {
-            format!(
-                "message at offset {} on {} (log time {}): {e}",
-                m.offset, m.channel.topic, m.log_time
-            )
+            format!("message at offset {} on {} (log time {}): {e}", m.offset, m.channel.topic, m.log_time)
         };
         // Images through the typed paths, which borrow the pixels instead of copying them (what
         // the driver's mapping does too); everything else through the schema-driven decoder.

@@ -23,8 +23,7 @@ use std::fmt;
 use std::sync::Arc;
 
 use crate::ros2msg::{
-    self, ArrayKind, BaseType, FieldType, MessageDefinition, MessageRegistry, PrimitiveType,
-    SchemaError,
+    self, ArrayKind, BaseType, FieldType, MessageDefinition, MessageRegistry, PrimitiveType, SchemaError,
 };
 
 /// A decoded value. Exact wire types are kept (a converter can keep dtypes): `byte` and `char`
@@ -160,9 +159,7 @@ impl Value {
         use serde_json::Value as J;
         fn f(x: f64) -> J {
             if x.is_finite() {
-                serde_json::Number::from_f64(x)
-                    .map(J::Number)
-                    .unwrap_or(J::Null)
+                serde_json::Number::from_f64(x).map(J::Number).unwrap_or(J::Null)
             } else if x.is_nan() {
                 J::String("NaN".into())
             } else if x > 0.0 {
@@ -199,12 +196,7 @@ impl Value {
             Value::F32Array(v) => arr(v, |x| f(x as f64)),
             Value::F64Array(v) => arr(v, f),
             Value::Array(v) => J::Array(v.iter().map(Value::to_json).collect()),
-            Value::Struct(fields) => J::Object(
-                fields
-                    .iter()
-                    .map(|(n, v)| (n.to_string(), v.to_json()))
-                    .collect(),
-            ),
+            Value::Struct(fields) => J::Object(fields.iter().map(|(n, v)| (n.to_string(), v.to_json())).collect()),
         }
     }
 }
@@ -227,10 +219,7 @@ impl fmt::Display for DataErrorKind {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             DataErrorKind::Eof { needed, available } => {
-                write!(
-                    f,
-                    "message ends early: needs {needed} bytes, {available} left"
-                )
+                write!(f, "message ends early: needs {needed} bytes, {available} left")
             }
             DataErrorKind::BadString(m) => write!(f, "bad string: {m}"),
             DataErrorKind::BoundExceeded { len, bound } => {
@@ -257,12 +246,7 @@ pub enum CdrError {
     #[error("CDR encapsulation header: {0}")]
     Encapsulation(String),
     #[error("CDR {type_name} field `{path}` at byte {offset}: {kind}")]
-    Data {
-        type_name: String,
-        path: String,
-        offset: usize,
-        kind: DataErrorKind,
-    },
+    Data { type_name: String, path: String, offset: usize, kind: DataErrorKind },
 }
 
 #[derive(Debug, Clone)]
@@ -309,12 +293,7 @@ impl DataErr {
         if path.is_empty() {
             path.push_str("<message>");
         }
-        CdrError::Data {
-            type_name: type_name.to_string(),
-            path,
-            offset: self.offset + HEADER_LEN,
-            kind: self.kind,
-        }
+        CdrError::Data { type_name: type_name.to_string(), path, offset: self.offset + HEADER_LEN, kind: self.kind }
     }
 }
 
@@ -338,11 +317,7 @@ macro_rules! prim_reader {
         fn $name(&mut self) -> R<$t> {
             let b = self.take_aligned($n)?;
             let a: [u8; $n] = b.try_into().expect("length checked");
-            Ok(if self.little_endian {
-                <$t>::from_le_bytes(a)
-            } else {
-                <$t>::from_be_bytes(a)
-            })
+            Ok(if self.little_endian { <$t>::from_le_bytes(a) } else { <$t>::from_be_bytes(a) })
         }
     };
 }
@@ -395,17 +370,9 @@ impl<'a> CdrReader<'a> {
                     bytes[0], bytes[1]
                 )))
             }
-            (a, b) => {
-                return Err(CdrError::Encapsulation(format!(
-                    "unknown encapsulation id {a:02x}{b:02x}"
-                )))
-            }
+            (a, b) => return Err(CdrError::Encapsulation(format!("unknown encapsulation id {a:02x}{b:02x}"))),
         };
-        Ok(CdrReader {
-            buf: &bytes[HEADER_LEN..],
-            pos: 0,
-            little_endian,
-        })
+        Ok(CdrReader { buf: &bytes[HEADER_LEN..], pos: 0, little_endian })
     }
 
     pub fn is_little_endian(&self) -> bool {
@@ -426,10 +393,7 @@ impl<'a> CdrReader<'a> {
         DataErr {
             rev_path: Vec::new(),
             offset: self.pos,
-            kind: DataErrorKind::Eof {
-                needed,
-                available: self.remaining(),
-            },
+            kind: DataErrorKind::Eof { needed, available: self.remaining() },
         }
     }
 
@@ -507,16 +471,9 @@ impl<'a> CdrReader<'a> {
             // Not valid CDR (the NUL is counted), but some writers emit it for "".
             return Ok("");
         }
-        let bad = |m: String| DataErr {
-            rev_path: Vec::new(),
-            offset: start,
-            kind: DataErrorKind::BadString(m),
-        };
+        let bad = |m: String| DataErr { rev_path: Vec::new(), offset: start, kind: DataErrorKind::BadString(m) };
         if len > self.remaining() {
-            return Err(bad(format!(
-                "length {len} but only {} bytes left",
-                self.remaining()
-            )));
+            return Err(bad(format!("length {len} but only {} bytes left", self.remaining())));
         }
         let b = self.take(len)?;
         if b[len - 1] != 0 {
@@ -528,10 +485,7 @@ impl<'a> CdrReader<'a> {
                 return Err(DataErr {
                     rev_path: Vec::new(),
                     offset: start,
-                    kind: DataErrorKind::BoundExceeded {
-                        len: s.len(),
-                        bound,
-                    },
+                    kind: DataErrorKind::BoundExceeded { len: s.len(), bound },
                 });
             }
         }
@@ -541,10 +495,7 @@ impl<'a> CdrReader<'a> {
     fn wstring(&mut self, bound: Option<usize>) -> R<String> {
         let n = self.count(4, bound)?;
         let units = self.vec_u32(n)?;
-        let s: String = units
-            .iter()
-            .map(|&u| char::from_u32(u).unwrap_or(char::REPLACEMENT_CHARACTER))
-            .collect();
+        let s: String = units.iter().map(|&u| char::from_u32(u).unwrap_or(char::REPLACEMENT_CHARACTER)).collect();
         Ok(s)
     }
 }
@@ -601,18 +552,14 @@ impl Ctx<'_> {
         }
         let mut out = Vec::with_capacity(def.fields.len());
         for f in &def.fields {
-            let v = self
-                .field(r, &f.ty)
-                .map_err(|e| e.at(Seg::Field(f.name.clone())))?;
+            let v = self.field(r, &f.ty).map_err(|e| e.at(Seg::Field(f.name.clone())))?;
             out.push((f.name.clone(), v));
         }
         Ok(Value::Struct(out))
     }
 
     fn nested(&self, name: &str) -> &MessageDefinition {
-        self.registry
-            .get(name)
-            .expect("resolved registries hold every referenced type")
+        self.registry.get(name).expect("resolved registries hold every referenced type")
     }
 
     fn single(&self, r: &mut CdrReader<'_>, base: &BaseType) -> R<Value> {
@@ -653,39 +600,23 @@ fn min_size(b: &BaseType) -> usize {
 }
 
 /// Decode `bytes` (a whole CDR message, header included) as `type_name` from `registry`.
-pub fn decode(
-    registry: &MessageRegistry,
-    type_name: &str,
-    bytes: &[u8],
-) -> Result<Value, CdrError> {
+pub fn decode(registry: &MessageRegistry, type_name: &str, bytes: &[u8]) -> Result<Value, CdrError> {
     decode_with_end(registry, type_name, bytes).map(|(v, _)| v)
 }
 
 /// Like [`decode`], also returning the offset (header included) after the last decoded byte;
 /// `bytes.len() - end` is the trailing padding.
-pub fn decode_with_end(
-    registry: &MessageRegistry,
-    type_name: &str,
-    bytes: &[u8],
-) -> Result<(Value, usize), CdrError> {
-    let def = registry
-        .get(type_name)
-        .ok_or_else(|| CdrError::UnknownType(type_name.to_string()))?;
+pub fn decode_with_end(registry: &MessageRegistry, type_name: &str, bytes: &[u8]) -> Result<(Value, usize), CdrError> {
+    let def = registry.get(type_name).ok_or_else(|| CdrError::UnknownType(type_name.to_string()))?;
     decode_def(registry, def, bytes)
 }
 
-fn decode_def(
-    registry: &MessageRegistry,
-    def: &MessageDefinition,
-    bytes: &[u8],
-) -> Result<(Value, usize), CdrError> {
+fn decode_def(registry: &MessageRegistry, def: &MessageDefinition, bytes: &[u8]) -> Result<(Value, usize), CdrError> {
     if bytes.is_empty() && def.fields.is_empty() {
         return Ok((Value::Struct(Vec::new()), 0));
     }
     let mut r = CdrReader::new(bytes)?;
-    let v = Ctx { registry }
-        .message(&mut r, def, true)
-        .map_err(|e| e.into_error(&def.name))?;
+    let v = Ctx { registry }.message(&mut r, def, true).map_err(|e| e.into_error(&def.name))?;
     Ok((v, r.offset()))
 }
 
@@ -706,9 +637,7 @@ impl ChannelDecoder {
         schema_data: &[u8],
     ) -> Result<Self, CdrError> {
         if message_encoding != "cdr" {
-            return Err(CdrError::UnsupportedMessageEncoding(
-                message_encoding.to_string(),
-            ));
+            return Err(CdrError::UnsupportedMessageEncoding(message_encoding.to_string()));
         }
         if schema_encoding != "ros2msg" {
             return Err(CdrError::UnsupportedSchemaEncoding {
@@ -716,33 +645,20 @@ impl ChannelDecoder {
                 schema: schema_name.to_string(),
             });
         }
-        let text = std::str::from_utf8(schema_data)
-            .map_err(|e| CdrError::SchemaNotUtf8(format!("{schema_name}: {e}")))?;
+        let text =
+            std::str::from_utf8(schema_data).map_err(|e| CdrError::SchemaNotUtf8(format!("{schema_name}: {e}")))?;
         let registry = ros2msg::parse_schema(schema_name, text)?;
-        let def = registry
-            .get(schema_name)
-            .cloned()
-            .ok_or_else(|| CdrError::UnknownType(schema_name.to_string()))?;
+        let def = registry.get(schema_name).cloned().ok_or_else(|| CdrError::UnknownType(schema_name.to_string()))?;
         Ok(ChannelDecoder { registry, def })
     }
 
     /// From an MCAP channel (with its schema).
     pub fn for_channel(channel: &mcap::Channel<'_>) -> Result<Self, CdrError> {
         if channel.message_encoding != "cdr" {
-            return Err(CdrError::UnsupportedMessageEncoding(
-                channel.message_encoding.clone(),
-            ));
+            return Err(CdrError::UnsupportedMessageEncoding(channel.message_encoding.clone()));
         }
-        let schema = channel
-            .schema
-            .as_ref()
-            .ok_or_else(|| CdrError::NoSchema(channel.topic.clone()))?;
-        Self::new(
-            &channel.message_encoding,
-            &schema.name,
-            &schema.encoding,
-            &schema.data,
-        )
+        let schema = channel.schema.as_ref().ok_or_else(|| CdrError::NoSchema(channel.topic.clone()))?;
+        Self::new(&channel.message_encoding, &schema.name, &schema.encoding, &schema.data)
     }
 
     pub fn registry(&self) -> &MessageRegistry {
@@ -902,20 +818,13 @@ impl<T> At<T> for R<T> {
     }
 }
 
-fn fast<'a, T>(
-    type_name: &str,
-    bytes: &'a [u8],
-    f: impl FnOnce(&mut CdrReader<'a>) -> R<T>,
-) -> Result<T, CdrError> {
+fn fast<'a, T>(type_name: &str, bytes: &'a [u8], f: impl FnOnce(&mut CdrReader<'a>) -> R<T>) -> Result<T, CdrError> {
     let mut r = CdrReader::new(bytes)?;
     f(&mut r).map_err(|e| e.into_error(type_name))
 }
 
 fn read_time(r: &mut CdrReader<'_>) -> R<Time> {
-    Ok(Time {
-        sec: r.i32().at("sec")?,
-        nanosec: r.u32().at("nanosec")?,
-    })
+    Ok(Time { sec: r.i32().at("sec")?, nanosec: r.u32().at("nanosec")? })
 }
 
 fn read_header(r: &mut CdrReader<'_>) -> R<Header> {
@@ -928,11 +837,7 @@ fn read_header(r: &mut CdrReader<'_>) -> R<Header> {
 }
 
 fn read_vec3(r: &mut CdrReader<'_>) -> R<Vector3> {
-    Ok(Vector3 {
-        x: r.f64().at("x")?,
-        y: r.f64().at("y")?,
-        z: r.f64().at("z")?,
-    })
+    Ok(Vector3 { x: r.f64().at("x")?, y: r.f64().at("y")?, z: r.f64().at("z")? })
 }
 
 fn read_f64_seq(r: &mut CdrReader<'_>) -> R<Vec<f64>> {
@@ -978,12 +883,7 @@ pub fn decode_joint_state(bytes: &[u8]) -> Result<JointState, CdrError> {
         let n = r.count(4, None).at("name")?;
         let mut name = Vec::with_capacity(n);
         for i in 0..n {
-            name.push(
-                r.str_ref(None)
-                    .map_err(|e| e.at(Seg::Index(i)))
-                    .at("name")?
-                    .to_owned(),
-            );
+            name.push(r.str_ref(None).map_err(|e| e.at(Seg::Index(i))).at("name")?.to_owned());
         }
         Ok(JointState {
             header,
@@ -1000,23 +900,12 @@ pub fn decode_pose_stamped(bytes: &[u8]) -> Result<PoseStamped, CdrError> {
     fast("geometry_msgs/msg/PoseStamped", bytes, |r| {
         let header = read_header(r)?;
         let position = read_vec3(r).at("position").at("pose")?;
-        let orientation = (|| {
-            Ok(Quaternion {
-                x: r.f64().at("x")?,
-                y: r.f64().at("y")?,
-                z: r.f64().at("z")?,
-                w: r.f64().at("w")?,
-            })
-        })()
-        .at("orientation")
-        .at("pose")?;
-        Ok(PoseStamped {
-            header,
-            pose: Pose {
-                position,
-                orientation,
-            },
-        })
+        let orientation =
+            (|| Ok(Quaternion { x: r.f64().at("x")?, y: r.f64().at("y")?, z: r.f64().at("z")?, w: r.f64().at("w")? }))(
+            )
+            .at("orientation")
+            .at("pose")?;
+        Ok(PoseStamped { header, pose: Pose { position, orientation } })
     })
 }
 
@@ -1026,10 +915,7 @@ pub fn decode_twist_stamped(bytes: &[u8]) -> Result<TwistStamped, CdrError> {
         let header = read_header(r)?;
         let linear = read_vec3(r).at("linear").at("twist")?;
         let angular = read_vec3(r).at("angular").at("twist")?;
-        Ok(TwistStamped {
-            header,
-            twist: Twist { linear, angular },
-        })
+        Ok(TwistStamped { header, twist: Twist { linear, angular } })
     })
 }
 
@@ -1056,16 +942,10 @@ pub fn decode_float64_multi_array(bytes: &[u8]) -> Result<Float64MultiArray, Cdr
                 .at("dim")?;
                 dim.push(d);
             }
-            Ok(MultiArrayLayout {
-                dim,
-                data_offset: r.u32().at("data_offset")?,
-            })
+            Ok(MultiArrayLayout { dim, data_offset: r.u32().at("data_offset")? })
         })()
         .at("layout")?;
-        Ok(Float64MultiArray {
-            layout,
-            data: read_f64_seq(r).at("data")?,
-        })
+        Ok(Float64MultiArray { layout, data: read_f64_seq(r).at("data")? })
     })
 }
 
@@ -1084,15 +964,10 @@ mod tests {
         assert_eq!(v.get("b"), Some(&Value::F64(2.5)));
         assert_eq!(v.get("s").and_then(Value::as_str), Some("hi"));
         let e = decode(&reg, "a/M", &m[..m.len() - 2]).unwrap_err();
-        let CdrError::Data { path, offset, .. } = &e else {
-            panic!("{e}")
-        };
+        let CdrError::Data { path, offset, .. } = &e else { panic!("{e}") };
         assert_eq!((path.as_str(), *offset), ("s", 20), "{e}");
         let mut be = m.clone();
         be[1] = 2;
-        assert!(matches!(
-            decode(&reg, "a/M", &be),
-            Err(CdrError::Encapsulation(_))
-        ));
+        assert!(matches!(decode(&reg, "a/M", &be), Err(CdrError::Encapsulation(_))));
     }
 }

@@ -54,7 +54,12 @@ fn sorted_log_times(file: &McapFile, topic: &str) -> Result<Vec<u64>, String> {
 /// Finds the episodes and their ticks. Errors name the mapping's topic or feature.
 /// Log times of a feature's messages, sorted. With `skip_bad` every message is decoded first
 /// and those that do not decode are left out and counted.
-fn feature_times(file: &McapFile, summary: &FileSummary, source: &FeatureSource, skip_bad: bool) -> Result<(Vec<u64>, usize), String> {
+fn feature_times(
+    file: &McapFile,
+    summary: &FileSummary,
+    source: &FeatureSource,
+    skip_bad: bool,
+) -> Result<(Vec<u64>, usize), String> {
     if !skip_bad {
         return Ok((sorted_log_times(file, &source.topic)?, 0));
     }
@@ -91,7 +96,8 @@ pub fn plan(
     let mut bad_messages = BTreeMap::new();
     for (name, source) in &mapping.features {
         require(&source.topic)?;
-        let (feature_times, bad) = feature_times(file, summary, source, skip_bad).map_err(|m| format!("feature {name}: {m}"))?;
+        let (feature_times, bad) =
+            feature_times(file, summary, source, skip_bad).map_err(|m| format!("feature {name}: {m}"))?;
         times.insert(name.as_str(), feature_times);
         bad_messages.insert(name.clone(), bad);
     }
@@ -225,8 +231,14 @@ impl Extractor {
         let decoder = if fast {
             None
         } else {
-            let s = channel.schema.as_ref().ok_or_else(|| format!("topic {} has no schema to decode with", channel.topic))?;
-            Some(ChannelDecoder::new(&channel.message_encoding, &s.name, &s.encoding, &s.data).map_err(|e| e.to_string())?)
+            let s = channel
+                .schema
+                .as_ref()
+                .ok_or_else(|| format!("topic {} has no schema to decode with", channel.topic))?;
+            Some(
+                ChannelDecoder::new(&channel.message_encoding, &s.name, &s.encoding, &s.data)
+                    .map_err(|e| e.to_string())?,
+            )
         };
         Ok(Extractor { decoder, schema, field, json: false })
     }
@@ -235,7 +247,9 @@ impl Extractor {
         if self.json {
             let value: serde_json::Value = serde_json::from_slice(data).map_err(|e| format!("not JSON: {e}"))?;
             let picked = match &self.field {
-                Some(path) => json_path(&value, path).ok_or_else(|| format!("no field {path:?} in the JSON message"))?,
+                Some(path) => {
+                    json_path(&value, path).ok_or_else(|| format!("no field {path:?} in the JSON message"))?
+                }
                 None => &value,
             };
             let mut out = Vec::new();
@@ -254,13 +268,20 @@ impl Extractor {
                     "rgb8" | "bgr8" => 3,
                     "rgba8" | "bgra8" => 4,
                     "mono8" | "8UC1" => 1,
-                    other => return Err(format!("image encoding {other:?}: only 8-bit rgb, bgr, rgba, bgra and mono images are read")),
+                    other => {
+                        return Err(format!(
+                            "image encoding {other:?}: only 8-bit rgb, bgr, rgba, bgra and mono images are read"
+                        ))
+                    }
                 };
                 let (h, w) = (image.height as usize, image.width as usize);
                 let row = w * channels;
                 let step = image.step as usize;
                 if step < row || image.data.len() < step * h {
-                    return Err(format!("image of {h} x {w} x {channels} with step {step} holds {} bytes", image.data.len()));
+                    return Err(format!(
+                        "image of {h} x {w} x {channels} with step {step} holds {} bytes",
+                        image.data.len()
+                    ));
                 }
                 let pixels: Vec<u8> = (0..h).flat_map(|y| &image.data[y * step..y * step + row]).copied().collect();
                 Ok(Sample::Raw { shape: [h, w, channels], pixels })
@@ -311,7 +332,9 @@ fn describe(file: &McapFile, summary: &FileSummary, recording: &MappedRecording)
             }
         }
         let (kind, dtype, step_shape) = match first {
-            Some(Sample::Numbers(v)) => (FeatureKind::Numeric, Some(DType::F64), if v.len() == 1 { vec![] } else { vec![v.len()] }),
+            Some(Sample::Numbers(v)) => {
+                (FeatureKind::Numeric, Some(DType::F64), if v.len() == 1 { vec![] } else { vec![v.len()] })
+            }
             Some(Sample::Encoded { .. }) => (FeatureKind::EncodedImage, Some(DType::U8), vec![]),
             Some(Sample::Raw { shape, .. }) => (FeatureKind::RawImage, Some(DType::U8), shape.to_vec()),
             None if recording.skip_bad => (FeatureKind::Numeric, None, vec![]),
@@ -322,7 +345,12 @@ fn describe(file: &McapFile, summary: &FileSummary, recording: &MappedRecording)
             kind,
             dtype,
             step_shape,
-            storage: Some(format!("{} {}{}", source.topic, channel.schema_name(), source.field.as_ref().map(|f| format!(".{f}")).unwrap_or_default())),
+            storage: Some(format!(
+                "{} {}{}",
+                source.topic,
+                channel.schema_name(),
+                source.field.as_ref().map(|f| format!(".{f}")).unwrap_or_default()
+            )),
         });
     }
     if let Some(action) = &recording.mapping.action {
@@ -347,7 +375,8 @@ pub fn read_columns(
 ) -> Result<BTreeMap<String, Column>, (String, String)> {
     let episode = &recording.episodes[index];
     let action = recording.mapping.action.as_ref().filter(|_| keep("action"));
-    let needed = |name: &str| keep(name) || action.is_some_and(|a| a.from_pose == name || a.gripper.as_deref() == Some(name));
+    let needed =
+        |name: &str| keep(name) || action.is_some_and(|a| a.from_pose == name || a.gripper.as_deref() == Some(name));
     let max_age = recording.mapping.max_age_ns();
     let from = episode.ticks.first().map(|t| t.saturating_sub(max_age)).unwrap_or(episode.start_ns);
     let to = episode.ticks.last().map(|t| t + 1).unwrap_or(episode.start_ns);
@@ -360,7 +389,8 @@ pub fn read_columns(
         let channel = channel_for(summary, &source.topic).map_err(fail)?;
         let extractor = Extractor::new(channel, source.field.clone()).map_err(fail)?;
         let mut messages: Vec<(u64, Vec<u8>)> = Vec::new();
-        let mut cursor = file.message_cursor(&MessageFilter::all().topic(source.topic.clone()).time_range(Some(from), Some(to)));
+        let mut cursor =
+            file.message_cursor(&MessageFilter::all().topic(source.topic.clone()).time_range(Some(from), Some(to)));
         while let Some(message) = cursor.next() {
             let message = message.map_err(|e| fail(e.to_string()))?;
             messages.push((message.log_time, message.data.to_vec()));
@@ -372,10 +402,14 @@ pub fn read_columns(
         let times: Vec<u64> = messages.iter().map(|(t, _)| *t).collect();
         let mut samples = Vec::with_capacity(episode.ticks.len());
         for tick in &episode.ticks {
-            let at = latest_fresh(&times, *tick, max_age).ok_or_else(|| fail(format!("no message at or before {tick} ns")))?;
+            let at = latest_fresh(&times, *tick, max_age)
+                .ok_or_else(|| fail(format!("no message at or before {tick} ns")))?;
             let (log_time, data) = &messages[at];
             samples.push(extractor.extract(data).map_err(|m| {
-                fail(format!("{} at log time {log_time}: {m} (--skip-bad-messages leaves such messages out)", source.topic))
+                fail(format!(
+                    "{} at log time {log_time}: {m} (--skip-bad-messages leaves such messages out)",
+                    source.topic
+                ))
             })?);
         }
         columns.insert(name.clone(), to_column(samples).map_err(fail)?);
@@ -389,14 +423,20 @@ pub fn read_columns(
 
 /// `[action]` of the mapping: pose deltas through the shared normaliser.
 fn action_from_poses(action: &ActionFromPose, columns: &BTreeMap<String, Column>) -> Result<NumericColumn, String> {
-    use scizor_episode::normalize::actions::{oxe_actions_from_pose_buffers, GripperConvention, PoseDeltaOptions, RotationDeltaFrame};
+    use scizor_episode::normalize::actions::{
+        oxe_actions_from_pose_buffers, GripperConvention, PoseDeltaOptions, RotationDeltaFrame,
+    };
     let numeric = |name: &str| match columns.get(name) {
         Some(Column::Numeric(c)) => Ok(c.to_f64()),
         _ => Err(format!("feature {name} is not numeric")),
     };
     let poses = numeric(&action.from_pose)?;
     if poses.len() % 7 != 0 {
-        return Err(format!("{} holds {} values, not 7 per step (x, y, z, qx, qy, qz, qw)", action.from_pose, poses.len()));
+        return Err(format!(
+            "{} holds {} values, not 7 per step (x, y, z, qx, qy, qz, qw)",
+            action.from_pose,
+            poses.len()
+        ));
     }
     let steps = poses.len() / 7;
     let positions: Vec<f64> = poses.chunks_exact(7).flat_map(|p| p[..3].to_vec()).collect();
@@ -406,14 +446,19 @@ fn action_from_poses(action: &ActionFromPose, columns: &BTreeMap<String, Column>
         None => vec![1.0; steps],
     };
     let options = PoseDeltaOptions {
-        rotation_frame: if action.rotation_frame == "body" { RotationDeltaFrame::Body } else { RotationDeltaFrame::Base },
+        rotation_frame: if action.rotation_frame == "body" {
+            RotationDeltaFrame::Body
+        } else {
+            RotationDeltaFrame::Base
+        },
         gripper: match action.gripper_convention.as_str() {
             "closed_is_one" => GripperConvention::ClosedIsOne,
             "robosuite_sign" => GripperConvention::RobosuiteSign,
             _ => GripperConvention::OpenIsOne,
         },
     };
-    let actions = oxe_actions_from_pose_buffers(&positions, &quaternions, &gripper, &options).map_err(|e| e.to_string())?;
+    let actions =
+        oxe_actions_from_pose_buffers(&positions, &quaternions, &gripper, &options).map_err(|e| e.to_string())?;
     Ok(NumericColumn::from_f64(vec![7], &actions.concat()))
 }
 
@@ -426,7 +471,9 @@ fn to_column(samples: Vec<Sample>) -> Result<Column, String> {
             };
             let mut values = Vec::with_capacity(width * samples.len());
             for sample in samples {
-                let Sample::Numbers(v) = sample else { return Err("a topic switched between numbers and images".into()) };
+                let Sample::Numbers(v) = sample else {
+                    return Err("a topic switched between numbers and images".into());
+                };
                 if v.len() != width {
                     return Err(format!("{} values where the first message had {width}", v.len()));
                 }
@@ -451,7 +498,9 @@ fn to_column(samples: Vec<Sample>) -> Result<Column, String> {
             for sample in samples {
                 match sample {
                     Sample::Raw { shape: s, pixels } if s == shape => data.extend(pixels),
-                    Sample::Raw { shape: s, .. } => return Err(format!("frame of {s:?} where the first was {shape:?}")),
+                    Sample::Raw { shape: s, .. } => {
+                        return Err(format!("frame of {s:?} where the first was {shape:?}"))
+                    }
                     _ => return Err("a topic switched between raw and other frames".into()),
                 }
             }

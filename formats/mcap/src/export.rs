@@ -148,7 +148,12 @@ pub fn encode_compressed_image(stamp_ns: u64, frame_id: &str, format: &str, data
     Ok(w.into_bytes())
 }
 
-pub fn encode_joint_state(stamp_ns: u64, frame_id: &str, names: &[String], position: &[f64]) -> Result<Vec<u8>, String> {
+pub fn encode_joint_state(
+    stamp_ns: u64,
+    frame_id: &str,
+    names: &[String],
+    position: &[f64],
+) -> Result<Vec<u8>, String> {
     let mut w = CdrWriter::new();
     w.header(stamp_ns, frame_id)?;
     w.string_seq(names);
@@ -184,7 +189,10 @@ pub fn encode_jpeg(pixels: &[u8], shape: &[usize]) -> Result<Vec<u8>, String> {
         2 | 4 => {
             let keep = c - 1;
             let stripped: Vec<u8> = pixels.chunks_exact(c).flat_map(|p| p[..keep].iter().copied()).collect();
-            (std::borrow::Cow::Owned(stripped), if keep == 1 { image::ExtendedColorType::L8 } else { image::ExtendedColorType::Rgb8 })
+            (
+                std::borrow::Cow::Owned(stripped),
+                if keep == 1 { image::ExtendedColorType::L8 } else { image::ExtendedColorType::Rgb8 },
+            )
         }
         _ => return Err(format!("{c} channels: only 1 to 4 encode as images")),
     };
@@ -312,14 +320,19 @@ impl ExportSink {
         }
         let channel = self.channels.get_mut(key).expect("inserted above");
         if channel.kind != kind {
-            return Err(DriverError::new(&self.target, format!("feature changes kind between episodes ({:?} then {kind:?})", channel.kind)).key(key));
+            return Err(DriverError::new(
+                &self.target,
+                format!("feature changes kind between episodes ({:?} then {kind:?})", channel.kind),
+            )
+            .key(key));
         }
         Ok(channel)
     }
 
     fn write_message(&mut self, key: &str, log_time: u64, data: &[u8]) -> Result<(), DriverError> {
         let channel = self.channels.get_mut(key).expect("channel made before its messages");
-        let header = MessageHeader { channel_id: channel.id, sequence: channel.sequence, log_time, publish_time: log_time };
+        let header =
+            MessageHeader { channel_id: channel.id, sequence: channel.sequence, log_time, publish_time: log_time };
         channel.sequence = channel.sequence.wrapping_add(1);
         let writer = self.writer.as_mut().ok_or_else(|| DriverError::new(&self.target, "the MCAP writer is closed"))?;
         writer
@@ -337,10 +350,10 @@ impl Sink for ExportSink {
         let file = info.path.clone();
         let episode = source.read_episode(segment.source_index)?;
         let at = |m: String| DriverError::new(&file, m).episode(segment.source_key.clone());
-        let fps = info
-            .fps
-            .or(episode.fps)
-            .ok_or_else(|| at("no fps: neither the dataset nor the episode gives a control frequency, which MCAP log times need".into()))?;
+        let fps = info.fps.or(episode.fps).ok_or_else(|| {
+            at("no fps: neither the dataset nor the episode gives a control frequency, which MCAP log times need"
+                .into())
+        })?;
         if !(fps.is_finite() && fps > 0.0) {
             return Err(at(format!("fps {fps} cannot place frames on a time axis")));
         }
@@ -354,7 +367,9 @@ impl Sink for ExportSink {
         let mut columns: Vec<(&String, &Column, Kind)> = Vec::new();
         for (key, column) in &episode.steps {
             if column.len() < end {
-                return Err(at(format!("the column has {} steps, the segment needs {end}", column.len())).key(key.clone()));
+                return Err(
+                    at(format!("the column has {} steps, the segment needs {end}", column.len())).key(key.clone())
+                );
             }
             let kind = self.kind_of(key, column);
             let width = match column {
@@ -368,7 +383,8 @@ impl Sink for ExportSink {
             }
             let channel = self.channel(key, kind, width).map_err(|e| e.episode(segment.source_key.clone()))?;
             if kind == Kind::Joints && channel.names.len() != width {
-                return Err(at(format!("{width} values per step, earlier episodes had {}", channel.names.len())).key(key.clone()));
+                return Err(at(format!("{width} values per step, earlier episodes had {}", channel.names.len()))
+                    .key(key.clone()));
             }
             columns.push((key, column, kind));
         }
@@ -451,7 +467,8 @@ impl Sink for ExportSink {
                 let log_time = time(block_start + i - start);
                 for ((key, _, _), block) in columns.iter().zip(&encoded) {
                     if let Some(data) = &block[i] {
-                        self.write_message(key, log_time, data).map_err(|e| e.episode(segment.source_key.clone()).key(key.to_string()))?;
+                        self.write_message(key, log_time, data)
+                            .map_err(|e| e.episode(segment.source_key.clone()).key(key.to_string()))?;
                     }
                 }
             }
@@ -555,7 +572,10 @@ mod tests {
         let value = decoder(COMPRESSED_IMAGE).decode(&bytes).unwrap();
         assert_eq!(value.path("data").and_then(Value::as_bytes), Some(&jpeg[..]));
         let text = encode_string("pick up the can");
-        assert_eq!(decoder(STRING).decode(&text).unwrap().path("data").and_then(Value::as_str), Some("pick up the can"));
+        assert_eq!(
+            decoder(STRING).decode(&text).unwrap().path("data").and_then(Value::as_str),
+            Some("pick up the can")
+        );
     }
 
     #[test]

@@ -41,7 +41,8 @@ pub struct McapSource {
     info: DatasetInfo,
 }
 
-const NO_MAPPING: &str = "turning MCAP topics into episodes needs a topic mapping: pass --mapping FILE (docs/formats/mcap.md)";
+const NO_MAPPING: &str =
+    "turning MCAP topics into episodes needs a topic mapping: pass --mapping FILE (docs/formats/mcap.md)";
 
 impl McapSource {
     pub fn open(path: &Path, options: &OpenOptions) -> Result<Self, DriverError> {
@@ -95,9 +96,14 @@ impl McapSource {
                     info.attributes.push((format!("gaps/{feature}"), scizor_episode::AttrValue::Int(*dropped as i64)));
                 }
                 for (feature, bad) in recording.bad_messages.iter().filter(|(_, n)| **n > 0) {
-                    info.attributes.push((format!("bad_messages/{feature}"), scizor_episode::AttrValue::Int(*bad as i64)));
+                    info.attributes
+                        .push((format!("bad_messages/{feature}"), scizor_episode::AttrValue::Int(*bad as i64)));
                 }
-                let entries = recording.episodes.iter().map(|e| EpisodeEntry { key: e.key.clone(), len: e.ticks.len() }).collect();
+                let entries = recording
+                    .episodes
+                    .iter()
+                    .map(|e| EpisodeEntry { key: e.key.clone(), len: e.ticks.len() })
+                    .collect();
                 (Some(recording), entries)
             }
             // The whole recording is one item until a mapping cuts it into episodes; its
@@ -111,7 +117,8 @@ impl McapSource {
 impl McapSource {
     fn read_mapped(&self, index: usize, keep: &dyn Fn(&str) -> bool) -> Result<Episode, DriverError> {
         let Some(recording) = &self.mapped else { return Err(DriverError::new(self.file.path(), NO_MAPPING)) };
-        let entry = self.entries.get(index).ok_or_else(|| DriverError::new(self.file.path(), format!("no episode {index}")))?;
+        let entry =
+            self.entries.get(index).ok_or_else(|| DriverError::new(self.file.path(), format!("no episode {index}")))?;
         let steps = episodes::read_columns(&self.file, &self.summary, recording, index, keep)
             .map_err(|(key, m)| DriverError::new(self.file.path(), m).episode(entry.key.clone()).key(key))?;
         let ticks = &recording.episodes[index].ticks;
@@ -201,7 +208,10 @@ pub struct McapSink {
 impl Sink for McapSink {
     fn write_segment(&mut self, source: &dyn Source, segment: &Segment) -> Result<String, DriverError> {
         let Some(mcap) = source.as_any().downcast_ref::<McapSource>() else {
-            return Err(DriverError::new(&self.target, format!("writing MCAP from {} input: {NO_MAPPING}", source.info().format)));
+            return Err(DriverError::new(
+                &self.target,
+                format!("writing MCAP from {} input: {NO_MAPPING}", source.info().format),
+            ));
         };
         let cut = !segment.is_whole_episode() || segment.roles.contains(&scizor_episode::FrameRole::Removed);
         if cut && mcap.mapped.is_none() {
@@ -224,7 +234,8 @@ impl Sink for McapSink {
             let at = removed.partition_point(|(from, _)| *from <= message.log_time);
             at == 0 || message.log_time >= removed[at - 1].1
         };
-        rewrite::rewrite(&mcap.file, &mcap.summary, &self.target, &keep).map_err(|e| DriverError::new(&self.target, e.to_string()))?;
+        rewrite::rewrite(&mcap.file, &mcap.summary, &self.target, &keep)
+            .map_err(|e| DriverError::new(&self.target, e.to_string()))?;
         Ok(())
     }
 
@@ -283,7 +294,11 @@ impl Driver for McapDriver {
             }
         }
         if let Err(reason) = file.index_status() {
-            found.push(Violation { episode: None, key: Some("summary".into()), message: format!("the summary section is not usable: {reason}") });
+            found.push(Violation {
+                episode: None,
+                key: Some("summary".into()),
+                message: format!("the summary section is not usable: {reason}"),
+            });
         }
         Ok(found)
     }

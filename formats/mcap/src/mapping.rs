@@ -73,7 +73,8 @@ impl EpisodeRule {
     /// The rule as `--map-episodes` writes it: `file`, `marker:TOPIC` or
     /// `ranges:START-END[,START-END...]` (log times in ns, end exclusive).
     pub fn parse(text: &str) -> Result<EpisodeRule, String> {
-        let expected = || format!("--map-episodes {text:?}: expected file, marker:TOPIC or ranges:START-END[,START-END...] (ns)");
+        let expected =
+            || format!("--map-episodes {text:?}: expected file, marker:TOPIC or ranges:START-END[,START-END...] (ns)");
         match text.split_once(':') {
             None if text == "file" => Ok(EpisodeRule::File),
             Some(("marker", topic)) if topic.starts_with('/') => Ok(EpisodeRule::Marker { topic: topic.to_string() }),
@@ -82,7 +83,8 @@ impl EpisodeRule {
                     .split(',')
                     .map(|range| {
                         let (start, end) = range.trim().split_once('-').ok_or_else(expected)?;
-                        let (start, end): (u64, u64) = (start.parse().map_err(|_| expected())?, end.parse().map_err(|_| expected())?);
+                        let (start, end): (u64, u64) =
+                            (start.parse().map_err(|_| expected())?, end.parse().map_err(|_| expected())?);
                         if start >= end {
                             return Err(format!("--map-episodes: range {start}-{end} is empty"));
                         }
@@ -131,7 +133,8 @@ impl Mapping {
     pub fn resolve(path: Option<&Path>, flags: &scizor_episode::MappingFlags) -> Result<Mapping, String> {
         let mut mapping = match path {
             Some(path) => {
-                let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+                let text =
+                    std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
                 toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?
             }
             None => Mapping {
@@ -168,7 +171,10 @@ impl Mapping {
             });
         }
         if let Some(gripper) = &flags.action_gripper {
-            let action = mapping.action.as_mut().ok_or("--map-action-gripper needs --map-action-from-pose or an [action] table")?;
+            let action = mapping
+                .action
+                .as_mut()
+                .ok_or("--map-action-gripper needs --map-action-from-pose or an [action] table")?;
             action.gripper = Some(gripper.clone());
         }
         let origin = path.map(|p| p.display().to_string()).unwrap_or_else(|| "the --map flags".into());
@@ -180,7 +186,9 @@ impl Mapping {
         match (&self.time.reference_topic, self.time.fps) {
             (Some(_), Some(_)) => return Err("[time] takes reference_topic or fps, not both".into()),
             (None, None) => return Err("[time] needs reference_topic or fps".into()),
-            (None, Some(fps)) if !(fps > 0.0 && fps.is_finite()) => return Err(format!("[time] fps {fps} must be positive")),
+            (None, Some(fps)) if !(fps > 0.0 && fps.is_finite()) => {
+                return Err(format!("[time] fps {fps} must be positive"))
+            }
             _ => {}
         }
         if self.time.max_age_ms.is_nan() || self.time.max_age_ms < 0.0 {
@@ -199,7 +207,10 @@ impl Mapping {
                 }
             }
             if !["open_is_one", "closed_is_one", "robosuite_sign"].contains(&action.gripper_convention.as_str()) {
-                return Err(format!("[action] gripper_convention {:?}: open_is_one, closed_is_one or robosuite_sign", action.gripper_convention));
+                return Err(format!(
+                    "[action] gripper_convention {:?}: open_is_one, closed_is_one or robosuite_sign",
+                    action.gripper_convention
+                ));
             }
             if !["base", "body"].contains(&action.rotation_frame.as_str()) {
                 return Err(format!("[action] rotation_frame {:?}: base or body", action.rotation_frame));
@@ -216,10 +227,7 @@ impl Mapping {
 /// The ticks of one episode over `[start, end]` on a fixed grid.
 pub fn grid_ticks(start: u64, end: u64, fps: f64) -> Vec<u64> {
     let step = 1e9 / fps;
-    (0..)
-        .map(|i| start + (i as f64 * step).round() as u64)
-        .take_while(|t| *t <= end)
-        .collect()
+    (0..).map(|i| start + (i as f64 * step).round() as u64).take_while(|t| *t <= end).collect()
 }
 
 /// Index of the latest time at or before `tick` in sorted `times`, if it is fresh enough.
@@ -248,7 +256,8 @@ mod tests {
         assert_eq!(mapping.episodes, EpisodeRule::Marker { topic: "/start".into() });
         assert_eq!(mapping.max_age_ns(), 100_000_000);
         mapping.check().unwrap();
-        let both: Mapping = toml::from_str(&text.replace("fps = 10.0", "fps = 10.0\nreference_topic = \"/x\"")).unwrap();
+        let both: Mapping =
+            toml::from_str(&text.replace("fps = 10.0", "fps = 10.0\nreference_topic = \"/x\"")).unwrap();
         assert!(both.check().unwrap_err().contains("not both"));
         assert!(toml::from_str::<Mapping>(&text.replace("field", "feild")).is_err(), "unknown keys are errors");
     }
@@ -257,12 +266,18 @@ mod tests {
     fn episode_rules_and_the_action_come_from_flags_too() {
         assert_eq!(EpisodeRule::parse("file").unwrap(), EpisodeRule::File);
         assert_eq!(EpisodeRule::parse("marker:/start").unwrap(), EpisodeRule::Marker { topic: "/start".into() });
-        assert_eq!(EpisodeRule::parse("ranges:10-20, 30-45").unwrap(), EpisodeRule::Ranges { ranges: vec![[10, 20], [30, 45]] });
+        assert_eq!(
+            EpisodeRule::parse("ranges:10-20, 30-45").unwrap(),
+            EpisodeRule::Ranges { ranges: vec![[10, 20], [30, 45]] }
+        );
         for bad in ["marker:start", "ranges:20-10", "ranges:1-x", "ranges:", "files"] {
             assert!(EpisodeRule::parse(bad).is_err(), "{bad}");
         }
         let flags = scizor_episode::MappingFlags {
-            features: vec![("pose".into(), "/eef_pose".into(), Some("pose".into())), ("grip".into(), "/gripper".into(), None)],
+            features: vec![
+                ("pose".into(), "/eef_pose".into(), Some("pose".into())),
+                ("grip".into(), "/gripper".into(), None),
+            ],
             fps: Some(10.0),
             episodes: Some("ranges:0-5".into()),
             action_from_pose: Some("pose".into()),

@@ -53,25 +53,13 @@ pub enum McapError {
         source: std::io::Error,
     },
     #[error("{}: byte {offset}: not an MCAP file: {detail}", path.display())]
-    BadMagic {
-        path: PathBuf,
-        offset: u64,
-        detail: String,
-    },
+    BadMagic { path: PathBuf, offset: u64, detail: String },
     /// The file (or a record inside a chunk) ends in the middle of a record.
     #[error("{}: byte {offset}: truncated: {detail}", path.display())]
-    Truncated {
-        path: PathBuf,
-        offset: u64,
-        detail: String,
-    },
+    Truncated { path: PathBuf, offset: u64, detail: String },
     /// A structurally invalid record (bad opcode, nested chunk, size or CRC mismatch, ...).
     #[error("{}: byte {offset}: {detail}", path.display())]
-    Malformed {
-        path: PathBuf,
-        offset: u64,
-        detail: String,
-    },
+    Malformed { path: PathBuf, offset: u64, detail: String },
     /// The `mcap` crate failed to parse or decompress a record.
     #[error("{}: byte {offset}: {what}: {source}", path.display())]
     Record {
@@ -83,12 +71,7 @@ pub enum McapError {
     },
     /// A message on a channel id that no Channel record (before it) defines.
     #[error("{}: byte {offset}: message (sequence {sequence}) on unknown channel {channel_id}", path.display())]
-    UnknownChannel {
-        path: PathBuf,
-        offset: u64,
-        channel_id: u16,
-        sequence: u32,
-    },
+    UnknownChannel { path: PathBuf, offset: u64, channel_id: u16, sequence: u32 },
 }
 
 impl McapError {
@@ -257,16 +240,14 @@ impl FileSummary {
         let mut by_topic: BTreeMap<&str, TopicInfo> = BTreeMap::new();
         // self.channels is sorted by id, so the first channel seen for a topic is its lowest.
         for ch in &self.channels {
-            let entry = by_topic
-                .entry(ch.channel.topic.as_str())
-                .or_insert_with(|| TopicInfo {
-                    topic: ch.channel.topic.clone(),
-                    schema_name: ch.channel.schema_name().to_string(),
-                    message_encoding: ch.channel.message_encoding.clone(),
-                    message_count: 0,
-                    first_log_time_ns: None,
-                    last_log_time_ns: None,
-                });
+            let entry = by_topic.entry(ch.channel.topic.as_str()).or_insert_with(|| TopicInfo {
+                topic: ch.channel.topic.clone(),
+                schema_name: ch.channel.schema_name().to_string(),
+                message_encoding: ch.channel.message_encoding.clone(),
+                message_count: 0,
+                first_log_time_ns: None,
+                last_log_time_ns: None,
+            });
             entry.message_count += ch.message_count;
             entry.first_log_time_ns = min_opt(entry.first_log_time_ns, ch.first_log_time_ns);
             entry.last_log_time_ns = max_opt(entry.last_log_time_ns, ch.last_log_time_ns);
@@ -276,10 +257,7 @@ impl FileSummary {
 
     /// The channel with this id.
     pub fn channel(&self, id: u16) -> Option<&ChannelSummary> {
-        self.channels
-            .binary_search_by_key(&id, |c| c.channel.id)
-            .ok()
-            .map(|i| &self.channels[i])
+        self.channels.binary_search_by_key(&id, |c| c.channel.id).ok().map(|i| &self.channels[i])
     }
 }
 
@@ -300,9 +278,7 @@ impl MessageFilter {
     }
     /// Adds a topic to the topic set (the first call turns topic filtering on).
     pub fn topic(mut self, topic: impl Into<String>) -> Self {
-        self.topics
-            .get_or_insert_with(BTreeSet::new)
-            .insert(topic.into());
+        self.topics.get_or_insert_with(BTreeSet::new).insert(topic.into());
         self
     }
     pub fn topics<I: IntoIterator<Item = S>, S: Into<String>>(mut self, topics: I) -> Self {
@@ -342,7 +318,12 @@ pub struct MessageView<'a> {
 }
 
 impl<'a> MessageView<'a> {
-    fn new(channel: &Arc<ChannelInfo>, header: &mcap::records::MessageHeader, data: Cow<'a, [u8]>, offset: u64) -> Self {
+    fn new(
+        channel: &Arc<ChannelInfo>,
+        header: &mcap::records::MessageHeader,
+        data: Cow<'a, [u8]>,
+        offset: u64,
+    ) -> Self {
         MessageView {
             channel: channel.clone(),
             sequence: header.sequence,
@@ -374,10 +355,7 @@ pub struct McapFile {
 
 impl std::fmt::Debug for McapFile {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("McapFile")
-            .field("path", &self.path)
-            .field("len", &self.map.len())
-            .finish_non_exhaustive()
+        f.debug_struct("McapFile").field("path", &self.path).field("len", &self.map.len()).finish_non_exhaustive()
     }
 }
 
@@ -387,10 +365,7 @@ impl McapFile {
     /// The file must not be modified or truncated by another process while it is mapped.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, McapError> {
         let path = path.as_ref().to_path_buf();
-        let io = |source| McapError::Io {
-            path: path.clone(),
-            source,
-        };
+        let io = |source| McapError::Io { path: path.clone(), source };
         let file = File::open(&path).map_err(io)?;
         let len = file.metadata().map_err(io)?.len();
         if len < MAGIC.len() as u64 {
@@ -410,11 +385,7 @@ impl McapFile {
                 detail: format!("leading bytes {:02x?} are not the MCAP magic", &map[..8]),
             });
         }
-        Ok(Self {
-            path,
-            map,
-            index: OnceLock::new(),
-        })
+        Ok(Self { path, map, index: OnceLock::new() })
     }
 
     pub fn path(&self) -> &Path {
@@ -458,10 +429,7 @@ impl McapFile {
     /// chunks outside the time range or without a wanted channel) when the summary section is
     /// usable, else a linear scan of the data section (which ends at DataEnd, so a damaged or
     /// missing summary does not matter).
-    pub fn messages(
-        &self,
-        filter: &MessageFilter,
-    ) -> impl Iterator<Item = Result<MessageView<'_>, McapError>> + '_ {
+    pub fn messages(&self, filter: &MessageFilter) -> impl Iterator<Item = Result<MessageView<'_>, McapError>> + '_ {
         match self.index() {
             Ok(index) => Messages::Indexed(IndexedMessages::new(self, index, filter.clone())),
             Err(_) => Messages::Linear(LinearMessages::new(self, filter.clone())),
@@ -478,9 +446,7 @@ impl McapFile {
     pub fn message_cursor(&self, filter: &MessageFilter) -> MessageCursor<'_> {
         let inner = match self.index() {
             Ok(index) => CursorInner::Indexed(IndexedCursor::new(self, index, filter.clone())),
-            Err(_) => {
-                CursorInner::Other(Messages::Linear(LinearMessages::new(self, filter.clone())))
-            }
+            Err(_) => CursorInner::Other(Messages::Linear(LinearMessages::new(self, filter.clone()))),
         };
         MessageCursor { inner }
     }
@@ -502,10 +468,7 @@ impl McapFile {
     pub fn attachment_data(&self, info: &AttachmentInfo) -> Result<&[u8], McapError> {
         let (opcode, body, _) = self.frame_at(info.offset as usize, self.map.len())?;
         match self.parse(opcode, body, info.offset)? {
-            Record::Attachment {
-                data: Cow::Borrowed(d),
-                ..
-            } => Ok(d),
+            Record::Attachment { data: Cow::Borrowed(d), .. } => Ok(d),
             _ => Err(self.malformed(info.offset, "no Attachment record at this offset".into())),
         }
     }
@@ -513,19 +476,11 @@ impl McapFile {
     // --- internals -----------------------------------------------------------------------
 
     fn malformed(&self, offset: u64, detail: String) -> McapError {
-        McapError::Malformed {
-            path: self.path.clone(),
-            offset,
-            detail,
-        }
+        McapError::Malformed { path: self.path.clone(), offset, detail }
     }
 
     fn truncated(&self, offset: u64, detail: String) -> McapError {
-        McapError::Truncated {
-            path: self.path.clone(),
-            offset,
-            detail,
-        }
+        McapError::Truncated { path: self.path.clone(), offset, detail }
     }
 
     fn parse<'a>(&self, opcode: u8, body: &'a [u8], offset: u64) -> Result<Record<'a>, McapError> {
@@ -557,20 +512,12 @@ impl McapFile {
         let (opcode, body, _) = self.frame_at(8, self.map.len())?;
         match self.parse(opcode, body, 8)? {
             Record::Header(h) => Ok(h),
-            other => Err(self.malformed(
-                8,
-                format!(
-                    "first record is {}, not Header",
-                    opcode_name(other.opcode())
-                ),
-            )),
+            other => Err(self.malformed(8, format!("first record is {}, not Header", opcode_name(other.opcode())))),
         }
     }
 
     fn index(&self) -> Result<Arc<Index>, String> {
-        self.index
-            .get_or_init(|| Index::load(self).map(Arc::new))
-            .clone()
+        self.index.get_or_init(|| Index::load(self).map(Arc::new)).clone()
     }
 
     fn indexed_summary(&self, index: &Index) -> Result<FileSummary, McapError> {
@@ -579,16 +526,13 @@ impl McapFile {
         for mi in &index.summary.metadata_indexes {
             let (opcode, body, _) = self.frame_at(mi.offset as usize, self.map.len())?;
             match self.parse(opcode, body, mi.offset)? {
-                Record::Metadata(m) => metadata.push(MetadataInfo {
-                    offset: mi.offset,
-                    name: m.name,
-                    metadata: m.metadata,
-                }),
+                Record::Metadata(m) => {
+                    metadata.push(MetadataInfo { offset: mi.offset, name: m.name, metadata: m.metadata })
+                }
                 _ => {
-                    return Err(self.malformed(
-                        mi.offset,
-                        "MetadataIndex points to a record that is not Metadata".into(),
-                    ))
+                    return Err(
+                        self.malformed(mi.offset, "MetadataIndex points to a record that is not Metadata".into())
+                    )
                 }
             }
         }
@@ -659,11 +603,7 @@ impl McapFile {
             let view = match item {
                 Ok(v) => v,
                 Err(e) if e.is_truncation() => {
-                    let place = if seen_data_end {
-                        "summary section"
-                    } else {
-                        "data section"
-                    };
+                    let place = if seen_data_end { "summary section" } else { "data section" };
                     notes.push(format!("{place} is truncated: {e}"));
                     break;
                 }
@@ -674,8 +614,7 @@ impl McapFile {
                 Record::Header(h) if header.is_none() => header = Some(h),
                 Record::Schema { header: h, data } => {
                     if let Some(prev) = schemas.get(&h.id) {
-                        if prev.name != h.name || prev.encoding != h.encoding || prev.data != *data
-                        {
+                        if prev.name != h.name || prev.encoding != h.encoding || prev.data != *data {
                             notes.push(format!(
                                 "byte {offset}: schema {} redefined with other content; kept the first",
                                 h.id
@@ -685,12 +624,7 @@ impl McapFile {
                     }
                     schemas.insert(
                         h.id,
-                        Arc::new(SchemaInfo {
-                            id: h.id,
-                            name: h.name,
-                            encoding: h.encoding,
-                            data: data.into_owned(),
-                        }),
+                        Arc::new(SchemaInfo { id: h.id, name: h.name, encoding: h.encoding, data: data.into_owned() }),
                     );
                 }
                 Record::Channel(c) => {
@@ -719,9 +653,7 @@ impl McapFile {
                 Record::Chunk { header: h, .. } => {
                     chunks.add(&h.compression, h.uncompressed_size, h.compressed_size);
                 }
-                Record::Attachment {
-                    header: h, data, ..
-                } => attachments.push(AttachmentInfo {
+                Record::Attachment { header: h, data, .. } => attachments.push(AttachmentInfo {
                     offset,
                     name: h.name,
                     media_type: h.media_type,
@@ -729,11 +661,7 @@ impl McapFile {
                     create_time: h.create_time,
                     data_len: data.len() as u64,
                 }),
-                Record::Metadata(m) => metadata.push(MetadataInfo {
-                    offset,
-                    name: m.name,
-                    metadata: m.metadata,
-                }),
+                Record::Metadata(m) => metadata.push(MetadataInfo { offset, name: m.name, metadata: m.metadata }),
                 Record::Statistics(st) => statistics = Some(st),
                 Record::DataEnd(_) if view.chunk_offset.is_none() => seen_data_end = true,
                 _ => {}
@@ -775,14 +703,8 @@ impl McapFile {
 impl FileSummary {
     fn compute_totals(&mut self) {
         self.message_count = self.channels.iter().map(|c| c.message_count).sum();
-        self.message_start_time_ns = self
-            .channels
-            .iter()
-            .fold(None, |a, c| min_opt(a, c.first_log_time_ns));
-        self.message_end_time_ns = self
-            .channels
-            .iter()
-            .fold(None, |a, c| max_opt(a, c.last_log_time_ns));
+        self.message_start_time_ns = self.channels.iter().fold(None, |a, c| min_opt(a, c.first_log_time_ns));
+        self.message_end_time_ns = self.channels.iter().fold(None, |a, c| max_opt(a, c.last_log_time_ns));
     }
 }
 
@@ -800,17 +722,10 @@ impl ChunkSummary {
     }
 }
 
-fn link_channel(
-    c: mcap::records::Channel,
-    schemas: &BTreeMap<u16, Arc<SchemaInfo>>,
-) -> ChannelInfo {
+fn link_channel(c: mcap::records::Channel, schemas: &BTreeMap<u16, Arc<SchemaInfo>>) -> ChannelInfo {
     ChannelInfo {
         id: c.id,
-        schema: if c.schema_id == 0 {
-            None
-        } else {
-            schemas.get(&c.schema_id).cloned()
-        },
+        schema: if c.schema_id == 0 { None } else { schemas.get(&c.schema_id).cloned() },
         topic: c.topic,
         message_encoding: c.message_encoding,
         schema_id: c.schema_id,
@@ -885,9 +800,7 @@ enum FrameError {
 fn frame(buf: &[u8], pos: usize) -> Result<(u8, &[u8], usize), FrameError> {
     let left = buf.len().saturating_sub(pos);
     if left < FRAME_HEADER {
-        return Err(FrameError::Short(format!(
-            "{left} bytes left, a record needs at least {FRAME_HEADER}"
-        )));
+        return Err(FrameError::Short(format!("{left} bytes left, a record needs at least {FRAME_HEADER}")));
     }
     let opcode = buf[pos];
     if opcode == 0 {
@@ -914,11 +827,7 @@ const CRC_TABLE: [[u32; 256]; 8] = {
         let mut c = i as u32;
         let mut k = 0;
         while k < 8 {
-            c = if c & 1 != 0 {
-                0xEDB8_8320 ^ (c >> 1)
-            } else {
-                c >> 1
-            };
+            c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
             k += 1;
         }
         t[0][i] = c;
@@ -947,28 +856,13 @@ pub(crate) fn crc32(data: &[u8]) -> u32 {
 
 enum ChunkRecords<'a> {
     /// Uncompressed: records framed here, borrowing from the map.
-    Plain {
-        file: &'a McapFile,
-        chunk_offset: u64,
-        buf: &'a [u8],
-        base: u64,
-        pos: usize,
-    },
+    Plain { file: &'a McapFile, chunk_offset: u64, buf: &'a [u8], base: u64, pos: usize },
     /// Compressed: the crate's chunk reader (owned records).
-    Compressed {
-        file: &'a McapFile,
-        chunk_offset: u64,
-        reader: Box<mcap::read::ChunkReader<'a>>,
-    },
+    Compressed { file: &'a McapFile, chunk_offset: u64, reader: Box<mcap::read::ChunkReader<'a>> },
 }
 
 impl<'a> ChunkRecords<'a> {
-    fn new(
-        file: &'a McapFile,
-        chunk_offset: u64,
-        header: ChunkHeader,
-        data: &'a [u8],
-    ) -> Result<Self, McapError> {
+    fn new(file: &'a McapFile, chunk_offset: u64, header: ChunkHeader, data: &'a [u8]) -> Result<Self, McapError> {
         if header.compression.is_empty() {
             if data.len() as u64 != header.uncompressed_size {
                 return Err(file.malformed(
@@ -985,41 +879,26 @@ impl<'a> ChunkRecords<'a> {
                 if crc != header.uncompressed_crc {
                     return Err(file.malformed(
                         chunk_offset,
-                        format!(
-                            "chunk CRC mismatch: stored {:08x}, computed {crc:08x}",
-                            header.uncompressed_crc
-                        ),
+                        format!("chunk CRC mismatch: stored {:08x}, computed {crc:08x}", header.uncompressed_crc),
                     ));
                 }
             }
-            Ok(ChunkRecords::Plain {
-                file,
-                chunk_offset,
-                base: file.offset_of(data),
-                buf: data,
-                pos: 0,
-            })
+            Ok(ChunkRecords::Plain { file, chunk_offset, base: file.offset_of(data), buf: data, pos: 0 })
         } else {
             let compression = header.compression.clone();
-            let reader =
-                mcap::read::ChunkReader::new(header, data).map_err(|source| McapError::Record {
-                    path: file.path.clone(),
-                    offset: chunk_offset,
-                    what: format!("chunk with compression {compression:?}"),
-                    source,
-                })?;
-            Ok(ChunkRecords::Compressed {
-                file,
-                chunk_offset,
-                reader: Box::new(reader),
-            })
+            let reader = mcap::read::ChunkReader::new(header, data).map_err(|source| McapError::Record {
+                path: file.path.clone(),
+                offset: chunk_offset,
+                what: format!("chunk with compression {compression:?}"),
+                source,
+            })?;
+            Ok(ChunkRecords::Compressed { file, chunk_offset, reader: Box::new(reader) })
         }
     }
 
     fn chunk_offset(&self) -> u64 {
         match self {
-            ChunkRecords::Plain { chunk_offset, .. }
-            | ChunkRecords::Compressed { chunk_offset, .. } => *chunk_offset,
+            ChunkRecords::Plain { chunk_offset, .. } | ChunkRecords::Compressed { chunk_offset, .. } => *chunk_offset,
         }
     }
 }
@@ -1030,13 +909,7 @@ impl<'a> Iterator for ChunkRecords<'a> {
 
     fn next(&mut self) -> Option<Self::Item> {
         let (file, chunk_offset, offset, record) = match self {
-            ChunkRecords::Plain {
-                file,
-                chunk_offset,
-                buf,
-                base,
-                pos,
-            } => {
+            ChunkRecords::Plain { file, chunk_offset, buf, base, pos } => {
                 if *pos >= buf.len() {
                     return None;
                 }
@@ -1045,9 +918,7 @@ impl<'a> Iterator for ChunkRecords<'a> {
                     Ok(f) => f,
                     Err(FrameError::Short(d) | FrameError::Bad(d)) => {
                         *pos = buf.len();
-                        return Some(Err(
-                            file.malformed(offset, format!("in chunk at byte {chunk_offset}: {d}"))
-                        ));
+                        return Some(Err(file.malformed(offset, format!("in chunk at byte {chunk_offset}: {d}"))));
                     }
                 };
                 *pos = next;
@@ -1059,11 +930,7 @@ impl<'a> Iterator for ChunkRecords<'a> {
                     }
                 }
             }
-            ChunkRecords::Compressed {
-                file,
-                chunk_offset,
-                reader,
-            } => match reader.next()? {
+            ChunkRecords::Compressed { file, chunk_offset, reader } => match reader.next()? {
                 Ok(r) => (*file, *chunk_offset, *chunk_offset, r),
                 Err(source) => {
                     return Some(Err(McapError::Record {
@@ -1076,10 +943,7 @@ impl<'a> Iterator for ChunkRecords<'a> {
             },
         };
         if let Record::Chunk { .. } = record {
-            return Some(Err(file.malformed(
-                offset,
-                format!("Chunk record inside the chunk at byte {chunk_offset}"),
-            )));
+            return Some(Err(file.malformed(offset, format!("Chunk record inside the chunk at byte {chunk_offset}"))));
         }
         Some(Ok((offset, record)))
     }
@@ -1101,14 +965,7 @@ struct Records<'a> {
 
 impl<'a> Records<'a> {
     fn new(file: &'a McapFile) -> Self {
-        Self {
-            file,
-            pos: MAGIC.len(),
-            chunk: None,
-            after_footer: false,
-            done: false,
-            report_chunks: false,
-        }
+        Self { file, pos: MAGIC.len(), chunk: None, after_footer: false, done: false, report_chunks: false }
     }
 
     fn fail(&mut self, e: McapError) -> Option<Result<RecordView<'a>, McapError>> {
@@ -1131,11 +988,7 @@ impl<'a> Iterator for Records<'a> {
                 match chunk.next() {
                     Some(Ok((_, Record::MessageIndex(_)))) => continue,
                     Some(Ok((offset, record))) => {
-                        return Some(Ok(RecordView {
-                            offset,
-                            chunk_offset: Some(chunk_offset),
-                            record,
-                        }))
+                        return Some(Ok(RecordView { offset, chunk_offset: Some(chunk_offset), record }))
                     }
                     Some(Err(e)) => return self.fail(e),
                     None => {
@@ -1152,10 +1005,7 @@ impl<'a> Iterator for Records<'a> {
                 if rest.len() < MAGIC.len() {
                     return Some(Err(file.truncated(
                         self.pos as u64,
-                        format!(
-                            "{} bytes after the Footer, the end magic needs 8",
-                            rest.len()
-                        ),
+                        format!("{} bytes after the Footer, the end magic needs 8", rest.len()),
                     )));
                 }
                 if &rest[..8] != MAGIC {
@@ -1166,20 +1016,18 @@ impl<'a> Iterator for Records<'a> {
                     }));
                 }
                 if rest.len() > 8 {
-                    return Some(Err(file.malformed(
-                        self.pos as u64 + 8,
-                        format!("{} bytes after the end magic", rest.len() - 8),
-                    )));
+                    return Some(Err(
+                        file.malformed(self.pos as u64 + 8, format!("{} bytes after the end magic", rest.len() - 8))
+                    ));
                 }
                 return None;
             }
             let offset = self.pos;
             if offset >= len {
                 self.done = true;
-                return Some(Err(file.truncated(
-                    offset as u64,
-                    "file ends without a Footer record and end magic".into(),
-                )));
+                return Some(Err(
+                    file.truncated(offset as u64, "file ends without a Footer record and end magic".into())
+                ));
             }
             let (opcode, body, next) = match file.frame_at(offset, len) {
                 Ok(f) => f,
@@ -1204,10 +1052,7 @@ impl<'a> Iterator for Records<'a> {
                         return Some(Ok(RecordView {
                             offset: offset as u64,
                             chunk_offset: None,
-                            record: Record::Chunk {
-                                header,
-                                data: Cow::Borrowed(data),
-                            },
+                            record: Record::Chunk { header, data: Cow::Borrowed(data) },
                         }));
                     }
                     continue;
@@ -1216,11 +1061,7 @@ impl<'a> Iterator for Records<'a> {
                 Record::Footer(_) => self.after_footer = true,
                 _ => {}
             }
-            return Some(Ok(RecordView {
-                offset: offset as u64,
-                chunk_offset: None,
-                record,
-            }));
+            return Some(Ok(RecordView { offset: offset as u64, chunk_offset: None, record }));
         }
     }
 }
@@ -1268,9 +1109,7 @@ impl Index {
         if summary_crc != 0 {
             let crc = crc32(&buf[summary_start as usize..footer_pos + FRAME_HEADER + 16]);
             if crc != summary_crc {
-                return Err(format!(
-                    "summary CRC mismatch: stored {summary_crc:08x}, computed {crc:08x}"
-                ));
+                return Err(format!("summary CRC mismatch: stored {summary_crc:08x}, computed {crc:08x}"));
             }
         }
         let summary = match mcap::Summary::read(buf) {
@@ -1279,9 +1118,7 @@ impl Index {
             Err(e) => return Err(format!("summary section unreadable: {e}")),
         };
         let Some(st) = summary.stats.clone() else {
-            return Err(
-                "summary has no Statistics record, so it cannot be checked for completeness".into(),
-            );
+            return Err("summary has no Statistics record, so it cannot be checked for completeness".into());
         };
         // Statistics counts are a floor, not an exact figure: libmcap (rosbag2) counts only the
         // schemas and channels it wrote into the data section (those with messages), while its
@@ -1290,25 +1127,15 @@ impl Index {
         // message-count check below relies on every chunk being indexed).
         let at_least = |what: &str, stated: u64, found: usize| -> Result<(), String> {
             if (found as u64) < stated {
-                Err(format!(
-                    "Statistics count {stated} {what} but the summary holds only {found}"
-                ))
+                Err(format!("Statistics count {stated} {what} but the summary holds only {found}"))
             } else {
                 Ok(())
             }
         };
         at_least("schemas", st.schema_count as u64, summary.schemas.len())?;
         at_least("channels", st.channel_count as u64, summary.channels.len())?;
-        at_least(
-            "attachments (AttachmentIndex)",
-            st.attachment_count as u64,
-            summary.attachment_indexes.len(),
-        )?;
-        at_least(
-            "metadata (MetadataIndex)",
-            st.metadata_count as u64,
-            summary.metadata_indexes.len(),
-        )?;
+        at_least("attachments (AttachmentIndex)", st.attachment_count as u64, summary.attachment_indexes.len())?;
+        at_least("metadata (MetadataIndex)", st.metadata_count as u64, summary.metadata_indexes.len())?;
         if st.chunk_count as usize != summary.chunk_indexes.len() {
             return Err(format!(
                 "Statistics count {} chunks but the summary indexes {}",
@@ -1361,22 +1188,17 @@ impl Index {
             }
             for ch in ci.message_index_offsets.keys() {
                 if !channels.contains_key(ch) {
-                    return Err(format!(
-                        "chunk at byte {at} indexes channel {ch}, which the summary lacks"
-                    ));
+                    return Err(format!("chunk at byte {at} indexes channel {ch}, which the summary lacks"));
                 }
             }
             if ci.message_index_offsets.is_empty() {
                 // No message indexes: count from the chunk contents.
-                let chunk = file
-                    .chunk_at(ci)
-                    .map_err(|e| format!("chunk unreadable: {e}"))?;
+                let chunk = file.chunk_at(ci).map_err(|e| format!("chunk unreadable: {e}"))?;
                 for item in chunk {
                     match item {
-                        Ok((_, Record::Message { header, .. })) => stats
-                            .entry(header.channel_id)
-                            .or_default()
-                            .add(header.log_time),
+                        Ok((_, Record::Message { header, .. })) => {
+                            stats.entry(header.channel_id).or_default().add(header.log_time)
+                        }
                         Ok(_) => {}
                         Err(e) => return Err(format!("chunk unreadable: {e}")),
                     }
@@ -1393,9 +1215,7 @@ impl Index {
                                 s.add(e.log_time);
                             }
                         }
-                        Ok(_) => {
-                            return Err(format!("no MessageIndex for channel {ch} at byte {off}"))
-                        }
+                        Ok(_) => return Err(format!("no MessageIndex for channel {ch} at byte {off}")),
                         Err(e) => return Err(format!("message index unreadable: {e}")),
                     }
                 }
@@ -1403,9 +1223,7 @@ impl Index {
         }
         for ch in stats.keys() {
             if !channels.contains_key(ch) {
-                return Err(format!(
-                    "chunks hold messages on channel {ch}, which the summary lacks"
-                ));
+                return Err(format!("chunks hold messages on channel {ch}, which the summary lacks"));
             }
         }
         let total: u64 = stats.values().map(|s| s.count).sum();
@@ -1419,20 +1237,11 @@ impl Index {
             for (&ch, s) in &stats {
                 let stated = st.channel_message_counts.get(&ch).copied().unwrap_or(0);
                 if stated != s.count {
-                    return Err(format!(
-                        "Statistics count {stated} messages on channel {ch}, the indexes {}",
-                        s.count
-                    ));
+                    return Err(format!("Statistics count {stated} messages on channel {ch}, the indexes {}", s.count));
                 }
             }
         }
-        Ok(Index {
-            summary,
-            chunk_indexes,
-            schemas,
-            channels,
-            stats,
-        })
+        Ok(Index { summary, chunk_indexes, schemas, channels, stats })
     }
 }
 
@@ -1440,21 +1249,13 @@ impl McapFile {
     /// The contents of the chunk a ChunkIndex points to.
     fn chunk_at(&self, ci: &ChunkIndex) -> Result<ChunkRecords<'_>, McapError> {
         let at = ci.chunk_start_offset;
-        let limit = at
-            .saturating_add(ci.chunk_length)
-            .min(self.map.len() as u64) as usize;
+        let limit = at.saturating_add(ci.chunk_length).min(self.map.len() as u64) as usize;
         let (opcode, body, _) = self.frame_at(at as usize, limit)?;
         if opcode != op::CHUNK {
-            return Err(self.malformed(
-                at,
-                format!("ChunkIndex points to a {} record", opcode_name(opcode)),
-            ));
+            return Err(self.malformed(at, format!("ChunkIndex points to a {} record", opcode_name(opcode))));
         }
         match self.parse(opcode, body, at)? {
-            Record::Chunk {
-                header,
-                data: Cow::Borrowed(data),
-            } => ChunkRecords::new(self, at, header, data),
+            Record::Chunk { header, data: Cow::Borrowed(data) } => ChunkRecords::new(self, at, header, data),
             _ => Err(self.malformed(at, "ChunkIndex points to no Chunk record".into())),
         }
     }
@@ -1492,12 +1293,8 @@ struct IndexedMessages<'a> {
 
 impl<'a> IndexedMessages<'a> {
     fn new(file: &'a McapFile, index: Arc<Index>, filter: MessageFilter) -> Self {
-        let wanted: HashSet<u16> = index
-            .channels
-            .values()
-            .filter(|c| filter.topic_ok(&c.topic))
-            .map(|c| c.id)
-            .collect();
+        let wanted: HashSet<u16> =
+            index.channels.values().filter(|c| filter.topic_ok(&c.topic)).map(|c| c.id).collect();
         let chunks: Vec<usize> = index
             .chunk_indexes
             .iter()
@@ -1509,15 +1306,7 @@ impl<'a> IndexedMessages<'a> {
             })
             .map(|(i, _)| i)
             .collect();
-        Self {
-            file,
-            index,
-            filter,
-            wanted,
-            chunks: chunks.into_iter(),
-            current: None,
-            done: false,
-        }
+        Self { file, index, filter, wanted, chunks: chunks.into_iter(), current: None, done: false }
     }
 }
 
@@ -1537,9 +1326,7 @@ impl<'a> Iterator for IndexedMessages<'a> {
                         return Some(Err(e));
                     }
                     Some(Ok((offset, Record::Message { header, data }))) => {
-                        if !self.wanted.contains(&header.channel_id)
-                            || !self.filter.time_ok(header.log_time)
-                        {
+                        if !self.wanted.contains(&header.channel_id) || !self.filter.time_ok(header.log_time) {
                             continue;
                         }
                         let Some(channel) = self.index.channels.get(&header.channel_id) else {
@@ -1574,13 +1361,7 @@ struct LinearMessages<'a> {
 
 impl<'a> LinearMessages<'a> {
     fn new(file: &'a McapFile, filter: MessageFilter) -> Self {
-        Self {
-            records: Records::new(file),
-            filter,
-            schemas: BTreeMap::new(),
-            channels: HashMap::new(),
-            done: false,
-        }
+        Self { records: Records::new(file), filter, schemas: BTreeMap::new(), channels: HashMap::new(), done: false }
     }
 }
 
@@ -1617,8 +1398,7 @@ impl<'a> Iterator for LinearMessages<'a> {
                         self.done = true;
                         return Some(Err(unknown_channel(self.records.file, offset, &header)));
                     };
-                    if self.filter.topic_ok(&channel.topic) && self.filter.time_ok(header.log_time)
-                    {
+                    if self.filter.topic_ok(&channel.topic) && self.filter.time_ok(header.log_time) {
                         return Some(Ok(MessageView::new(channel, &header, data, offset)));
                     }
                 }
@@ -1665,11 +1445,7 @@ const CURSOR_MAX_CHUNK: u64 = 1 << 32;
 enum CursorChunk<'a> {
     /// Records framed in place: in the map (`base` = file offset of `bytes`) or, for
     /// `base: None`, in the cursor's buffer.
-    InPlace {
-        chunk_offset: u64,
-        map_bytes: Option<(&'a [u8], u64)>,
-        pos: usize,
-    },
+    InPlace { chunk_offset: u64, map_bytes: Option<(&'a [u8], u64)>, pos: usize },
     /// The crate's chunk reader (owned records), for what the buffer path does not handle.
     Streamed(ChunkRecords<'a>),
 }
@@ -1739,9 +1515,7 @@ impl<'a> IndexedCursor<'a> {
                     None => self.current = None,
                     Some(Err(e)) => return self.fail(e),
                     Some(Ok((offset, Record::Message { header, data }))) => {
-                        if !self.wanted.contains(&header.channel_id)
-                            || !self.filter.time_ok(header.log_time)
-                        {
+                        if !self.wanted.contains(&header.channel_id) || !self.filter.time_ok(header.log_time) {
                             continue;
                         }
                         let Some(channel) = self.index.channels.get(&header.channel_id) else {
@@ -1751,11 +1525,7 @@ impl<'a> IndexedCursor<'a> {
                     }
                     Some(Ok(_)) => {}
                 },
-                Some(CursorChunk::InPlace {
-                    chunk_offset,
-                    map_bytes,
-                    pos,
-                }) => {
+                Some(CursorChunk::InPlace { chunk_offset, map_bytes, pos }) => {
                     let chunk_offset = *chunk_offset;
                     let (bytes, base) = match map_bytes {
                         Some((b, base)) => (*b, Some(*base)),
@@ -1768,25 +1538,15 @@ impl<'a> IndexedCursor<'a> {
                     match step {
                         Step::EndOfChunk => self.current = None,
                         Step::Skip => {}
-                        Step::Yield {
-                            offset,
-                            header,
-                            start,
-                            end,
-                        } => {
-                            if !self.wanted.contains(&header.channel_id)
-                                || !self.filter.time_ok(header.log_time)
-                            {
+                        Step::Yield { offset, header, start, end } => {
+                            if !self.wanted.contains(&header.channel_id) || !self.filter.time_ok(header.log_time) {
                                 continue;
                             }
                             let Some(channel) = self.index.channels.get(&header.channel_id) else {
                                 return self.fail(unknown_channel(file, offset, &header));
                             };
                             let data: &[u8] = match &self.current {
-                                Some(CursorChunk::InPlace {
-                                    map_bytes: Some((b, _)),
-                                    ..
-                                }) => &b[start..end],
+                                Some(CursorChunk::InPlace { map_bytes: Some((b, _)), .. }) => &b[start..end],
                                 _ => &self.buf[start..end],
                             };
                             return Some(Ok(MessageView::new(channel, &header, Cow::Borrowed(data), offset)));
@@ -1804,92 +1564,56 @@ impl<'a> IndexedCursor<'a> {
         let file = self.file;
         let ci = &self.index.chunk_indexes[i];
         let at = ci.chunk_start_offset;
-        let limit = at
-            .saturating_add(ci.chunk_length)
-            .min(file.map.len() as u64) as usize;
+        let limit = at.saturating_add(ci.chunk_length).min(file.map.len() as u64) as usize;
         let (opcode, body, _) = file.frame_at(at as usize, limit)?;
         if opcode != op::CHUNK {
-            return Err(file.malformed(
-                at,
-                format!("ChunkIndex points to a {} record", opcode_name(opcode)),
-            ));
+            return Err(file.malformed(at, format!("ChunkIndex points to a {} record", opcode_name(opcode))));
         }
         let (header, data) = match file.parse(opcode, body, at)? {
-            Record::Chunk {
-                header,
-                data: Cow::Borrowed(data),
-            } => (header, data),
+            Record::Chunk { header, data: Cow::Borrowed(data) } => (header, data),
             _ => return Err(file.malformed(at, "ChunkIndex points to no Chunk record".into())),
         };
-        let in_buffer = matches!(header.compression.as_str(), "zstd" | "lz4")
-            && header.uncompressed_size <= CURSOR_MAX_CHUNK;
+        let in_buffer =
+            matches!(header.compression.as_str(), "zstd" | "lz4") && header.uncompressed_size <= CURSOR_MAX_CHUNK;
         if !in_buffer {
             let chunk = ChunkRecords::new(file, at, header, data)?;
             self.current = Some(match chunk {
-                ChunkRecords::Plain {
-                    chunk_offset,
-                    buf,
-                    base,
-                    ..
-                } => CursorChunk::InPlace {
-                    chunk_offset,
-                    map_bytes: Some((buf, base)),
-                    pos: 0,
-                },
+                ChunkRecords::Plain { chunk_offset, buf, base, .. } => {
+                    CursorChunk::InPlace { chunk_offset, map_bytes: Some((buf, base)), pos: 0 }
+                }
                 other => CursorChunk::Streamed(other),
             });
             return Ok(());
         }
         let size = header.uncompressed_size as usize;
-        let bad = |detail: String| {
-            file.malformed(
-                at,
-                format!("chunk with compression {:?}: {detail}", header.compression),
-            )
-        };
+        let bad =
+            |detail: String| file.malformed(at, format!("chunk with compression {:?}: {detail}", header.compression));
         self.buf.clear();
         self.buf.reserve(size);
         if header.compression == "zstd" {
             if self.zstd.is_none() {
-                self.zstd = Some(
-                    zstd::bulk::Decompressor::new()
-                        .map_err(|e| bad(format!("zstd decoder: {e}")))?,
-                );
+                self.zstd = Some(zstd::bulk::Decompressor::new().map_err(|e| bad(format!("zstd decoder: {e}")))?);
             }
             let dec = self.zstd.as_mut().unwrap();
-            dec.decompress_to_buffer(data, &mut self.buf)
-                .map_err(|e| bad(format!("decompressing: {e}")))?;
+            dec.decompress_to_buffer(data, &mut self.buf).map_err(|e| bad(format!("decompressing: {e}")))?;
         } else {
             use std::io::Read;
             let decoder = lz4::Decoder::new(data).map_err(|e| bad(format!("lz4 decoder: {e}")))?;
-            decoder
-                .take(size as u64 + 1)
-                .read_to_end(&mut self.buf)
-                .map_err(|e| bad(format!("decompressing: {e}")))?;
+            decoder.take(size as u64 + 1).read_to_end(&mut self.buf).map_err(|e| bad(format!("decompressing: {e}")))?;
         }
         if self.buf.len() != size {
-            return Err(bad(format!(
-                "decompressed to {} bytes, header says uncompressed_size {size}",
-                self.buf.len()
-            )));
+            return Err(bad(format!("decompressed to {} bytes, header says uncompressed_size {size}", self.buf.len())));
         }
         if header.uncompressed_crc != 0 {
             let crc = crc32(&self.buf);
             if crc != header.uncompressed_crc {
                 return Err(file.malformed(
                     at,
-                    format!(
-                        "chunk CRC mismatch: stored {:08x}, computed {crc:08x}",
-                        header.uncompressed_crc
-                    ),
+                    format!("chunk CRC mismatch: stored {:08x}, computed {crc:08x}", header.uncompressed_crc),
                 ));
             }
         }
-        self.current = Some(CursorChunk::InPlace {
-            chunk_offset: at,
-            map_bytes: None,
-            pos: 0,
-        });
+        self.current = Some(CursorChunk::InPlace { chunk_offset: at, map_bytes: None, pos: 0 });
         Ok(())
     }
 }
@@ -1919,26 +1643,16 @@ fn frame_step(
     match file.parse(opcode, body, offset)? {
         Record::Message { header, data } => {
             let start = data.as_ptr() as usize - bytes.as_ptr() as usize;
-            Ok(Step::Yield {
-                offset,
-                header,
-                start,
-                end: start + data.len(),
-            })
+            Ok(Step::Yield { offset, header, start, end: start + data.len() })
         }
-        Record::Chunk { .. } => Err(file.malformed(
-            offset,
-            format!("Chunk record inside the chunk at byte {chunk_offset}"),
-        )),
+        Record::Chunk { .. } => {
+            Err(file.malformed(offset, format!("Chunk record inside the chunk at byte {chunk_offset}")))
+        }
         _ => Ok(Step::Skip),
     }
 }
 
-fn unknown_channel(
-    file: &McapFile,
-    offset: u64,
-    header: &mcap::records::MessageHeader,
-) -> McapError {
+fn unknown_channel(file: &McapFile, offset: u64, header: &mcap::records::MessageHeader) -> McapError {
     McapError::UnknownChannel {
         path: file.path.clone(),
         offset,
@@ -1988,30 +1702,16 @@ mod tests {
                 }
             }
         }
-        assert!(
-            !files.is_empty(),
-            "no MCAP fixtures under {}",
-            root.display()
-        );
+        assert!(!files.is_empty(), "no MCAP fixtures under {}", root.display());
         type Row = (u16, u32, u64, u64, Vec<u8>, u64);
         let row = |m: &MessageView| -> Row {
-            (
-                m.channel.id,
-                m.sequence,
-                m.log_time,
-                m.publish_time,
-                m.data.to_vec(),
-                m.offset,
-            )
+            (m.channel.id, m.sequence, m.log_time, m.publish_time, m.data.to_vec(), m.offset)
         };
         for path in &files {
             let Ok(file) = McapFile::open(path) else {
                 continue;
             };
-            let filters = [
-                MessageFilter::all(),
-                MessageFilter::all().time_range(Some(1), Some(u64::MAX / 2)),
-            ];
+            let filters = [MessageFilter::all(), MessageFilter::all().time_range(Some(1), Some(u64::MAX / 2))];
             for filter in &filters {
                 let (mut want, mut want_err) = (Vec::new(), false);
                 for m in file.messages(filter) {
@@ -2035,15 +1735,9 @@ mod tests {
                     }
                 }
                 let p = path.display();
-                assert_eq!(
-                    want_err, got_err,
-                    "{p}: error from messages {want_err}, cursor {got_err}"
-                );
+                assert_eq!(want_err, got_err, "{p}: error from messages {want_err}, cursor {got_err}");
                 if want_err {
-                    assert!(
-                        want.starts_with(&got),
-                        "{p}: cursor is not a prefix of messages"
-                    );
+                    assert!(want.starts_with(&got), "{p}: cursor is not a prefix of messages");
                 } else {
                     assert!(want == got, "{p}: cursor and messages differ");
                 }

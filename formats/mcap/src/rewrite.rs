@@ -94,14 +94,19 @@ pub fn rewrite(
             log_time: message.log_time,
             publish_time: message.publish_time,
         };
-        writer
-            .write_to_known_channel(&header, &message.data)
-            .map_err(write_error(&format!("message on {} at log time {}", message.topic(), message.log_time)))?;
+        writer.write_to_known_channel(&header, &message.data).map_err(write_error(&format!(
+            "message on {} at log time {}",
+            message.topic(),
+            message.log_time
+        )))?;
         report.messages_out += 1;
     }
     for metadata in &summary.metadata {
         writer
-            .write_metadata(&mcap::records::Metadata { name: metadata.name.clone(), metadata: metadata.metadata.clone() })
+            .write_metadata(&mcap::records::Metadata {
+                name: metadata.name.clone(),
+                metadata: metadata.metadata.clone(),
+            })
             .map_err(write_error(&format!("metadata {}", metadata.name)))?;
         report.metadata += 1;
     }

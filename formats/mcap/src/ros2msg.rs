@@ -100,10 +100,7 @@ impl PrimitiveType {
 
     /// One unsigned byte (`uint8`, `byte`, `char`): arrays of these decode to raw bytes.
     pub fn is_byte_like(self) -> bool {
-        matches!(
-            self,
-            PrimitiveType::UInt8 | PrimitiveType::Byte | PrimitiveType::Char
-        )
+        matches!(self, PrimitiveType::UInt8 | PrimitiveType::Byte | PrimitiveType::Char)
     }
 }
 
@@ -204,19 +201,9 @@ impl MessageDefinition {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SchemaError {
     #[error("ros2msg schema for {type_name}, line {line}: {message}: `{text}`")]
-    Syntax {
-        type_name: String,
-        line: usize,
-        text: String,
-        message: String,
-    },
+    Syntax { type_name: String, line: usize, text: String, message: String },
     #[error("ros2msg schema: type `{referenced}` used by field `{field}` of {type_name} (line {line}) is not defined in the schema")]
-    UnknownType {
-        type_name: String,
-        field: String,
-        referenced: String,
-        line: usize,
-    },
+    UnknownType { type_name: String, field: String, referenced: String, line: usize },
     #[error("ros2msg schema: bad type name `{0}`")]
     BadTypeName(String),
     #[error("ros2msg schema: {0} is defined twice with different fields")]
@@ -316,14 +303,8 @@ struct RawDef {
 
 const BUILTIN_DEFS: &[(&str, &str)] = &[
     ("builtin_interfaces/msg/Time", "int32 sec\nuint32 nanosec\n"),
-    (
-        "builtin_interfaces/msg/Duration",
-        "int32 sec\nuint32 nanosec\n",
-    ),
-    (
-        "std_msgs/msg/Header",
-        "builtin_interfaces/Time stamp\nstring frame_id\n",
-    ),
+    ("builtin_interfaces/msg/Duration", "int32 sec\nuint32 nanosec\n"),
+    ("std_msgs/msg/Header", "builtin_interfaces/Time stamp\nstring frame_id\n"),
     (
         "service_msgs/msg/ServiceEventInfo",
         "uint8 REQUEST_SENT = 0\nuint8 REQUEST_RECEIVED = 1\nuint8 RESPONSE_SENT = 2\n\
@@ -380,11 +361,7 @@ pub fn parse_schema(name: &str, text: &str) -> Result<MessageRegistry, SchemaErr
                 message: message.into(),
             });
         }
-        sections
-            .last_mut()
-            .expect("one section")
-            .1
-            .push((lineno, line));
+        sections.last_mut().expect("one section").1.push((lineno, line));
     }
 
     for (canon, lines) in &sections {
@@ -422,32 +399,20 @@ pub fn parse_schema(name: &str, text: &str) -> Result<MessageRegistry, SchemaErr
             let base = match &f.base {
                 RawBase::Resolved(b) => b.clone(),
                 RawBase::Named(n) => {
-                    let target = resolve_name(&index, &def.package, n).ok_or_else(|| {
-                        SchemaError::UnknownType {
-                            type_name: canon.clone(),
-                            field: f.name.to_string(),
-                            referenced: n.clone(),
-                            line: f.line,
-                        }
+                    let target = resolve_name(&index, &def.package, n).ok_or_else(|| SchemaError::UnknownType {
+                        type_name: canon.clone(),
+                        field: f.name.to_string(),
+                        referenced: n.clone(),
+                        line: f.line,
                     })?;
                     BaseType::Message(target)
                 }
             };
-            fields.push(Field {
-                name: f.name.clone(),
-                ty: FieldType {
-                    base,
-                    array: f.array,
-                },
-            });
+            fields.push(Field { name: f.name.clone(), ty: FieldType { base, array: f.array } });
         }
         defs.insert(
             canon.clone(),
-            Arc::new(MessageDefinition {
-                name: canon.clone(),
-                fields,
-                constants: def.constants.clone(),
-            }),
+            Arc::new(MessageDefinition { name: canon.clone(), fields, constants: def.constants.clone() }),
         );
     }
 
@@ -480,37 +445,24 @@ pub fn parse_schema(name: &str, text: &str) -> Result<MessageRegistry, SchemaErr
         let (p, _, t) = split_type_name(&main).expect("valid");
         index.get(&(p.to_string(), t.to_string())).cloned()
     };
-    Ok(MessageRegistry {
-        defs,
-        index,
-        main: main_key,
-    })
+    Ok(MessageRegistry { defs, index, main: main_key })
 }
 
 /// Two definitions of one type agree when their field names and array shapes agree (the type
 /// names may be spelled differently: `Time` vs `builtin_interfaces/msg/Time`).
 fn same_raw(a: &RawDef, b: &RawDef) -> bool {
     a.fields.len() == b.fields.len()
-        && a.fields
-            .iter()
-            .zip(&b.fields)
-            .all(|(x, y)| x.name == y.name && x.array == y.array)
+        && a.fields.iter().zip(&b.fields).all(|(x, y)| x.name == y.name && x.array == y.array)
 }
 
-fn resolve_name(
-    index: &HashMap<(String, String), String>,
-    package: &str,
-    name: &str,
-) -> Option<String> {
+fn resolve_name(index: &HashMap<(String, String), String>, package: &str, name: &str) -> Option<String> {
     let (p, _, t) = split_type_name(name)?;
     if p.is_empty() {
         if let Some(c) = index.get(&(package.to_string(), t.to_string())) {
             return Some(c.clone());
         }
         if t == "Header" {
-            return index
-                .get(&("std_msgs".to_string(), "Header".to_string()))
-                .cloned();
+            return index.get(&("std_msgs".to_string(), "Header".to_string())).cloned();
         }
         return None;
     }
@@ -525,10 +477,7 @@ fn parse_section(canon: &str, lines: &[(usize, &str)]) -> Result<Vec<RawDef>, Sc
         return Ok(vec![parse_fields(canon, package, lines)?]);
     }
     let folder = folder.unwrap_or("srv");
-    let unsupported = |message: String| SchemaError::Unsupported {
-        type_name: canon.to_string(),
-        message,
-    };
+    let unsupported = |message: String| SchemaError::Unsupported { type_name: canon.to_string(), message };
     if parts.len() != 2 {
         return Err(unsupported(format!(
             "{} `---` separators (an action definition?) cannot be decoded as one message",
@@ -554,15 +503,12 @@ fn parse_section(canon: &str, lines: &[(usize, &str)]) -> Result<Vec<RawDef>, Sc
     if short.ends_with("_Response") {
         return Ok(vec![parse_fields(canon, package, parts[1])?]);
     }
-    Err(unsupported(
-        "a service definition (`---`) for a type not named *_Request, *_Response or *_Event".into(),
-    ))
+    Err(unsupported("a service definition (`---`) for a type not named *_Request, *_Response or *_Event".into()))
 }
 
 fn is_identifier(s: &str) -> bool {
     let mut c = s.chars();
-    matches!(c.next(), Some(ch) if ch.is_ascii_alphabetic())
-        && c.all(|ch| ch.is_ascii_alphanumeric() || ch == '_')
+    matches!(c.next(), Some(ch) if ch.is_ascii_alphabetic()) && c.all(|ch| ch.is_ascii_alphanumeric() || ch == '_')
 }
 
 fn strip_comment(s: &str) -> &str {
@@ -572,11 +518,7 @@ fn strip_comment(s: &str) -> &str {
     }
 }
 
-fn parse_fields(
-    canon: &str,
-    package: &str,
-    lines: &[(usize, &str)],
-) -> Result<RawDef, SchemaError> {
+fn parse_fields(canon: &str, package: &str, lines: &[(usize, &str)]) -> Result<RawDef, SchemaError> {
     let mut fields = Vec::new();
     let mut constants = Vec::new();
     for &(lineno, line) in lines {
@@ -590,13 +532,9 @@ fn parse_fields(
         if t.is_empty() || t.starts_with('#') {
             continue;
         }
-        let split = t
-            .find(char::is_whitespace)
-            .ok_or_else(|| err("a type without a field name"))?;
+        let split = t.find(char::is_whitespace).ok_or_else(|| err("a type without a field name"))?;
         let (type_tok, rest) = (&t[..split], t[split..].trim_start());
-        let name_len = rest
-            .find(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
-            .unwrap_or(rest.len());
+        let name_len = rest.find(|c: char| !(c.is_ascii_alphanumeric() || c == '_')).unwrap_or(rest.len());
         let name = &rest[..name_len];
         if !is_identifier(name) {
             return Err(err("bad field name"));
@@ -608,9 +546,7 @@ fn parse_fields(
             // Constant.
             let base = match base {
                 RawBase::Resolved(
-                    b @ (BaseType::Primitive(_)
-                    | BaseType::String { .. }
-                    | BaseType::WString { .. }),
+                    b @ (BaseType::Primitive(_) | BaseType::String { .. } | BaseType::WString { .. }),
                 ) if array == ArrayKind::Single => b,
                 _ => return Err(err("constants must have a primitive or string type")),
             };
@@ -618,38 +554,19 @@ fn parse_fields(
                 BaseType::String { .. } | BaseType::WString { .. } => unquote(value.trim()),
                 _ => strip_comment(value).trim().to_string(),
             };
-            if value.is_empty()
-                && !matches!(base, BaseType::String { .. } | BaseType::WString { .. })
-            {
+            if value.is_empty() && !matches!(base, BaseType::String { .. } | BaseType::WString { .. }) {
                 return Err(err("constant without a value"));
             }
-            constants.push(Constant {
-                name: name.to_string(),
-                ty: base,
-                value,
-            });
+            constants.push(Constant { name: name.to_string(), ty: base, value });
             continue;
         }
         // `TYPE NAME`, `TYPE NAME DEFAULT`, `TYPE NAME # comment`: the default is not decoded.
-        if !after.is_empty()
-            && !after.starts_with('#')
-            && !rest[name_len..].starts_with(char::is_whitespace)
-        {
+        if !after.is_empty() && !after.starts_with('#') && !rest[name_len..].starts_with(char::is_whitespace) {
             return Err(err("unexpected text after the field name"));
         }
-        fields.push(RawField {
-            name: Arc::from(name),
-            base,
-            array,
-            line: lineno,
-        });
+        fields.push(RawField { name: Arc::from(name), base, array, line: lineno });
     }
-    Ok(RawDef {
-        canonical: canon.to_string(),
-        package: package.to_string(),
-        fields,
-        constants,
-    })
+    Ok(RawDef { canonical: canon.to_string(), package: package.to_string(), fields, constants })
 }
 
 fn unquote(v: &str) -> String {
@@ -664,17 +581,13 @@ fn unquote(v: &str) -> String {
 }
 
 fn parse_bound(s: &str) -> Result<usize, String> {
-    s.trim()
-        .parse::<usize>()
-        .map_err(|_| format!("bad bound `{s}`"))
+    s.trim().parse::<usize>().map_err(|_| format!("bad bound `{s}`"))
 }
 
 fn parse_type(tok: &str) -> Result<(RawBase, ArrayKind), String> {
     let (base_tok, array) = match tok.find('[') {
         Some(i) => {
-            let inner = tok[i + 1..]
-                .strip_suffix(']')
-                .ok_or_else(|| format!("bad array suffix in `{tok}`"))?;
+            let inner = tok[i + 1..].strip_suffix(']').ok_or_else(|| format!("bad array suffix in `{tok}`"))?;
             let kind = if inner.is_empty() {
                 ArrayKind::Unbounded
             } else if let Some(n) = inner.strip_prefix("<=") {
@@ -694,13 +607,9 @@ fn parse_type(tok: &str) -> Result<(RawBase, ArrayKind), String> {
         "wstring" => BaseType::WString { bound: None },
         _ => {
             if let Some(n) = base_tok.strip_prefix("string<=") {
-                BaseType::String {
-                    bound: Some(parse_bound(n)?),
-                }
+                BaseType::String { bound: Some(parse_bound(n)?) }
             } else if let Some(n) = base_tok.strip_prefix("wstring<=") {
-                BaseType::WString {
-                    bound: Some(parse_bound(n)?),
-                }
+                BaseType::WString { bound: Some(parse_bound(n)?) }
             } else if split_type_name(base_tok).is_some() {
                 return Ok((RawBase::Named(base_tok.to_string()), array));
             } else {

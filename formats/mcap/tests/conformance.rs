@@ -14,11 +14,7 @@ fn fixtures() -> PathBuf {
         Some(d) => PathBuf::from(d),
         None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures"),
     };
-    assert!(
-        dir.is_dir(),
-        "fixture directory {} not found (set SCIZOR_FIXTURES)",
-        dir.display()
-    );
+    assert!(dir.is_dir(), "fixture directory {} not found (set SCIZOR_FIXTURES)", dir.display());
     dir
 }
 
@@ -45,11 +41,7 @@ fn bytes(b: &[u8]) -> Value {
 }
 
 fn str_map(m: &BTreeMap<String, String>) -> Value {
-    Value::Object(
-        m.iter()
-            .map(|(k, v)| (k.clone(), Value::String(v.clone())))
-            .collect(),
-    )
+    Value::Object(m.iter().map(|(k, v)| (k.clone(), Value::String(v.clone()))).collect())
 }
 
 fn int_map<K: ToString, V: Copy + Into<u64>>(m: &BTreeMap<K, V>) -> Value {
@@ -69,10 +61,7 @@ fn s(v: &str) -> Value {
 
 fn record_json(r: &Record<'_>) -> Value {
     match r {
-        Record::Header(h) => rec(
-            "Header",
-            vec![("library", s(&h.library)), ("profile", s(&h.profile))],
-        ),
+        Record::Header(h) => rec("Header", vec![("library", s(&h.library)), ("profile", s(&h.profile))]),
         Record::Footer(f) => rec(
             "Footer",
             vec![
@@ -152,10 +141,7 @@ fn record_json(r: &Record<'_>) -> Value {
             vec![
                 ("attachment_count", int(st.attachment_count)),
                 ("channel_count", int(st.channel_count)),
-                (
-                    "channel_message_counts",
-                    int_map(&st.channel_message_counts),
-                ),
+                ("channel_message_counts", int_map(&st.channel_message_counts)),
                 ("chunk_count", int(st.chunk_count)),
                 ("message_count", int(st.message_count)),
                 ("message_end_time", int(st.message_end_time)),
@@ -164,18 +150,10 @@ fn record_json(r: &Record<'_>) -> Value {
                 ("schema_count", int(st.schema_count)),
             ],
         ),
-        Record::Metadata(m) => rec(
-            "Metadata",
-            vec![("metadata", str_map(&m.metadata)), ("name", s(&m.name))],
-        ),
-        Record::MetadataIndex(m) => rec(
-            "MetadataIndex",
-            vec![
-                ("length", int(m.length)),
-                ("name", s(&m.name)),
-                ("offset", int(m.offset)),
-            ],
-        ),
+        Record::Metadata(m) => rec("Metadata", vec![("metadata", str_map(&m.metadata)), ("name", s(&m.name))]),
+        Record::MetadataIndex(m) => {
+            rec("MetadataIndex", vec![("length", int(m.length)), ("name", s(&m.name)), ("offset", int(m.offset))])
+        }
         Record::SummaryOffset(o) => rec(
             "SummaryOffset",
             vec![
@@ -184,27 +162,17 @@ fn record_json(r: &Record<'_>) -> Value {
                 ("group_start", int(o.group_start)),
             ],
         ),
-        Record::DataEnd(d) => rec(
-            "DataEnd",
-            vec![("data_section_crc", int(d.data_section_crc))],
-        ),
+        Record::DataEnd(d) => rec("DataEnd", vec![("data_section_crc", int(d.data_section_crc))]),
         Record::Chunk { .. } | Record::MessageIndex(_) => {
             panic!("records() must flatten chunks and leave out message indexes")
         }
-        Record::Unknown { opcode, data } => rec(
-            "Unknown",
-            vec![("data", bytes(data)), ("opcode", int(*opcode))],
-        ),
+        Record::Unknown { opcode, data } => rec("Unknown", vec![("data", bytes(data)), ("opcode", int(*opcode))]),
     }
 }
 
 fn conformance_files() -> Vec<PathBuf> {
     let root = fixtures().join("mcap/conformance");
-    assert!(
-        root.is_dir(),
-        "conformance fixtures {} missing",
-        root.display()
-    );
+    assert!(root.is_dir(), "conformance fixtures {} missing", root.display());
     let mut out = Vec::new();
     let mut stack = vec![root];
     while let Some(dir) = stack.pop() {
@@ -225,13 +193,10 @@ fn conformance_files() -> Vec<PathBuf> {
 fn check_conformance(mcap: &Path) -> Result<(), String> {
     let json_path = mcap.with_extension("json");
     let expected: Value = serde_json::from_str(
-        &std::fs::read_to_string(&json_path)
-            .map_err(|e| format!("{}: {e}", json_path.display()))?,
+        &std::fs::read_to_string(&json_path).map_err(|e| format!("{}: {e}", json_path.display()))?,
     )
     .map_err(|e| format!("{}: {e}", json_path.display()))?;
-    let expected = expected["records"]
-        .as_array()
-        .ok_or("expected JSON has no records array")?;
+    let expected = expected["records"].as_array().ok_or("expected JSON has no records array")?;
     let file = McapFile::open(mcap).map_err(|e| e.to_string())?;
     let mut actual = Vec::new();
     for r in file.records() {
@@ -243,11 +208,7 @@ fn check_conformance(mcap: &Path) -> Result<(), String> {
         }
     }
     if actual.len() != expected.len() {
-        return Err(format!(
-            "{} records, expected {}",
-            actual.len(),
-            expected.len()
-        ));
+        return Err(format!("{} records, expected {}", actual.len(), expected.len()));
     }
     Ok(())
 }
@@ -284,12 +245,9 @@ fn conformance_summary_and_messages_agree_with_records() {
         let (mut n_meta, mut n_att) = (0, 0);
         for r in file.records() {
             match r.unwrap().record {
-                Record::Message { header, data } => msgs.push((
-                    header.channel_id,
-                    header.sequence,
-                    header.log_time,
-                    data.to_vec(),
-                )),
+                Record::Message { header, data } => {
+                    msgs.push((header.channel_id, header.sequence, header.log_time, data.to_vec()))
+                }
                 Record::Channel(c) => {
                     channels.insert(c.id, c.topic.clone());
                 }
@@ -301,19 +259,14 @@ fn conformance_summary_and_messages_agree_with_records() {
                 _ => {}
             }
         }
-        let sum = file
-            .summary()
-            .unwrap_or_else(|e| panic!("{}: summary: {e}", f.display()));
+        let sum = file.summary().unwrap_or_else(|e| panic!("{}: summary: {e}", f.display()));
         if sum.indexed {
             indexed += 1;
         }
         let ctx = format!("{} (indexed: {})", f.display(), sum.indexed);
         assert_eq!(sum.message_count, msgs.len() as u64, "{ctx}");
         assert_eq!(
-            sum.channels
-                .iter()
-                .map(|c| (c.channel.id, c.channel.topic.clone()))
-                .collect::<BTreeMap<_, _>>(),
+            sum.channels.iter().map(|c| (c.channel.id, c.channel.topic.clone())).collect::<BTreeMap<_, _>>(),
             channels,
             "{ctx}"
         );
@@ -322,19 +275,11 @@ fn conformance_summary_and_messages_agree_with_records() {
         assert_eq!(sum.attachments.len(), n_att, "{ctx}");
         for a in &sum.attachments {
             assert_eq!(file.attachment_data(a).unwrap(), &[1, 2, 3], "{ctx}");
-            assert_eq!(
-                (a.name.as_str(), a.log_time, a.create_time, a.data_len),
-                ("myFile", 2, 1, 3),
-                "{ctx}"
-            );
+            assert_eq!((a.name.as_str(), a.log_time, a.create_time, a.data_len), ("myFile", 2, 1, 3), "{ctx}");
         }
         for m in &sum.metadata {
             assert_eq!(m.name, "myMetadata", "{ctx}");
-            assert_eq!(
-                m.metadata.get("foo").map(String::as_str),
-                Some("bar"),
-                "{ctx}"
-            );
+            assert_eq!(m.metadata.get("foo").map(String::as_str), Some("bar"), "{ctx}");
         }
         let got: Vec<_> = file
             .messages(&MessageFilter::all())
@@ -349,29 +294,18 @@ fn conformance_summary_and_messages_agree_with_records() {
             .messages(&MessageFilter::all().time_range(Some(2), Some(5)))
             .map(|m| m.unwrap().log_time)
             .collect::<Vec<_>>();
-        let want: Vec<u64> = msgs
-            .iter()
-            .map(|m| m.2)
-            .filter(|t| (2..5).contains(t))
-            .collect();
+        let want: Vec<u64> = msgs.iter().map(|m| m.2).filter(|t| (2..5).contains(t)).collect();
         assert_eq!(ranged, want, "{ctx}");
     }
     eprintln!("conformance: {indexed} of 416 files read through their summary, the rest linearly");
-    assert!(
-        indexed > 0,
-        "no conformance file was read through its summary"
-    );
+    assert!(indexed > 0, "no conformance file was read through its summary");
 }
 
 // ---------------------------------------------------------------------------------------------
 // rosbag2 and rerun files
 
 fn topic_counts(file: &McapFile) -> BTreeMap<String, u64> {
-    file.topic_infos()
-        .unwrap()
-        .into_iter()
-        .map(|t| (t.topic, t.message_count))
-        .collect()
+    file.topic_infos().unwrap().into_iter().map(|t| (t.topic, t.message_count)).collect()
 }
 
 #[test]
@@ -383,11 +317,7 @@ fn talker_topic_infos() {
     assert_eq!(sum.chunks.compressions, vec!["zstd".to_string()]);
     let infos = file.topic_infos().unwrap();
     let topics: Vec<_> = infos.iter().map(|t| t.topic.as_str()).collect();
-    assert_eq!(
-        topics,
-        ["/parameter_events", "/rosout", "/topic"],
-        "sorted by topic"
-    );
+    assert_eq!(topics, ["/parameter_events", "/rosout", "/topic"], "sorted by topic");
     let by: HashMap<_, _> = infos.iter().map(|t| (t.topic.as_str(), t)).collect();
     let topic = by["/topic"];
     assert_eq!(topic.schema_name, "std_msgs/msg/String");
@@ -403,19 +333,10 @@ fn talker_topic_infos() {
     let v = serde_json::to_value(pe).unwrap();
     let keys: Vec<_> = v.as_object().unwrap().keys().cloned().collect();
     assert_eq!(
-        keys.iter()
-            .map(String::as_str)
-            .collect::<std::collections::BTreeSet<_>>(),
-        [
-            "topic",
-            "schema_name",
-            "message_encoding",
-            "message_count",
-            "first_log_time_ns",
-            "last_log_time_ns"
-        ]
-        .into_iter()
-        .collect()
+        keys.iter().map(String::as_str).collect::<std::collections::BTreeSet<_>>(),
+        ["topic", "schema_name", "message_encoding", "message_count", "first_log_time_ns", "last_log_time_ns"]
+            .into_iter()
+            .collect()
     );
 }
 
@@ -432,23 +353,13 @@ fn only_topics_lists_channels_without_messages() {
     assert!(counts.contains_key("/rosout") && counts.contains_key("/events/write_split"));
     // The schemas of the summary-only channels are known.
     for c in &sum.channels {
-        assert!(
-            c.channel.schema.is_some(),
-            "{} has no schema",
-            c.channel.topic
-        );
+        assert!(c.channel.schema.is_some(), "{} has no schema", c.channel.topic);
     }
     // Two rosbag2 metadata records (placeholder + final).
-    assert_eq!(
-        sum.metadata.iter().filter(|m| m.name == "rosbag2").count(),
-        2
-    );
+    assert_eq!(sum.metadata.iter().filter(|m| m.name == "rosbag2").count(), 2);
     // The linear path finds the same channels (the summary-only ones are in the summary
     // section, which the linear scan also reads).
-    let lin: Vec<_> = file
-        .messages_linear(&MessageFilter::all())
-        .map(|m| m.unwrap().log_time)
-        .collect();
+    let lin: Vec<_> = file.messages_linear(&MessageFilter::all()).map(|m| m.unwrap().log_time).collect();
     assert_eq!(lin.len(), 7);
 }
 
@@ -470,18 +381,9 @@ fn truncated_file_falls_back_to_linear() {
     assert_eq!(file.topic_infos().unwrap(), original.topic_infos().unwrap());
 
     let key = |m: scizor_mcap::records::MessageView<'_>| {
-        (
-            m.topic().to_string(),
-            m.sequence,
-            m.log_time,
-            m.publish_time,
-            m.data.to_vec(),
-        )
+        (m.topic().to_string(), m.sequence, m.log_time, m.publish_time, m.data.to_vec())
     };
-    let want: Vec<_> = original
-        .messages(&MessageFilter::all())
-        .map(|m| key(m.unwrap()))
-        .collect();
+    let want: Vec<_> = original.messages(&MessageFilter::all()).map(|m| key(m.unwrap())).collect();
     let got: Vec<_> = file
         .messages(&MessageFilter::all())
         .map(|m| key(m.unwrap_or_else(|e| panic!("linear fallback failed: {e}"))))
@@ -504,10 +406,7 @@ fn not_an_mcap_is_rejected_with_path() {
     let p = dir.path().join("bogus.mcap");
     std::fs::write(&p, b"definitely not an mcap file").unwrap();
     let err = McapFile::open(&p).unwrap_err();
-    assert!(
-        err.to_string().contains("bogus.mcap") && err.offset() == Some(0),
-        "{err}"
-    );
+    assert!(err.to_string().contains("bogus.mcap") && err.offset() == Some(0), "{err}");
 }
 
 #[test]
@@ -550,40 +449,21 @@ fn wbag_filters() {
         (vec!["no/such/topic"], None, None),
     ];
     for (topics, start, end) in cases {
-        let filter = MessageFilter::all()
-            .topics(topics.iter().copied())
-            .time_range(start, end);
-        let filter = if topics.is_empty() {
-            MessageFilter {
-                topics: None,
-                ..filter
-            }
-        } else {
-            filter
-        };
+        let filter = MessageFilter::all().topics(topics.iter().copied()).time_range(start, end);
+        let filter = if topics.is_empty() { MessageFilter { topics: None, ..filter } } else { filter };
         let want = count(&topics, start, end);
         let indexed: Vec<_> = file.messages(&filter).map(|m| m.unwrap()).collect();
         let linear: Vec<_> = file.messages_linear(&filter).map(|m| m.unwrap()).collect();
-        assert_eq!(
-            indexed.len(),
-            want,
-            "indexed {topics:?} [{start:?}, {end:?})"
-        );
+        assert_eq!(indexed.len(), want, "indexed {topics:?} [{start:?}, {end:?})");
         assert_eq!(linear.len(), want, "linear {topics:?} [{start:?}, {end:?})");
         for m in &indexed {
             assert!(topics.is_empty() || topics.contains(&m.topic()));
             assert!(start.is_none_or(|s| m.log_time >= s) && end.is_none_or(|e| m.log_time < e));
         }
         let k = |v: &[scizor_mcap::records::MessageView<'_>]| {
-            v.iter()
-                .map(|m| (m.channel_id(), m.sequence, m.log_time))
-                .collect::<Vec<_>>()
+            v.iter().map(|m| (m.channel_id(), m.sequence, m.log_time)).collect::<Vec<_>>()
         };
-        assert_eq!(
-            k(&indexed),
-            k(&linear),
-            "same messages in the same (file) order"
-        );
+        assert_eq!(k(&indexed), k(&linear), "same messages in the same (file) order");
     }
     // Summary counts match too; 8 channels, 8 schemas with identical content kept apart.
     let sum = file.summary().unwrap();
@@ -591,9 +471,7 @@ fn wbag_filters() {
     assert_eq!(sum.schemas.len(), 8);
     assert_eq!(sum.message_count, 1246);
     assert_eq!(
-        sum.channel(sum.channels[0].channel.id)
-            .unwrap()
-            .message_count,
+        sum.channel(sum.channels[0].channel.id).unwrap().message_count,
         count(&[sum.channels[0].channel.topic.as_str()], None, None) as u64
     );
 }
@@ -631,10 +509,7 @@ fn real_files_indexed_and_linear_agree() {
         let path = fixture(rel);
         let file = McapFile::open(&path).unwrap();
         let sum = file.summary().unwrap_or_else(|e| panic!("{rel}: {e}"));
-        report.push(format!(
-            "{rel}: indexed={} notes={:?}",
-            sum.indexed, sum.notes
-        ));
+        report.push(format!("{rel}: indexed={} notes={:?}", sum.indexed, sum.notes));
         let bytes = std::fs::read(&path).unwrap();
         let reference: Vec<_> = mcap::MessageStream::new(&bytes)
             .unwrap()
@@ -643,17 +518,9 @@ fn real_files_indexed_and_linear_agree() {
                 (m.channel.id, m.sequence, m.log_time, m.data.to_vec())
             })
             .collect();
-        let key = |m: scizor_mcap::records::MessageView<'_>| {
-            (m.channel_id(), m.sequence, m.log_time, m.data.to_vec())
-        };
-        let indexed: Vec<_> = file
-            .messages(&MessageFilter::all())
-            .map(|m| key(m.unwrap()))
-            .collect();
-        let linear: Vec<_> = file
-            .messages_linear(&MessageFilter::all())
-            .map(|m| key(m.unwrap()))
-            .collect();
+        let key = |m: scizor_mcap::records::MessageView<'_>| (m.channel_id(), m.sequence, m.log_time, m.data.to_vec());
+        let indexed: Vec<_> = file.messages(&MessageFilter::all()).map(|m| key(m.unwrap())).collect();
+        let linear: Vec<_> = file.messages_linear(&MessageFilter::all()).map(|m| key(m.unwrap())).collect();
         assert_eq!(indexed, reference, "{rel}");
         assert_eq!(linear, reference, "{rel}");
         assert_eq!(sum.message_count, reference.len() as u64, "{rel}");
@@ -662,12 +529,7 @@ fn real_files_indexed_and_linear_agree() {
             *per.entry(m.0).or_default() += 1;
         }
         for c in &sum.channels {
-            assert_eq!(
-                c.message_count,
-                per.get(&c.channel.id).copied().unwrap_or(0),
-                "{rel} channel {}",
-                c.channel.id
-            );
+            assert_eq!(c.message_count, per.get(&c.channel.id).copied().unwrap_or(0), "{rel} channel {}", c.channel.id);
         }
         // Every record is readable through records() as well.
         let n = file
@@ -693,10 +555,7 @@ fn rerun_file_summary() {
     assert_eq!(sum.message_count, 194);
     assert_eq!(sum.chunks.count, 2);
     assert_eq!(sum.chunks.compressions, vec![String::new()]);
-    assert_eq!(
-        sum.chunks.target_chunk_size,
-        Some(sum.chunks.uncompressed_sizes[0])
-    );
+    assert_eq!(sum.chunks.target_chunk_size, Some(sum.chunks.uncompressed_sizes[0]));
     let joint = file
         .topic_infos()
         .unwrap()
@@ -706,11 +565,7 @@ fn rerun_file_summary() {
         .sum::<u64>();
     assert_eq!(joint, 15);
     // Uncompressed chunks: message data borrows from the map.
-    let m = file
-        .messages(&MessageFilter::all())
-        .next()
-        .unwrap()
-        .unwrap();
+    let m = file.messages(&MessageFilter::all()).next().unwrap().unwrap();
     assert!(matches!(m.data, std::borrow::Cow::Borrowed(_)));
 }
 
@@ -722,8 +577,7 @@ fn damaged_summary_falls_back_to_linear() {
     let len = bytes.len();
     // summary_start is the first field of the Footer (29 bytes + 8 magic from the end).
     let footer = len - 8 - 29;
-    let summary_start =
-        u64::from_le_bytes(bytes[footer + 9..footer + 17].try_into().unwrap()) as usize;
+    let summary_start = u64::from_le_bytes(bytes[footer + 9..footer + 17].try_into().unwrap()) as usize;
     let victim = (summary_start + footer) / 2;
     bytes[victim] ^= 0x5a;
     let dir = tempfile::tempdir().unwrap();
@@ -737,9 +591,7 @@ fn damaged_summary_falls_back_to_linear() {
     assert_eq!(topic_counts(&file), topic_counts(&original));
     assert_eq!(
         file.messages(&MessageFilter::all().topic("AAA")).count(),
-        original
-            .messages(&MessageFilter::all().topic("AAA"))
-            .count()
+        original.messages(&MessageFilter::all().topic("AAA")).count()
     );
 }
 
@@ -749,11 +601,9 @@ fn damaged_summary_falls_back_to_linear() {
 fn written_files_all_compressions() {
     use mcap::records::{MessageHeader, Metadata};
     let dir = tempfile::tempdir().unwrap();
-    for (name, compression) in [
-        ("none", None),
-        ("zstd", Some(mcap::Compression::Zstd)),
-        ("lz4", Some(mcap::Compression::Lz4)),
-    ] {
+    for (name, compression) in
+        [("none", None), ("zstd", Some(mcap::Compression::Zstd)), ("lz4", Some(mcap::Compression::Lz4))]
+    {
         let p = dir.path().join(format!("{name}.mcap"));
         {
             let f = std::io::BufWriter::new(std::fs::File::create(&p).unwrap());
@@ -763,18 +613,10 @@ fn written_files_all_compressions() {
                 .profile("ros2")
                 .create(f)
                 .unwrap();
-            let schema = w
-                .add_schema("std_msgs/msg/String", "ros2msg", b"string data")
-                .unwrap();
-            let a = w
-                .add_channel(schema, "/a", "cdr", &BTreeMap::new())
-                .unwrap();
-            let b = w
-                .add_channel(schema, "/b", "cdr", &BTreeMap::new())
-                .unwrap();
-            let _empty = w
-                .add_channel(schema, "/empty", "cdr", &BTreeMap::new())
-                .unwrap();
+            let schema = w.add_schema("std_msgs/msg/String", "ros2msg", b"string data").unwrap();
+            let a = w.add_channel(schema, "/a", "cdr", &BTreeMap::new()).unwrap();
+            let b = w.add_channel(schema, "/b", "cdr", &BTreeMap::new()).unwrap();
+            let _empty = w.add_channel(schema, "/empty", "cdr", &BTreeMap::new()).unwrap();
             for i in 0..500u32 {
                 let ch = if i % 3 == 0 { b } else { a };
                 let payload = vec![(i % 251) as u8; 40];
@@ -807,37 +649,17 @@ fn written_files_all_compressions() {
         let file = McapFile::open(&p).unwrap();
         let sum = file.summary().unwrap();
         assert!(sum.indexed, "{name}: {:?}", sum.notes);
-        assert_eq!(
-            sum.chunks.compressions,
-            vec![if name == "none" {
-                String::new()
-            } else {
-                name.to_string()
-            }]
-        );
+        assert_eq!(sum.chunks.compressions, vec![if name == "none" { String::new() } else { name.to_string() }]);
         assert!(sum.chunks.count > 3, "{name}: {} chunks", sum.chunks.count);
         assert!(sum.chunks.target_chunk_size.unwrap() >= 4096, "{name}");
         assert_eq!(sum.profile, "ros2");
         assert_eq!(sum.attachments.len(), 1);
-        assert_eq!(
-            file.attachment_data(&sum.attachments[0]).unwrap(),
-            b"k: v\n"
-        );
+        assert_eq!(file.attachment_data(&sum.attachments[0]).unwrap(), b"k: v\n");
         assert_eq!(sum.metadata.len(), 1);
         let counts = topic_counts(&file);
-        assert_eq!(
-            counts,
-            [
-                ("/a".to_string(), 333),
-                ("/b".to_string(), 167),
-                ("/empty".to_string(), 0)
-            ]
-            .into()
-        );
+        assert_eq!(counts, [("/a".to_string(), 333), ("/b".to_string(), 167), ("/empty".to_string(), 0)].into());
         // [2000, 3000): log times 1000 + 10 i, i in 100..200; on /b: i % 3 == 0.
-        let f = MessageFilter::all()
-            .topic("/b")
-            .time_range(Some(2000), Some(3000));
+        let f = MessageFilter::all().topic("/b").time_range(Some(2000), Some(3000));
         let want = (100..200).filter(|i| i % 3 == 0).count();
         assert_eq!(file.messages(&f).count(), want, "{name}");
         assert_eq!(file.messages_linear(&f).count(), want, "{name}");
@@ -846,10 +668,7 @@ fn written_files_all_compressions() {
             assert_eq!(m.data.as_ref(), &vec![(m.sequence % 251) as u8; 40][..]);
         }
         // records(): all 500 messages inline, no Chunk / MessageIndex.
-        let n = file
-            .records()
-            .filter(|r| matches!(r.as_ref().unwrap().record, Record::Message { .. }))
-            .count();
+        let n = file.records().filter(|r| matches!(r.as_ref().unwrap().record, Record::Message { .. })).count();
         assert_eq!(n, 500, "{name}");
         // Linear summary agrees with the indexed one.
         let mut cut = std::fs::read(&p).unwrap();

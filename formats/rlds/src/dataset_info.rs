@@ -36,7 +36,9 @@ fn as_u64(value: &Value) -> Option<u64> {
 pub fn is_valid_version(version: &str) -> bool {
     let parts: Vec<_> = version.split('.').collect();
     parts.len() == 3
-        && parts.iter().all(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit()) && (p.len() == 1 || !p.starts_with('0')))
+        && parts
+            .iter()
+            .all(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit()) && (p.len() == 1 || !p.starts_with('0')))
 }
 
 impl DatasetInfoFile {
@@ -63,15 +65,15 @@ impl DatasetInfoFile {
         let mut splits = Vec::new();
         for split in raw_splits {
             let split_name = split.get("name").and_then(Value::as_str).ok_or("a split without `name`")?.to_string();
-            let lengths = split
-                .get("shardLengths")
-                .and_then(Value::as_array)
-                .ok_or_else(|| format!("split {split_name}: no `shardLengths` (TFDS cannot read a split without them)"))?;
+            let lengths = split.get("shardLengths").and_then(Value::as_array).ok_or_else(|| {
+                format!("split {split_name}: no `shardLengths` (TFDS cannot read a split without them)")
+            })?;
             let shard_lengths = lengths
                 .iter()
                 .map(|v| as_u64(v).ok_or_else(|| format!("split {split_name}: bad shard length {v}")))
                 .collect::<Result<Vec<_>, _>>()?;
-            let template = split.get("filepathTemplate").and_then(Value::as_str).unwrap_or(DEFAULT_TEMPLATE).to_string();
+            let template =
+                split.get("filepathTemplate").and_then(Value::as_str).unwrap_or(DEFAULT_TEMPLATE).to_string();
             let num_bytes = split.get("numBytes").and_then(as_u64);
             splits.push(SplitInfo { name: split_name, shard_lengths, num_bytes, template });
         }
@@ -84,7 +86,13 @@ impl DatasetInfoFile {
             "name": name, "version": version, "fileFormat": "tfrecord",
             "description": description, "splits": [],
         });
-        DatasetInfoFile { name: name.into(), version: version.into(), file_format: "tfrecord".into(), splits: Vec::new(), json }
+        DatasetInfoFile {
+            name: name.into(),
+            version: version.into(),
+            file_format: "tfrecord".into(),
+            splits: Vec::new(),
+            json,
+        }
     }
 
     /// The JSON with the given name and splits, keys sorted and int64 as strings like TFDS's
@@ -130,7 +138,14 @@ fn sorted_keys(value: Value) -> Value {
 }
 
 /// The file name of shard `index` of `count` (tensorflow_datasets/core/naming.py).
-pub fn shard_file_name(template: &str, dataset: &str, split: &str, file_format: &str, index: usize, count: usize) -> String {
+pub fn shard_file_name(
+    template: &str,
+    dataset: &str,
+    split: &str,
+    file_format: &str,
+    index: usize,
+    count: usize,
+) -> String {
     let width = count.to_string().len().max(5);
     template
         .replace("{DATASET}", dataset)
@@ -156,7 +171,14 @@ mod tests {
             "x-val.tfrecord-000007-of-123456"
         );
         assert_eq!(
-            shard_file_name("{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_INDEX}", "language_table", "train", "tfrecord", 0, 1),
+            shard_file_name(
+                "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_INDEX}",
+                "language_table",
+                "train",
+                "tfrecord",
+                0,
+                1
+            ),
             "language_table-train.tfrecord-00000"
         );
     }
@@ -167,7 +189,8 @@ mod tests {
         assert!(!is_valid_version("1.0"));
         assert!(!is_valid_version("01.0.0"));
         assert!(DatasetInfoFile::parse(r#"{"name": "a", "splits": []}"#).unwrap_err().contains("version"));
-        let err = DatasetInfoFile::parse(r#"{"name": "a", "version": "1.0.0", "splits": [{"name": "train"}]}"#).unwrap_err();
+        let err =
+            DatasetInfoFile::parse(r#"{"name": "a", "version": "1.0.0", "splits": [{"name": "train"}]}"#).unwrap_err();
         assert!(err.contains("shardLengths"), "{err}");
     }
 

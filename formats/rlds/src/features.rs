@@ -80,9 +80,17 @@ pub fn tf_dtype_name(dtype: DType) -> &'static str {
 #[derive(Clone, Debug, PartialEq)]
 pub enum LeafKind {
     /// Numbers (Tensor, Scalar, ClassLabel) or strings (a string Tensor).
-    Tensor { dtype: TfType, shape: Vec<Option<usize>>, encoding: Encoding },
+    Tensor {
+        dtype: TfType,
+        shape: Vec<Option<usize>>,
+        encoding: Encoding,
+    },
     /// One encoded image per value, passed through as stored.
-    Image { shape: Vec<Option<usize>>, dtype: TfType, format: Option<String> },
+    Image {
+        shape: Vec<Option<usize>>,
+        dtype: TfType,
+        format: Option<String>,
+    },
     Text,
 }
 
@@ -166,7 +174,8 @@ impl FeatureTree {
     /// The key an episode's length is counted from: a fixed-shape step feature, scalars first.
     pub fn length_key(&self) -> Option<&Leaf> {
         let counting = || self.step_leaves().filter(|l| l.counts_steps());
-        let scalar = |l: &&Leaf| matches!(&l.kind, LeafKind::Tensor { shape, encoding: Encoding::None, .. } if shape.is_empty());
+        let scalar =
+            |l: &&Leaf| matches!(&l.kind, LeafKind::Tensor { shape, encoding: Encoding::None, .. } if shape.is_empty());
         counting().find(scalar).or_else(|| counting().next())
     }
 
@@ -220,11 +229,7 @@ fn dict_features_mut(value: &mut Value) -> Option<&mut Map<String, Value>> {
 }
 
 fn class_of(value: &Value) -> &str {
-    value
-        .get("pythonClassName")
-        .and_then(Value::as_str)
-        .map(|c| c.rsplit('.').next().unwrap_or(c))
-        .unwrap_or("")
+    value.get("pythonClassName").and_then(Value::as_str).map(|c| c.rsplit('.').next().unwrap_or(c)).unwrap_or("")
 }
 
 /// Accepts camelCase (as TFDS writes) and snake_case (as it also reads).
@@ -258,7 +263,13 @@ fn walk(value: &Value, path: &str, per_step: bool, sequences: usize, out: &mut V
     let join = |name: &str| if path.is_empty() { name.to_string() } else { format!("{path}/{name}") };
     let description = value.get("description").and_then(Value::as_str).map(str::to_string);
     let mut leaf = |kind: LeafKind| {
-        out.push(Leaf { key: path.to_string(), per_step, extra_sequences: sequences, kind, description: description.clone() });
+        out.push(Leaf {
+            key: path.to_string(),
+            per_step,
+            extra_sequences: sequences,
+            kind,
+            description: description.clone(),
+        });
     };
     if let Some(dict) = field(value, "featuresDict", "features_dict") {
         let features = dict

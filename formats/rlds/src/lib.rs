@@ -17,7 +17,9 @@ use std::path::Path;
 
 use scizor_episode::{Driver, DriverError, OpenOptions, Probe, Sink, SinkOptions, Source, Violation};
 
-pub use sink::{rlds_step_name, RldsSink, DEFAULT_SHARD_BYTES, IS_SAMPLE, RUN_SETTINGS_FILE, SOURCE_END, SOURCE_ID, SOURCE_START};
+pub use sink::{
+    rlds_step_name, RldsSink, DEFAULT_SHARD_BYTES, IS_SAMPLE, RUN_SETTINGS_FILE, SOURCE_END, SOURCE_ID, SOURCE_START,
+};
 pub use source::{resolve_version_dir, EpisodeLocation, RldsSource, DATASET_INFO_FILE, FEATURES_FILE, UNIFIED_ACTION};
 
 pub struct RldsDriver;
@@ -35,7 +37,8 @@ impl Driver for RldsDriver {
         if !path.is_dir() {
             return Probe::No;
         }
-        let looks_like_version = |dir: &Path| dir.join(FEATURES_FILE).is_file() || dir.join(DATASET_INFO_FILE).is_file();
+        let looks_like_version =
+            |dir: &Path| dir.join(FEATURES_FILE).is_file() || dir.join(DATASET_INFO_FILE).is_file();
         if looks_like_version(path) || source::version_dirs(path).iter().any(|d| looks_like_version(d)) {
             Probe::Yes
         } else {

@@ -30,22 +30,9 @@ const OXE_TOML: &str = include_str!("../profiles/oxe.toml");
 const MIXTURES_TOML: &str = include_str!("../profiles/mixtures.toml");
 
 /// Action encodings of Octo's `ActionEncoding` (`octo/data/oxe/oxe_dataset_configs.py`).
-const ACTION_ENCODINGS: &[&str] = &[
-    "EEF_POS",
-    "JOINT_POS",
-    "JOINT_POS_BIMANUAL",
-    "NAV_2D",
-    "JOINT_POS_BIMANUAL_NAV",
-];
+const ACTION_ENCODINGS: &[&str] = &["EEF_POS", "JOINT_POS", "JOINT_POS_BIMANUAL", "NAV_2D", "JOINT_POS_BIMANUAL_NAV"];
 /// Proprio encodings of Octo's `ProprioEncoding`.
-const PROPRIO_ENCODINGS: &[&str] = &[
-    "NONE",
-    "POS_EULER",
-    "POS_QUAT",
-    "JOINT",
-    "JOINT_BIMANUAL",
-    "POS_NAV",
-];
+const PROPRIO_ENCODINGS: &[&str] = &["NONE", "POS_EULER", "POS_QUAT", "JOINT", "JOINT_BIMANUAL", "POS_NAV"];
 
 /// Width of the unified action: xyz delta, roll/pitch/yaw delta, absolute gripper.
 pub const EEF_WIDTH: usize = 7;
@@ -128,10 +115,7 @@ pub enum Select {
     /// Every column.
     All,
     /// `a[start:end]`; negative counts from the end, out-of-range bounds clamp as in Python.
-    Range {
-        start: Option<i64>,
-        end: Option<i64>,
-    },
+    Range { start: Option<i64>, end: Option<i64> },
     /// `a[i:i+1]`; negative counts from the end; out of range is an error.
     Index(i64),
 }
@@ -186,11 +170,7 @@ pub enum ProfileError {
     #[error("OXE profile {dataset}: step feature `{key}` is missing")]
     MissingKey { dataset: String, key: String },
     #[error("OXE profile {dataset}: step feature `{key}` is misshaped: {detail}")]
-    Misshaped {
-        dataset: String,
-        key: String,
-        detail: String,
-    },
+    Misshaped { dataset: String, key: String, detail: String },
     #[error("OXE profile {dataset}: the action parts give {width} values per step, not 7")]
     ActionWidth { dataset: String, width: usize },
 }
@@ -202,9 +182,7 @@ pub enum ProfileError {
 /// Every profile of `profiles/oxe.toml`, in file order.
 pub fn profiles() -> &'static [OxeProfile] {
     static PROFILES: OnceLock<Vec<OxeProfile>> = OnceLock::new();
-    PROFILES.get_or_init(|| {
-        parse_profiles(OXE_TOML).unwrap_or_else(|e| panic!("profiles/oxe.toml: {e}"))
-    })
+    PROFILES.get_or_init(|| parse_profiles(OXE_TOML).unwrap_or_else(|e| panic!("profiles/oxe.toml: {e}")))
 }
 
 /// The profile of a TFDS dataset name (exact, as Octo looks them up).
@@ -214,9 +192,7 @@ pub fn profile(name: &str) -> Option<&'static OxeProfile> {
 
 fn mixture_defs() -> &'static [MixtureDef] {
     static MIXTURES: OnceLock<Vec<MixtureDef>> = OnceLock::new();
-    MIXTURES.get_or_init(|| {
-        parse_mixtures(MIXTURES_TOML).unwrap_or_else(|e| panic!("profiles/mixtures.toml: {e}"))
-    })
+    MIXTURES.get_or_init(|| parse_mixtures(MIXTURES_TOML).unwrap_or_else(|e| panic!("profiles/mixtures.toml: {e}")))
 }
 
 /// Canonical mixture names, in file order (aliases not included).
@@ -232,32 +208,18 @@ pub fn mixture(name: &str) -> Option<Mixture> {
     let def = find_mixture(defs, name)?;
     let mut weights: Vec<(String, f64)> = Vec::new();
     expand_mixture(defs, def, &mut weights, 0);
-    Some(Mixture {
-        name: def.name.clone(),
-        weights,
-    })
+    Some(Mixture { name: def.name.clone(), weights })
 }
 
 fn find_mixture<'a>(defs: &'a [MixtureDef], name: &str) -> Option<&'a MixtureDef> {
     let wanted = name.trim().to_ascii_lowercase();
-    defs.iter().find(|m| {
-        m.name.to_ascii_lowercase() == wanted
-            || m.aliases.iter().any(|a| a.to_ascii_lowercase() == wanted)
-    })
+    defs.iter()
+        .find(|m| m.name.to_ascii_lowercase() == wanted || m.aliases.iter().any(|a| a.to_ascii_lowercase() == wanted))
 }
 
-fn expand_mixture(
-    defs: &[MixtureDef],
-    def: &MixtureDef,
-    out: &mut Vec<(String, f64)>,
-    depth: usize,
-) {
+fn expand_mixture(defs: &[MixtureDef], def: &MixtureDef, out: &mut Vec<(String, f64)>, depth: usize) {
     // parse_mixtures rejects cycles; the depth bound only guards against a logic error.
-    assert!(
-        depth < 16,
-        "mixture `extends` nests too deep at {}",
-        def.name
-    );
+    assert!(depth < 16, "mixture `extends` nests too deep at {}", def.name);
     if let Some(base) = &def.extends {
         let base = find_mixture(defs, base).expect("checked by parse_mixtures");
         expand_mixture(defs, base, out, depth + 1);
@@ -290,11 +252,7 @@ impl OxeProfile {
     /// per-step width (1 for scalars, booleans as 0/1), or `None` when the episode lacks it.
     /// The whole episode is needed at once because `binarize`, `rel2abs` and the state relabel
     /// look at neighbouring steps.
-    pub fn eef_action(
-        &self,
-        len: usize,
-        column: &dyn Fn(&str) -> Option<Column>,
-    ) -> Result<Vec<f64>, ProfileError> {
+    pub fn eef_action(&self, len: usize, column: &dyn Fn(&str) -> Option<Column>) -> Result<Vec<f64>, ProfileError> {
         if !self.can_unify() {
             return Err(ProfileError::NotUnifiable {
                 dataset: self.name.clone(),
@@ -304,10 +262,7 @@ impl OxeProfile {
         let mut cache = Vec::new();
         let (mut out, width) = self.assemble(&self.action, len, column, &mut cache)?;
         if width != EEF_WIDTH {
-            return Err(ProfileError::ActionWidth {
-                dataset: self.name.clone(),
-                width,
-            });
+            return Err(ProfileError::ActionWidth { dataset: self.name.clone(), width });
         }
         if let Some(key) = &self.relabel_from_state {
             let (state, sw) = self.fetch(key, len, column, &mut cache)?;
@@ -339,8 +294,7 @@ impl OxeProfile {
             return Ok(None);
         }
         let mut cache = Vec::new();
-        self.assemble(&self.proprio, len, column, &mut cache)
-            .map(Some)
+        self.assemble(&self.proprio, len, column, &mut cache).map(Some)
     }
 
     /// Concatenates the parts' per-step blocks into one row-major matrix.
@@ -404,10 +358,7 @@ impl OxeProfile {
             if w != 4 {
                 return Err(self.misshaped(key, format!("quat_to_euler on {w} columns, needs 4")));
             }
-            block = block
-                .chunks_exact(4)
-                .flat_map(|q| quat_to_euler([q[0], q[1], q[2], q[3]]))
-                .collect();
+            block = block.chunks_exact(4).flat_map(|q| quat_to_euler([q[0], q[1], q[2], q[3]])).collect();
             w = 3;
         }
         if let Some(g) = take.gripper {
@@ -430,26 +381,17 @@ impl OxeProfile {
         if let Some((_, c)) = cache.iter().find(|(k, _)| k == key) {
             return Ok(c.clone());
         }
-        let (values, width) = column(key).ok_or_else(|| ProfileError::MissingKey {
-            dataset: self.name.clone(),
-            key: key.to_string(),
-        })?;
+        let (values, width) =
+            column(key).ok_or_else(|| ProfileError::MissingKey { dataset: self.name.clone(), key: key.to_string() })?;
         if values.len() != len * width {
-            return Err(self.misshaped(
-                key,
-                format!("{} values for {len} steps of width {width}", values.len()),
-            ));
+            return Err(self.misshaped(key, format!("{} values for {len} steps of width {width}", values.len())));
         }
         cache.push((key.to_string(), (values.clone(), width)));
         Ok((values, width))
     }
 
     fn misshaped(&self, key: &str, detail: String) -> ProfileError {
-        ProfileError::Misshaped {
-            dataset: self.name.clone(),
-            key: key.to_string(),
-            detail,
-        }
+        ProfileError::Misshaped { dataset: self.name.clone(), key: key.to_string(), detail }
     }
 }
 
@@ -561,11 +503,7 @@ pub fn quat_to_euler(q: [f64; 4]) -> [f64; 3] {
     if (r20.abs() - 1.0).abs() < 1e-6 {
         let s = nonzero_sign(r20);
         let r02 = r02 + nonzero_sign(r02) * eps;
-        [
-            (-s * r01).atan2(-s * r02),
-            -s * std::f64::consts::FRAC_PI_2,
-            0.0,
-        ]
+        [(-s * r01).atan2(-s * r02), -s * std::f64::consts::FRAC_PI_2, 0.0]
     } else {
         let pitch = -r20.asin();
         let s = nonzero_sign(pitch.cos());
@@ -635,9 +573,7 @@ impl RawPart {
         match (self.take, self.zeros, self.ones) {
             (Some(key), None, None) => {
                 if key.is_empty() || key.starts_with("steps/") || key.starts_with('/') {
-                    return Err(format!(
-                        "take = {key:?}: a step feature path without `steps/`"
-                    ));
+                    return Err(format!("take = {key:?}: a step feature path without `steps/`"));
                 }
                 let select = match (self.index, self.start, self.end) {
                     (Some(_), Some(_), _) | (Some(_), _, Some(_)) => {
@@ -685,16 +621,10 @@ fn parse_profiles(text: &str) -> Result<Vec<OxeProfile>, String> {
             return Err(ctx("listed twice".into()));
         }
         if !ACTION_ENCODINGS.contains(&raw.action_encoding.as_str()) {
-            return Err(ctx(format!(
-                "unknown action_encoding {:?}",
-                raw.action_encoding
-            )));
+            return Err(ctx(format!("unknown action_encoding {:?}", raw.action_encoding)));
         }
         if !PROPRIO_ENCODINGS.contains(&raw.proprio_encoding.as_str()) {
-            return Err(ctx(format!(
-                "unknown proprio_encoding {:?}",
-                raw.proprio_encoding
-            )));
+            return Err(ctx(format!("unknown proprio_encoding {:?}", raw.proprio_encoding)));
         }
         if matches!(raw.control_hz, Some(hz) if !(hz > 0.0 && hz.is_finite())) {
             return Err(ctx("control_hz must be positive".into()));
@@ -703,9 +633,7 @@ fn parse_profiles(text: &str) -> Result<Vec<OxeProfile>, String> {
             return Err(ctx("octo_subsample must be at least 1".into()));
         }
         if raw.action_encoding != "EEF_POS" && !raw.action.is_empty() {
-            return Err(ctx(
-                "action parts describe the 7-DoF EEF action; use [] here".into(),
-            ));
+            return Err(ctx("action parts describe the 7-DoF EEF action; use [] here".into()));
         }
         if raw.relabel_from_state.is_some() && raw.action.is_empty() {
             return Err(ctx("relabel_from_state without action parts".into()));
@@ -713,25 +641,10 @@ fn parse_profiles(text: &str) -> Result<Vec<OxeProfile>, String> {
         if (raw.language_blanked || raw.language_codepoints) && raw.language_key.is_none() {
             return Err(ctx("language flags without language_key".into()));
         }
-        let action = raw
-            .action
-            .into_iter()
-            .map(RawPart::into_part)
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(ctx)?;
-        let proprio = raw
-            .proprio
-            .into_iter()
-            .map(RawPart::into_part)
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(ctx)?;
-        if proprio
-            .iter()
-            .any(|p| matches!(p, ActionPart::Take(t) if t.gripper.is_some()))
-        {
-            return Err(ctx(
-                "gripper modifiers belong to the action, not proprio".into()
-            ));
+        let action = raw.action.into_iter().map(RawPart::into_part).collect::<Result<Vec<_>, _>>().map_err(ctx)?;
+        let proprio = raw.proprio.into_iter().map(RawPart::into_part).collect::<Result<Vec<_>, _>>().map_err(ctx)?;
+        if proprio.iter().any(|p| matches!(p, ActionPart::Take(t) if t.gripper.is_some())) {
+            return Err(ctx("gripper modifiers belong to the action, not proprio".into()));
         }
         out.push(OxeProfile {
             name,
@@ -785,10 +698,7 @@ fn parse_mixtures(text: &str) -> Result<Vec<MixtureDef>, String> {
             seen.push(n);
         }
         if let Some((d, w)) = m.members.iter().find(|(_, w)| !(*w > 0.0 && w.is_finite())) {
-            return Err(format!(
-                "mixture {}: weight {w} of {d} must be positive",
-                m.name
-            ));
+            return Err(format!("mixture {}: weight {w} of {d} must be positive", m.name));
         }
     }
     for m in &defs {
@@ -799,8 +709,7 @@ fn parse_mixtures(text: &str) -> Result<Vec<MixtureDef>, String> {
             if step >= defs.len() {
                 return Err(format!("mixture {}: `extends` cycle", m.name));
             }
-            cur = find_mixture(&defs, base)
-                .ok_or_else(|| format!("mixture {}: extends unknown {base:?}", cur.name))?;
+            cur = find_mixture(&defs, base).ok_or_else(|| format!("mixture {}: extends unknown {base:?}", cur.name))?;
         }
     }
     Ok(defs)
@@ -847,20 +756,15 @@ mod tests {
 
     /// Builds a `column` closure over a fixed map.
     fn columns(cols: Vec<(&str, Vec<f64>, usize)>) -> impl Fn(&str) -> Option<(Vec<f64>, usize)> {
-        let map: HashMap<String, (Vec<f64>, usize)> = cols
-            .into_iter()
-            .map(|(k, v, w)| (k.to_string(), (v, w)))
-            .collect();
+        let map: HashMap<String, (Vec<f64>, usize)> =
+            cols.into_iter().map(|(k, v, w)| (k.to_string(), (v, w))).collect();
         move |k: &str| map.get(k).cloned()
     }
 
     fn assert_close(got: &[f64], want: &[f64]) {
         assert_eq!(got.len(), want.len(), "got {got:?}, want {want:?}");
         for (i, (g, w)) in got.iter().zip(want).enumerate() {
-            assert!(
-                (g - w).abs() < 1e-9,
-                "element {i}: got {g}, want {w} ({got:?})"
-            );
+            assert!((g - w).abs() < 1e-9, "element {i}: got {g}, want {w} ({got:?})");
         }
     }
 
@@ -888,18 +792,10 @@ mod tests {
         for name in MAGIC_SOUP {
             let p = profile(name).unwrap_or_else(|| panic!("no profile for {name}"));
             assert!(p.can_unify(), "{name} cannot be unified");
-            assert!(
-                p.image_primary.is_some() || p.image_wrist.is_some(),
-                "{name} has no camera"
-            );
+            assert!(p.image_primary.is_some() || p.image_wrist.is_some(), "{name} has no camera");
             assert!(p.language_key.is_some(), "{name} has no language key");
         }
-        let soup: Vec<String> = mixture("oxe_magic_soup")
-            .unwrap()
-            .weights
-            .into_iter()
-            .map(|(d, _)| d)
-            .collect();
+        let soup: Vec<String> = mixture("oxe_magic_soup").unwrap().weights.into_iter().map(|(d, _)| d).collect();
         assert_eq!(soup, MAGIC_SOUP);
     }
 
@@ -908,10 +804,7 @@ mod tests {
         let f = profile("fractal20220817_data").unwrap();
         assert_eq!(f.control_hz, Some(3.0));
         assert_eq!(f.image_primary.as_deref(), Some("image"));
-        assert_eq!(
-            f.language_key.as_deref(),
-            Some("observation/natural_language_instruction")
-        );
+        assert_eq!(f.language_key.as_deref(), Some("observation/natural_language_instruction"));
         assert!(!f.language_blanked);
         let k = profile("kuka").unwrap();
         assert!(k.language_blanked);
@@ -919,36 +812,16 @@ mod tests {
         assert_eq!(t.depth_wrist.as_deref(), Some("depth_gripper"));
         let lt = profile("language_table").unwrap();
         assert!(lt.language_codepoints);
-        assert_eq!(
-            profile("asu_table_top_converted_externally_to_rlds")
-                .unwrap()
-                .control_hz,
-            Some(12.5)
-        );
-        assert_eq!(
-            profile("stanford_mask_vit_converted_externally_to_rlds")
-                .unwrap()
-                .control_hz,
-            None
-        );
-        assert_eq!(
-            profile("aloha_static_dataset").unwrap().octo_subsample,
-            Some(5)
-        );
+        assert_eq!(profile("asu_table_top_converted_externally_to_rlds").unwrap().control_hz, Some(12.5));
+        assert_eq!(profile("stanford_mask_vit_converted_externally_to_rlds").unwrap().control_hz, None);
+        assert_eq!(profile("aloha_static_dataset").unwrap().octo_subsample, Some(5));
         assert!(profile("not_a_dataset").is_none());
     }
 
     #[test]
     fn oxe_every_mixture_member_resolves_to_a_profile() {
         let names = mixture_names();
-        for n in [
-            "bridge",
-            "rt1",
-            "rtx",
-            "rtx_franka",
-            "oxe_magic_soup",
-            "oxe_flex_act_soup",
-        ] {
+        for n in ["bridge", "rt1", "rtx", "rtx_franka", "oxe_magic_soup", "oxe_flex_act_soup"] {
             assert!(names.contains(&n), "missing mixture {n}");
         }
         for n in names {
@@ -967,14 +840,8 @@ mod tests {
         assert_eq!(mixture("magic_soup").unwrap().name, "oxe_magic_soup");
         assert_eq!(mixture("rt-x").unwrap().name, "rtx");
         assert_eq!(mixture("RT-1").unwrap().name, "rt1");
-        assert_eq!(
-            mixture("rt1").unwrap().weights,
-            vec![("fractal20220817_data".to_string(), 1.0)]
-        );
-        assert_eq!(
-            mixture("bridge").unwrap().weights,
-            vec![("bridge_dataset".to_string(), 1.0)]
-        );
+        assert_eq!(mixture("rt1").unwrap().weights, vec![("fractal20220817_data".to_string(), 1.0)]);
+        assert_eq!(mixture("bridge").unwrap().weights, vec![("bridge_dataset".to_string(), 1.0)]);
         assert!(mixture("soup").is_none());
     }
 
@@ -988,10 +855,7 @@ mod tests {
         assert!((sum - 30.77497585143).abs() < 1e-9, "sum {sum}");
         let w = |d: &str| m.weights.iter().find(|(n, _)| n == d).unwrap().1;
         assert_eq!(w("fractal20220817_data"), 0.54087122203);
-        assert_eq!(
-            w("nyu_franka_play_dataset_converted_externally_to_rlds"),
-            3.0
-        );
+        assert_eq!(w("nyu_franka_play_dataset_converted_externally_to_rlds"), 3.0);
     }
 
     #[test]
@@ -1002,10 +866,7 @@ mod tests {
         let w = |d: &str| m.weights.iter().find(|(n, _)| n == d).unwrap().1;
         assert_eq!(w("taco_play"), 2.0);
         assert_eq!(w("berkeley_cable_routing"), 3.0);
-        assert_eq!(
-            w("cmu_franka_exploration_dataset_converted_externally_to_rlds"),
-            5.0
-        );
+        assert_eq!(w("cmu_franka_exploration_dataset_converted_externally_to_rlds"), 5.0);
         assert_eq!(m.weights[0].0, "fractal20220817_data");
         let flex = mixture("oxe_flex_act_soup").unwrap();
         assert_eq!(flex.weights.len(), 32);
@@ -1022,10 +883,7 @@ mod tests {
         );
         // thresholds are strict: 0.95 and 0.05 are intermediate and take the next decided
         // value (0.96 -> 1), so only the final 0.04 is closed
-        assert_close(
-            &binarize_gripper(&[0.95, 0.05, 0.96, 0.04]),
-            &[1.0, 1.0, 1.0, 0.0],
-        );
+        assert_close(&binarize_gripper(&[0.95, 0.05, 0.96, 0.04]), &[1.0, 1.0, 1.0, 0.0]);
         // trailing intermediates take the last raw value (Octo's carry starts at actions[-1])
         assert_close(&binarize_gripper(&[0.0, 0.6, 0.7]), &[0.0, 0.7, 0.7]);
         assert!(binarize_gripper(&[]).is_empty());
@@ -1034,20 +892,11 @@ mod tests {
     #[test]
     fn oxe_rel2abs_by_hand() {
         // close at 2, open at 5: open before the first close
-        assert_close(
-            &rel2abs_gripper(&[0.0, 0.0, 1.0, 0.0, 0.0, -1.0, 0.0]),
-            &[1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0],
-        );
+        assert_close(&rel2abs_gripper(&[0.0, 0.0, 1.0, 0.0, 0.0, -1.0, 0.0]), &[1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0]);
         // first command is "open": closed before it
-        assert_close(
-            &rel2abs_gripper(&[0.0, 0.0, -1.0, 0.0]),
-            &[0.0, 0.0, 1.0, 1.0],
-        );
+        assert_close(&rel2abs_gripper(&[0.0, 0.0, -1.0, 0.0]), &[0.0, 0.0, 1.0, 1.0]);
         // |a| <= 0.1 is no command; 0.5 closes
-        assert_close(
-            &rel2abs_gripper(&[0.05, -0.1, 0.5, 0.1]),
-            &[1.0, 1.0, 0.0, 0.0],
-        );
+        assert_close(&rel2abs_gripper(&[0.05, -0.1, 0.5, 0.1]), &[1.0, 1.0, 0.0, 0.0]);
         // no grasp at all: open throughout
         assert_close(&rel2abs_gripper(&[0.0, 0.05, -0.1]), &[1.0, 1.0, 1.0]);
         assert!(rel2abs_gripper(&[]).is_empty());
@@ -1092,16 +941,8 @@ mod tests {
     fn oxe_fractal_dict_action() {
         let p = profile("fractal20220817_data").unwrap();
         let col = columns(vec![
-            (
-                "action/world_vector",
-                vec![0.1, 0.2, 0.3, -0.1, -0.2, -0.3],
-                3,
-            ),
-            (
-                "action/rotation_delta",
-                vec![0.01, 0.02, 0.03, 0.04, 0.05, 0.06],
-                3,
-            ),
+            ("action/world_vector", vec![0.1, 0.2, 0.3, -0.1, -0.2, -0.3], 3),
+            ("action/rotation_delta", vec![0.01, 0.02, 0.03, 0.04, 0.05, 0.06], 3),
             ("action/gripper_closedness_action", vec![0.0, 1.0], 1),
         ]);
         let got = p.eef_action(2, &col).unwrap();
@@ -1114,11 +955,7 @@ mod tests {
         );
         // proprio: base_pose_tool_reached (7) + gripper_closed (1)
         let col = columns(vec![
-            (
-                "observation/base_pose_tool_reached",
-                (0..14).map(f64::from).collect(),
-                7,
-            ),
+            ("observation/base_pose_tool_reached", (0..14).map(f64::from).collect(), 7),
             ("observation/gripper_closed", vec![0.0, 1.0], 1),
         ]);
         let (v, w) = p.proprio_values(2, &col).unwrap().unwrap();
@@ -1137,22 +974,14 @@ mod tests {
 
         // language_table: 2-D action, 4 zeros, gripper always open
         let p = profile("language_table").unwrap();
-        let got = p
-            .eef_action(1, &columns(vec![("action", vec![0.3, -0.4], 2)]))
-            .unwrap();
+        let got = p.eef_action(1, &columns(vec![("action", vec![0.3, -0.4], 2)])).unwrap();
         assert_close(&got, &[0.3, -0.4, 0.0, 0.0, 0.0, 0.0, 1.0]);
 
         // berkeley_fanuc: 6-wide action, gripper = 1 - state[6]
         let p = profile("berkeley_fanuc_manipulation").unwrap();
         let state = vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 5.0];
-        let col = columns(vec![
-            ("action", vec![1.0; 6], 6),
-            ("observation/state", state, 8),
-        ]);
-        assert_close(
-            &p.eef_action(1, &col).unwrap(),
-            &[1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.0],
-        );
+        let col = columns(vec![("action", vec![1.0; 6], 6), ("observation/state", state, 8)]);
+        assert_close(&p.eef_action(1, &col).unwrap(), &[1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.0]);
 
         // cmu_stretch: a[:-1]
         let p = profile("cmu_stretch").unwrap();
@@ -1167,10 +996,7 @@ mod tests {
             ("action/rotation_delta", vec![0.0; 3], 3),
             ("action/open_gripper", vec![1.0], 1),
         ]);
-        assert_close(
-            &p.eef_action(1, &col).unwrap(),
-            &[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
-        );
+        assert_close(&p.eef_action(1, &col).unwrap(), &[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
     }
 
     #[test]
@@ -1199,18 +1025,9 @@ mod tests {
     fn oxe_quat_to_euler_known_rotations() {
         assert_close(&quat_to_euler([0.0, 0.0, 0.0, 1.0]), &[0.0, 0.0, 0.0]);
         let h = 0.15_f64; // half of 0.3 rad
-        assert_close(
-            &quat_to_euler([h.sin(), 0.0, 0.0, h.cos()]),
-            &[0.3, 0.0, 0.0],
-        );
-        assert_close(
-            &quat_to_euler([0.0, h.sin(), 0.0, h.cos()]),
-            &[0.0, 0.3, 0.0],
-        );
-        assert_close(
-            &quat_to_euler([0.0, 0.0, h.sin(), h.cos()]),
-            &[0.0, 0.0, 0.3],
-        );
+        assert_close(&quat_to_euler([h.sin(), 0.0, 0.0, h.cos()]), &[0.3, 0.0, 0.0]);
+        assert_close(&quat_to_euler([0.0, h.sin(), 0.0, h.cos()]), &[0.0, 0.3, 0.0]);
+        assert_close(&quat_to_euler([0.0, 0.0, h.sin(), h.cos()]), &[0.0, 0.0, 0.3]);
         // extrinsic XYZ: q = qz(yaw) * qy(pitch) * qx(roll)
         let (r, pch, y) = (0.1_f64, -0.2_f64, 0.3_f64);
         let qx = [(r / 2.0).sin(), 0.0, 0.0, (r / 2.0).cos()];
@@ -1223,10 +1040,7 @@ mod tests {
         // gimbal lock: pitch +90 degrees; yaw folded into roll, yaw = 0
         let s = FRAC_PI_4.sin();
         assert_close(&quat_to_euler([0.0, s, 0.0, s]), &[0.0, FRAC_PI_2, 0.0]);
-        let g = quat_to_euler(qmul(
-            [0.0, s, 0.0, s],
-            [(0.2_f64).sin(), 0.0, 0.0, (0.2_f64).cos()],
-        ));
+        let g = quat_to_euler(qmul([0.0, s, 0.0, s], [(0.2_f64).sin(), 0.0, 0.0, (0.2_f64).cos()]));
         assert_close(&g, &[0.4, FRAC_PI_2, 0.0]);
     }
 
@@ -1237,10 +1051,7 @@ mod tests {
         let e = p.eef_action(1, &col).unwrap_err();
         assert_eq!(
             e,
-            ProfileError::MissingKey {
-                dataset: "fractal20220817_data".into(),
-                key: "action/rotation_delta".into()
-            }
+            ProfileError::MissingKey { dataset: "fractal20220817_data".into(), key: "action/rotation_delta".into() }
         );
         assert!(e.to_string().contains("fractal20220817_data"));
         assert!(e.to_string().contains("action/rotation_delta"));
@@ -1261,20 +1072,12 @@ mod tests {
 
         // an "as stored" action of the wrong width
         let p = profile("maniskill_dataset_converted_externally_to_rlds").unwrap();
-        let e = p
-            .eef_action(1, &columns(vec![("action", vec![0.0; 6], 6)]))
-            .unwrap_err();
-        assert!(
-            matches!(e, ProfileError::ActionWidth { width: 6, .. }),
-            "{e}"
-        );
+        let e = p.eef_action(1, &columns(vec![("action", vec![0.0; 6], 6)])).unwrap_err();
+        assert!(matches!(e, ProfileError::ActionWidth { width: 6, .. }), "{e}");
 
         // index out of range
         let p = profile("iamlab_cmu_pickup_insert_converted_externally_to_rlds").unwrap();
-        let e = p.eef_action(
-            1,
-            &columns(vec![("action", vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], 7)]),
-        );
+        let e = p.eef_action(1, &columns(vec![("action", vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], 7)]));
         assert!(matches!(e, Err(ProfileError::Misshaped { .. })), "{e:?}");
 
         // JOINT_POS datasets refuse
@@ -1297,10 +1100,7 @@ mod tests {
             "action = [{ zeros = 0 }]\n",
             "action = []\ncolour = 1\n",
         ] {
-            assert!(
-                parse_profiles(&format!("{base}{bad}")).is_err(),
-                "accepted: {bad}"
-            );
+            assert!(parse_profiles(&format!("{base}{bad}")).is_err(), "accepted: {bad}");
         }
         let joint = base.replace("EEF_POS", "JOINT_POS");
         assert!(parse_profiles(&format!("{joint}action = [{{ take = \"action\" }}]\n")).is_err());

@@ -40,14 +40,20 @@ pub fn read(dir: &Path) -> Result<Option<ReferenceScores>, DriverError> {
     let bytes = std::fs::read(&scores_path).map_err(|e| DriverError::new(&scores_path, format!("cannot read: {e}")))?;
     let scores = read_npy(&bytes).map_err(|m| DriverError::new(&scores_path, m))?;
     let meta = std::fs::read(&meta_path).map_err(|e| {
-        DriverError::new(&meta_path, format!("cannot read ({e}); scores.npy needs it to say which rows are which episode"))
+        DriverError::new(
+            &meta_path,
+            format!("cannot read ({e}); scores.npy needs it to say which rows are which episode"),
+        )
     })?;
     let ranges = read_traj_meta(&meta).map_err(|m| DriverError::new(&meta_path, m))?;
     let mut by_id = HashMap::new();
     for (id, start, end) in ranges {
         let slice = scores.get(start..end).ok_or_else(|| {
-            DriverError::new(&meta_path, format!("rows [{start}, {end}) lie outside scores.npy ({} rows)", scores.len()))
-                .episode(id.clone())
+            DriverError::new(
+                &meta_path,
+                format!("rows [{start}, {end}) lie outside scores.npy ({} rows)", scores.len()),
+            )
+            .episode(id.clone())
         })?;
         by_id.insert(id, slice.to_vec());
     }
@@ -99,11 +105,15 @@ pub fn read_npy(bytes: &[u8]) -> Result<Vec<f64>, String> {
 
 /// `(tfds_id, start, end)` of every episode in traj_meta.pkl.
 fn read_traj_meta(bytes: &[u8]) -> Result<Vec<(String, usize, usize)>, String> {
-    let value = serde_pickle::value_from_slice(bytes, serde_pickle::DeOptions::new()).map_err(|e| format!("not a pickle: {e}"))?;
+    let value = serde_pickle::value_from_slice(bytes, serde_pickle::DeOptions::new())
+        .map_err(|e| format!("not a pickle: {e}"))?;
     let Value::Dict(top) = value else { return Err("not a dict".into()) };
     let meta = top
         .iter()
-        .find(|(k, _)| matches!(k, HashableValue::String(s) if s == "traj_meta") || matches!(k, HashableValue::Bytes(b) if b == b"traj_meta"))
+        .find(|(k, _)| {
+            matches!(k, HashableValue::String(s) if s == "traj_meta")
+                || matches!(k, HashableValue::Bytes(b) if b == b"traj_meta")
+        })
         .map(|(_, v)| v)
         .ok_or("no 'traj_meta' entry")?;
     let Value::Dict(meta) = meta else { return Err("'traj_meta' is not a dict".into()) };
@@ -116,12 +126,18 @@ fn read_traj_meta(bytes: &[u8]) -> Result<Vec<(String, usize, usize)>, String> {
     let mut out = Vec::new();
     for (key, entry) in meta {
         let id = match key {
-            HashableValue::Bytes(b) => String::from_utf8(b.clone()).map_err(|_| "a tfds_id is not UTF-8".to_string())?,
+            HashableValue::Bytes(b) => {
+                String::from_utf8(b.clone()).map_err(|_| "a tfds_id is not UTF-8".to_string())?
+            }
             HashableValue::String(s) => s.clone(),
             other => return Err(format!("a key is {other:?}, not a tfds_id")),
         };
         let Value::Dict(entry) = entry else { return Err(format!("episode {id}: not a dict")) };
-        let get = |name: &str| entry.get(&HashableValue::String(name.into())).or_else(|| entry.get(&HashableValue::Bytes(name.as_bytes().to_vec())));
+        let get = |name: &str| {
+            entry
+                .get(&HashableValue::String(name.into()))
+                .or_else(|| entry.get(&HashableValue::Bytes(name.as_bytes().to_vec())))
+        };
         let start = as_int(get("start"), "start", &id)?;
         let end = as_int(get("end"), "end", &id)?;
         if end < start {
@@ -158,8 +174,16 @@ mod tests {
     fn written_files_read_back_by_tfds_id() {
         let dir = tempfile::tempdir().unwrap();
         let episodes = vec![
-            ScoredEpisode { tfds_id: "d-train.tfrecord-00000-of-00001__0".into(), scores: vec![0.1, 0.2], language_instruction: "pick".into() },
-            ScoredEpisode { tfds_id: "d-train.tfrecord-00000-of-00001__1".into(), scores: vec![0.3, 0.4, 0.5], language_instruction: String::new() },
+            ScoredEpisode {
+                tfds_id: "d-train.tfrecord-00000-of-00001__0".into(),
+                scores: vec![0.1, 0.2],
+                language_instruction: "pick".into(),
+            },
+            ScoredEpisode {
+                tfds_id: "d-train.tfrecord-00000-of-00001__1".into(),
+                scores: vec![0.3, 0.4, 0.5],
+                language_instruction: String::new(),
+            },
         ];
         write(dir.path(), &episodes).unwrap();
         let read = read(dir.path()).unwrap().unwrap();

@@ -21,10 +21,10 @@ use serde_json::{Map, Value};
 
 use crate::dataset_info::{shard_file_name, DatasetInfoFile, SplitInfo, DEFAULT_TEMPLATE};
 use crate::example::{BytesList, Example, FeatureEntry, FloatList, Int64List, Kind};
-use crate::reference_scores::{self, ScoredEpisode};
 use crate::features::{
     features_dict, image_feature, steps_dataset, tensor_feature, text_feature, FeatureTree, EPISODE_METADATA, STEPS,
 };
+use crate::reference_scores::{self, ScoredEpisode};
 use crate::source::{RldsSource, DATASET_INFO_FILE, FEATURES_FILE};
 use crate::tfrecord::RecordWriter;
 
@@ -110,18 +110,26 @@ impl RldsSink {
             None => {
                 let (tree, foreign) = foreign_features(source, options)?;
                 let name = options.dataset_name.clone().unwrap_or_else(|| tfds_name(&source.info().name));
-                let description = format!("Converted by scizor-convert from {} ({}).", source.info().path.display(), source.info().format);
+                let description = format!(
+                    "Converted by scizor-convert from {} ({}).",
+                    source.info().path.display(),
+                    source.info().format
+                );
                 (DatasetInfoFile::fresh(&name, "1.0.0", &description), tree, None, foreign)
             }
         };
         if let Some(name) = &options.dataset_name {
             if !valid_name(name) {
-                return Err(DriverError::new(path, format!("--name {name:?}: TFDS names are lower-case letters, digits and _")));
+                return Err(DriverError::new(
+                    path,
+                    format!("--name {name:?}: TFDS names are lower-case letters, digits and _"),
+                ));
             }
             info.name = name.clone();
         }
         if curation {
-            declare_provenance(&mut features, options.record_provenance).map_err(|e| DriverError::new(path, e.to_string()))?;
+            declare_provenance(&mut features, options.record_provenance)
+                .map_err(|e| DriverError::new(path, e.to_string()))?;
             verbatim = None;
         }
         if options.unify_actions {
@@ -141,16 +149,16 @@ impl RldsSink {
         let dir = path.join(&info.name).join(&info.version);
         std::fs::create_dir_all(&dir).map_err(|e| io_error(&dir, "cannot create", e))?;
         let templates: Vec<(String, String)> = match rlds {
-            Some(src) => src
-                .dataset_info
-                .splits
-                .iter()
-                .map(|s| (s.name.clone(), s.template.clone()))
-                .collect(),
+            Some(src) => src.dataset_info.splits.iter().map(|s| (s.name.clone(), s.template.clone())).collect(),
             None => vec![(SPLIT_FOR_FOREIGN_SOURCES.into(), DEFAULT_TEMPLATE.into())],
         };
-        let unchanged_set = rlds.is_some_and(|s| s.skipped().is_empty()) && options.keep_episode_keys && options.dataset_name.is_none();
-        let layout = if unchanged_set { Layout::Mirror } else { Layout::BySize(options.shard_bytes.unwrap_or(DEFAULT_SHARD_BYTES)) };
+        let unchanged_set =
+            rlds.is_some_and(|s| s.skipped().is_empty()) && options.keep_episode_keys && options.dataset_name.is_none();
+        let layout = if unchanged_set {
+            Layout::Mirror
+        } else {
+            Layout::BySize(options.shard_bytes.unwrap_or(DEFAULT_SHARD_BYTES))
+        };
         let mut splits: Vec<SplitOut> =
             templates.into_iter().map(|(name, template)| SplitOut { name, template, shards: Vec::new() }).collect();
         if let (Layout::Mirror, Some(src)) = (&layout, rlds) {
@@ -192,7 +200,11 @@ impl RldsSink {
             Layout::Mirror => {
                 let count = self.assigned.entry((split, source_shard)).or_insert(0);
                 *count += 1;
-                let name = out.shards[source_shard].temp.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+                let name = out.shards[source_shard]
+                    .temp
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default();
                 format!("{name}__{}", *count - 1)
             }
             Layout::BySize(_) => {
@@ -304,7 +316,12 @@ impl RldsSink {
 
 /// A segment's record: the stored payload when the episode is unchanged (`true`), else the
 /// Example sliced (and its action unified).
-fn encode_rlds_segment(source: &RldsSource, segment: &Segment, options: &SinkOptions, curation: bool) -> Result<(Bytes, bool), DriverError> {
+fn encode_rlds_segment(
+    source: &RldsSource,
+    segment: &Segment,
+    options: &SinkOptions,
+    curation: bool,
+) -> Result<(Bytes, bool), DriverError> {
     let index = segment.source_index;
     if segment.is_whole_episode() && !curation && !options.unify_actions {
         return Ok((source.payload(index)?, true));
@@ -314,8 +331,9 @@ fn encode_rlds_segment(source: &RldsSource, segment: &Segment, options: &SinkOpt
         let unified = source.unified_action_of(index, &example)?;
         unify_action(&mut example, &unified);
     }
-    let sliced = slice_example(&example, segment, options.record_provenance, curation)
-        .map_err(|(key, message)| DriverError::new(&source.root, message).episode(segment.source_key.clone()).key(key))?;
+    let sliced = slice_example(&example, segment, options.record_provenance, curation).map_err(|(key, message)| {
+        DriverError::new(&source.root, message).episode(segment.source_key.clone()).key(key)
+    })?;
     Ok((Bytes::from(sliced.encode_to_vec()), false))
 }
 
@@ -337,10 +355,8 @@ fn valid_name(name: &str) -> bool {
 
 /// A TFDS-style name from a file stem (`lift_ph.hdf5` → `lift_ph`).
 fn tfds_name(stem: &str) -> String {
-    let mut name: String = stem
-        .chars()
-        .map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '_' })
-        .collect();
+    let mut name: String =
+        stem.chars().map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '_' }).collect();
     if !name.starts_with(|c: char| c.is_ascii_lowercase()) {
         name.insert_str(0, "d_");
     }
@@ -370,7 +386,10 @@ pub fn rlds_step_name(key: &str) -> String {
 const FLAGS: [&str; 3] = ["is_first", "is_last", "is_terminal"];
 
 /// The step features a foreign source's episodes are written with, and features.json.
-fn foreign_features(source: &dyn Source, options: &SinkOptions) -> Result<(FeatureTree, Vec<ForeignFeature>), DriverError> {
+fn foreign_features(
+    source: &dyn Source,
+    options: &SinkOptions,
+) -> Result<(FeatureTree, Vec<ForeignFeature>), DriverError> {
     let info = source.info();
     let mut foreign = Vec::new();
     let mut steps = Map::new();
@@ -390,7 +409,9 @@ fn foreign_features(source: &dyn Source, options: &SinkOptions) -> Result<(Featu
             FeatureKind::Text => text_feature(None),
             FeatureKind::Numeric => tensor_feature(feature.dtype.unwrap_or(DType::F32), &feature.step_shape, None),
             // Video frames are decoded and stored as encoded images, the RLDS way.
-            FeatureKind::Video => image_feature(&feature.step_shape, options.image_encoding.as_deref().unwrap_or("png"), None),
+            FeatureKind::Video => {
+                image_feature(&feature.step_shape, options.image_encoding.as_deref().unwrap_or("png"), None)
+            }
         };
         insert_nested(&mut steps, &name, node);
         foreign.push(ForeignFeature { source_key: feature.key.clone(), name, kind: feature.kind });
@@ -404,7 +425,8 @@ fn foreign_features(source: &dyn Source, options: &SinkOptions) -> Result<(Featu
     }
     let mut top = Map::new();
     top.insert(STEPS.into(), steps_dataset(steps));
-    let tree = FeatureTree::parse(&features_dict(top).to_string()).map_err(|e| DriverError::new(&info.path, e.to_string()))?;
+    let tree =
+        FeatureTree::parse(&features_dict(top).to_string()).map_err(|e| DriverError::new(&info.path, e.to_string()))?;
     Ok((tree, foreign))
 }
 
@@ -416,7 +438,9 @@ fn insert_nested(features: &mut Map<String, Value>, path: &str, node: Value) {
         }
         Some((head, rest)) => {
             let child = features.entry(head.to_string()).or_insert_with(|| features_dict(Map::new()));
-            if let Some(inner) = child.get_mut("featuresDict").and_then(|d| d.get_mut("features")).and_then(Value::as_object_mut) {
+            if let Some(inner) =
+                child.get_mut("featuresDict").and_then(|d| d.get_mut("features")).and_then(Value::as_object_mut)
+            {
                 insert_nested(inner, rest, node);
             } else {
                 features.insert(path.to_string(), node);
@@ -428,9 +452,21 @@ fn insert_nested(features: &mut Map<String, Value>, path: &str, node: Value) {
 fn declare_provenance(features: &mut FeatureTree, with_source: bool) -> Result<(), crate::features::SpecError> {
     features.declare(true, IS_SAMPLE, tensor_feature(DType::Bool, &[], Some("scizor-convert: true for a training sample, false for a frame kept only as history or action-chunk context.")))?;
     if with_source {
-        features.declare(false, SOURCE_ID, text_feature(Some("scizor-convert: tfds_id (or episode key) of the source episode.")))?;
-        features.declare(false, SOURCE_START, tensor_feature(DType::I64, &[], Some("scizor-convert: first source step of this episode.")))?;
-        features.declare(false, SOURCE_END, tensor_feature(DType::I64, &[], Some("scizor-convert: source step after the last one of this episode.")))?;
+        features.declare(
+            false,
+            SOURCE_ID,
+            text_feature(Some("scizor-convert: tfds_id (or episode key) of the source episode.")),
+        )?;
+        features.declare(
+            false,
+            SOURCE_START,
+            tensor_feature(DType::I64, &[], Some("scizor-convert: first source step of this episode.")),
+        )?;
+        features.declare(
+            false,
+            SOURCE_END,
+            tensor_feature(DType::I64, &[], Some("scizor-convert: source step after the last one of this episode.")),
+        )?;
     }
     Ok(())
 }
@@ -439,7 +475,10 @@ fn flag_entries(n: usize, terminal_at_end: bool) -> Vec<FeatureEntry> {
     let flag = |at: Option<usize>| (0..n).map(|i| i64::from(Some(i) == at)).collect::<Vec<_>>();
     let last = n.checked_sub(1);
     vec![
-        FeatureEntry::new("steps/is_first", Kind::Int64List(Int64List { value: flag(if n > 0 { Some(0) } else { None }) })),
+        FeatureEntry::new(
+            "steps/is_first",
+            Kind::Int64List(Int64List { value: flag(if n > 0 { Some(0) } else { None }) }),
+        ),
         FeatureEntry::new("steps/is_last", Kind::Int64List(Int64List { value: flag(last) })),
         FeatureEntry::new(
             "steps/is_terminal",
@@ -462,11 +501,20 @@ fn add_curation_entries(example: &mut Example, segment: &Segment, with_source: b
     upsert(entries, FeatureEntry::new(format!("{STEPS}/{IS_SAMPLE}"), Kind::Int64List(Int64List { value: mask })));
     if with_source {
         let id = Bytes::from(segment.source_key.clone().into_bytes());
-        upsert(entries, FeatureEntry::new(format!("{EPISODE_METADATA}/{SOURCE_ID}"), Kind::BytesList(BytesList { value: vec![id] })));
+        upsert(
+            entries,
+            FeatureEntry::new(
+                format!("{EPISODE_METADATA}/{SOURCE_ID}"),
+                Kind::BytesList(BytesList { value: vec![id] }),
+            ),
+        );
         for (name, value) in [(SOURCE_START, segment.start), (SOURCE_END, segment.end)] {
             upsert(
                 entries,
-                FeatureEntry::new(format!("{EPISODE_METADATA}/{name}"), Kind::Int64List(Int64List { value: vec![value as i64] })),
+                FeatureEntry::new(
+                    format!("{EPISODE_METADATA}/{name}"),
+                    Kind::Int64List(Int64List { value: vec![value as i64] }),
+                ),
             );
         }
     }
@@ -475,7 +523,12 @@ fn add_curation_entries(example: &mut Example, segment: &Segment, with_source: b
 /// A segment of a stored episode: every step feature sliced to `[start, end)` (ragged ones
 /// through their row lengths), episode features copied, and, for a cut (`with_source`), the
 /// RLDS flags set for the new bounds and the provenance added.
-fn slice_example(example: &Example, segment: &Segment, with_source: bool, curation: bool) -> Result<Example, (String, String)> {
+fn slice_example(
+    example: &Example,
+    segment: &Segment,
+    with_source: bool,
+    curation: bool,
+) -> Result<Example, (String, String)> {
     let steps = segment.source_len;
     let (start, end) = (segment.start, segment.end);
     let prefix = format!("{STEPS}/");
@@ -521,7 +574,8 @@ fn slice_example(example: &Example, segment: &Segment, with_source: bool, curati
     if with_source {
         let terminal_at_end = end == steps
             && example.entries().iter().any(|e| {
-                e.key == "steps/is_terminal" && matches!(e.kind(), Some(Kind::Int64List(l)) if l.value.get(steps - 1) == Some(&1))
+                e.key == "steps/is_terminal"
+                    && matches!(e.kind(), Some(Kind::Int64List(l)) if l.value.get(steps - 1) == Some(&1))
             });
         let present: Vec<bool> =
             FLAGS.iter().map(|f| example.entries().iter().any(|e| e.key == format!("{STEPS}/{f}"))).collect();
@@ -552,22 +606,36 @@ fn unify_action(example: &mut Example, unified: &NumericColumn) {
 }
 
 /// One foreign column's steps `[start, end)` as an Example list.
-fn foreign_kind(column: &Column, feature: &ForeignFeature, start: usize, end: usize, encoding: Option<&str>) -> Result<Kind, String> {
+fn foreign_kind(
+    column: &Column,
+    feature: &ForeignFeature,
+    start: usize,
+    end: usize,
+    encoding: Option<&str>,
+) -> Result<Kind, String> {
     Ok(match column {
         Column::Numeric(c) if feature.kind == FeatureKind::RawImage => {
-            let frames = (start..end).into_par_iter().map(|i| encode_image(c, i, encoding.unwrap_or("png"))).collect::<Result<Vec<_>, _>>()?;
+            let frames = (start..end)
+                .into_par_iter()
+                .map(|i| encode_image(c, i, encoding.unwrap_or("png")))
+                .collect::<Result<Vec<_>, _>>()?;
             Kind::BytesList(BytesList { value: frames })
         }
         Column::Numeric(c) => numeric_kind(&c.slice(start, end)),
         Column::EncodedImages { frames, .. } => {
             Kind::BytesList(BytesList { value: frames[start..end].iter().map(|f| Bytes::from(f.clone())).collect() })
         }
-        Column::Text(t) => Kind::BytesList(BytesList { value: t[start..end].iter().map(|s| Bytes::from(s.clone().into_bytes())).collect() }),
+        Column::Text(t) => Kind::BytesList(BytesList {
+            value: t[start..end].iter().map(|s| Bytes::from(s.clone().into_bytes())).collect(),
+        }),
         Column::VideoFrames { file, timestamps } => {
             // RLDS stores encoded images: decode the frames, then encode each as an image.
             let (shape, pixels) = scizor_video::decode_rgb(file, &timestamps[start..end]).map_err(|e| e.to_string())?;
             let decoded = NumericColumn::new(scizor_episode::DType::U8, shape, pixels);
-            let frames = (0..end - start).into_par_iter().map(|i| encode_image(&decoded, i, encoding.unwrap_or("png"))).collect::<Result<Vec<_>, _>>()?;
+            let frames = (0..end - start)
+                .into_par_iter()
+                .map(|i| encode_image(&decoded, i, encoding.unwrap_or("png")))
+                .collect::<Result<Vec<_>, _>>()?;
             Kind::BytesList(BytesList { value: frames })
         }
     })
@@ -602,7 +670,9 @@ fn encode_image(column: &NumericColumn, index: usize, format: &str) -> Result<By
     let mut out = Vec::new();
     let result = match format {
         "png" => image::codecs::png::PngEncoder::new(&mut out).write_image(pixels, w, h, color),
-        "jpeg" | "jpg" => image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 95).write_image(pixels, w, h, color),
+        "jpeg" | "jpg" => {
+            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 95).write_image(pixels, w, h, color)
+        }
         other => return Err(format!("image encoding {other:?}: use png or jpeg")),
     };
     result.map_err(|e| format!("cannot encode image: {e}"))?;
@@ -617,7 +687,11 @@ impl Sink for RldsSink {
         };
         if self.options.reference_scores {
             if let Some(subop) = segment.scores.as_ref().and_then(|s| s.subop.clone()) {
-                let language = match source.read_columns(segment.source_index, &["language_instruction"])?.steps.get("language_instruction") {
+                let language = match source
+                    .read_columns(segment.source_index, &["language_instruction"])?
+                    .steps
+                    .get("language_instruction")
+                {
                     Some(Column::Text(t)) => t.get(segment.start).cloned().unwrap_or_default(),
                     _ => self.options.language_instruction.clone().unwrap_or_default(),
                 };
@@ -638,7 +712,10 @@ impl Sink for RldsSink {
 
     fn finish(mut self: Box<Self>) -> Result<SinkReport, DriverError> {
         if !self.queue.is_empty() {
-            return Err(DriverError::new(&self.dir, "internal: segments left unwritten (flush was not called before finish)"));
+            return Err(DriverError::new(
+                &self.dir,
+                "internal: segments left unwritten (flush was not called before finish)",
+            ));
         }
         let mut splits = Vec::new();
         for split in &mut self.splits {

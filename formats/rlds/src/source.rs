@@ -9,8 +9,8 @@ use std::sync::Arc;
 use bytes::Bytes;
 use prost::Message;
 use scizor_episode::{
-    ActionConvention, ActionInfo, AttrValue, Column, DType, DatasetInfo, DriverError, Episode, EpisodeEntry, EpisodeScores, FeatureInfo, FeatureKind,
-    NumericColumn, OpenOptions, Provenance, SkippedEpisode, Source,
+    ActionConvention, ActionInfo, AttrValue, Column, DType, DatasetInfo, DriverError, Episode, EpisodeEntry,
+    EpisodeScores, FeatureInfo, FeatureKind, NumericColumn, OpenOptions, Provenance, SkippedEpisode, Source,
 };
 
 use crate::dataset_info::{is_valid_version, shard_file_name, DatasetInfoFile};
@@ -146,14 +146,17 @@ impl RldsSource {
     pub fn open(path: &Path, options: &OpenOptions) -> Result<Self, DriverError> {
         let root = resolve_version_dir(path)?;
         let info_path = root.join(DATASET_INFO_FILE);
-        let dataset_info = DatasetInfoFile::parse(&read_text(&info_path)?).map_err(|m| DriverError::new(&info_path, m))?;
+        let dataset_info =
+            DatasetInfoFile::parse(&read_text(&info_path)?).map_err(|m| DriverError::new(&info_path, m))?;
         let features_path = root.join(FEATURES_FILE);
         let features_text = read_text(&features_path)?;
         let features = FeatureTree::parse(&features_text)
             .map_err(|e| DriverError::new(&features_path, e.message.clone()).key(e.path.clone()))?;
         let length_leaf = features
             .length_key()
-            .ok_or_else(|| DriverError::new(&features_path, "no fixed-shape step feature to count steps by").key("steps"))?
+            .ok_or_else(|| {
+                DriverError::new(&features_path, "no fixed-shape step feature to count steps by").key("steps")
+            })?
             .clone();
 
         let mut splits = Vec::new();
@@ -164,8 +167,14 @@ impl RldsSource {
             let count = split.shard_lengths.len();
             let mut shards = Vec::new();
             for (shard_index, &expected) in split.shard_lengths.iter().enumerate() {
-                let file_name =
-                    shard_file_name(&split.template, &dataset_info.name, &split.name, &dataset_info.file_format, shard_index, count);
+                let file_name = shard_file_name(
+                    &split.template,
+                    &dataset_info.name,
+                    &split.name,
+                    &dataset_info.file_format,
+                    shard_index,
+                    count,
+                );
                 let shard_path = root.join(&file_name);
                 let shard = map_shard(&shard_path, file_name, &info_path, &dataset_info.name)?;
                 if shard.records.len() as u64 != expected {
@@ -202,7 +211,9 @@ impl RldsSource {
             None => (None, "unknown: RLDS stores no control frequency and no OXE profile names this dataset".into()),
         };
         let action = match profile {
-            Some(p) if p.can_unify() => Some(ActionInfo { key: UNIFIED_ACTION.into(), convention: ActionConvention::DeltaEef }),
+            Some(p) if p.can_unify() => {
+                Some(ActionInfo { key: UNIFIED_ACTION.into(), convention: ActionConvention::DeltaEef })
+            }
             _ => features
                 .leaf("steps/action")
                 .filter(|l| matches!(&l.kind, LeafKind::Tensor { shape, .. } if shape == &[Some(7)]))
@@ -234,11 +245,22 @@ impl RldsSource {
         };
         Ok(RldsSource {
             reference,
-            profile, root, features, features_text, dataset_info, splits, locations, entries, skipped, info })
+            profile,
+            root,
+            features,
+            features_text,
+            dataset_info,
+            splits,
+            locations,
+            entries,
+            skipped,
+            info,
+        })
     }
 
     fn location(&self, index: usize) -> Result<(EpisodeLocation, &Shard), DriverError> {
-        let loc = *self.locations.get(index).ok_or_else(|| DriverError::new(&self.root, format!("no episode {index}")))?;
+        let loc =
+            *self.locations.get(index).ok_or_else(|| DriverError::new(&self.root, format!("no episode {index}")))?;
         Ok((loc, &self.splits[loc.split].shards[loc.shard]))
     }
 
@@ -250,9 +272,8 @@ impl RldsSource {
     pub fn payload(&self, index: usize) -> Result<Bytes, DriverError> {
         let (loc, shard) = self.location(index)?;
         let span = shard.records[loc.record];
-        tfrecord::payload(&shard.bytes, loc.record, span).map_err(|e| {
-            DriverError::new(&shard.path, e.to_string()).episode(self.entries[index].key.clone())
-        })?;
+        tfrecord::payload(&shard.bytes, loc.record, span)
+            .map_err(|e| DriverError::new(&shard.path, e.to_string()).episode(self.entries[index].key.clone()))?;
         let start = span.payload_start() as usize;
         Ok(shard.bytes.slice(start..start + span.len as usize))
     }
@@ -328,7 +349,12 @@ impl RldsSource {
 
     /// The profile's 7-DoF action for a whole episode (binarising and relabelling look at
     /// neighbouring steps, so it is formed before any slicing).
-    pub(crate) fn unified_action(&self, index: usize, by_key: &HashMap<&str, &Kind>, len: usize) -> Result<NumericColumn, DriverError> {
+    pub(crate) fn unified_action(
+        &self,
+        index: usize,
+        by_key: &HashMap<&str, &Kind>,
+        len: usize,
+    ) -> Result<NumericColumn, DriverError> {
         let profile = self
             .profile
             .filter(|p| p.can_unify())
@@ -374,7 +400,13 @@ fn map_shard(path: &Path, file_name: String, info_path: &Path, name: &str) -> Re
 
 /// An episode's step count, read from one small feature without decoding the images; with
 /// `verify`, the payload CRC is checked first (what skipping corrupt episodes needs).
-fn episode_length(shard: &Shard, record: usize, span: RecordSpan, leaf: &Leaf, verify: bool) -> Result<usize, DriverError> {
+fn episode_length(
+    shard: &Shard,
+    record: usize,
+    span: RecordSpan,
+    leaf: &Leaf,
+    verify: bool,
+) -> Result<usize, DriverError> {
     let error = |m: String| DriverError::new(&shard.path, m);
     let start = span.payload_start() as usize;
     let payload = if verify {
@@ -594,8 +626,11 @@ impl Source for RldsSource {
         let Some(subop) = self.reference.as_ref().and_then(|r| r.by_id.get(&entry.key)) else { return Ok(None) };
         if subop.len() != entry.len {
             let file = self.root.parent().unwrap_or(&self.root).join(reference_scores::TRAJ_META_FILE);
-            return Err(DriverError::new(file, format!("{} scores for an episode of {} steps", subop.len(), entry.len))
-                .episode(entry.key.clone()));
+            return Err(DriverError::new(
+                file,
+                format!("{} scores for an episode of {} steps", subop.len(), entry.len),
+            )
+            .episode(entry.key.clone()));
         }
         Ok(Some(EpisodeScores { subop: Some(subop.clone()), dedup_chunks: None }))
     }

@@ -184,10 +184,7 @@ mod tests {
         writer.write(b"second record").unwrap();
         let bytes = writer.into_inner();
         let cut = &bytes[..bytes.len() - 3];
-        assert_eq!(
-            scan(cut).unwrap_err(),
-            FramingError::Truncated { index: 1, offset: 21, needed: 29, available: 26 }
-        );
+        assert_eq!(scan(cut).unwrap_err(), FramingError::Truncated { index: 1, offset: 21, needed: 29, available: 26 });
         let mut bad = bytes.clone();
         bad[21] ^= 1;
         assert!(matches!(scan(&bad).unwrap_err(), FramingError::LengthCrc { index: 1, offset: 21, .. }));

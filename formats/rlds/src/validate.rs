@@ -13,7 +13,13 @@ fn violation(episode: Option<String>, key: Option<String>, message: impl Into<St
 pub fn validate(path: &Path) -> Result<Vec<Violation>, DriverError> {
     let source = match RldsSource::open(path, &OpenOptions::default()) {
         Ok(source) => source,
-        Err(e) => return Ok(vec![violation(e.location.episode, e.location.key, format!("{}: {}", e.location.file.display(), e.message))]),
+        Err(e) => {
+            return Ok(vec![violation(
+                e.location.episode,
+                e.location.key,
+                format!("{}: {}", e.location.file.display(), e.message),
+            )])
+        }
     };
     let mut found = Vec::new();
     let folder = source.root.parent().and_then(|p| p.file_name()).map(|n| n.to_string_lossy().into_owned());
@@ -26,8 +32,11 @@ pub fn validate(path: &Path) -> Result<Vec<Violation>, DriverError> {
         let stored: u64 = source.splits[split_index].shards.iter().flat_map(|s| &s.records).map(|r| r.len).sum();
         if let Some(declared) = split.num_bytes {
             if declared != stored {
-                found.push(violation(None, Some(format!("splits[{}].numBytes", split.name)), format!(
-                    "dataset_info.json says {declared} bytes, the records hold {stored} bytes of payload")));
+                found.push(violation(
+                    None,
+                    Some(format!("splits[{}].numBytes", split.name)),
+                    format!("dataset_info.json says {declared} bytes, the records hold {stored} bytes of payload"),
+                ));
             }
         }
     }

@@ -198,7 +198,14 @@ impl ChunkWriter {
                     hdf5::sync::sync(|| {
                         for (off, bytes, mask) in &batch.chunks {
                             let status = unsafe {
-                                H5Dwrite_chunk(batch.dataset.0, H5P_DEFAULT, *mask, off.as_ptr(), bytes.len(), bytes.as_ptr() as *const c_void)
+                                H5Dwrite_chunk(
+                                    batch.dataset.0,
+                                    H5P_DEFAULT,
+                                    *mask,
+                                    off.as_ptr(),
+                                    bytes.len(),
+                                    bytes.as_ptr() as *const c_void,
+                                )
                             };
                             if status < 0 {
                                 return Err(RawError(format!("HDF5 could not write the chunk at {off:?}")));
@@ -324,7 +331,8 @@ fn encode_block(
             for (t, src_row) in (job.from..job.to).enumerate() {
                 let from = &decoded[&(src_row / c0, g)];
                 let within = src_row % c0;
-                chunk[t * row_bytes..(t + 1) * row_bytes].copy_from_slice(&from[within * row_bytes..(within + 1) * row_bytes]);
+                chunk[t * row_bytes..(t + 1) * row_bytes]
+                    .copy_from_slice(&from[within * row_bytes..(within + 1) * row_bytes]);
             }
             let (bytes, mask) = encode(chunk, &layout.stages, layout.elem)?;
             Ok((job.target, out_offset, bytes, mask))
@@ -376,7 +384,8 @@ pub fn copy_ranges_direct(src: &Dataset, targets: &[Target], writer: &ChunkWrite
             for (g, rest) in grid.iter().enumerate() {
                 let off = offset((r * c0) as hsize_t, rest);
                 let (mut mask, mut addr, mut size) = (0u32, 0 as haddr_t, 0 as hsize_t);
-                let status = unsafe { H5Dget_chunk_info_by_coord(src.id(), off.as_ptr(), &mut mask, &mut addr, &mut size) };
+                let status =
+                    unsafe { H5Dget_chunk_info_by_coord(src.id(), off.as_ptr(), &mut mask, &mut addr, &mut size) };
                 if status < 0 || addr == HADDR_UNDEF {
                     return false;
                 }
@@ -494,14 +503,7 @@ mod engine_tests {
         let dir = tempfile::tempdir().unwrap();
         let file = hdf5::File::create(dir.path().join("src.h5")).unwrap();
         let values: Vec<f32> = (0..30 * 5).map(|v| (v as f32).sin()).collect();
-        let src = file
-            .new_dataset::<f32>()
-            .shape((30, 5))
-            .chunk((4, 3))
-            .shuffle()
-            .deflate(6)
-            .create("x")
-            .unwrap();
+        let src = file.new_dataset::<f32>().shape((30, 5)).chunk((4, 3)).shuffle().deflate(6).create("x").unwrap();
         src.write_raw(&values).unwrap();
         for (start, end) in [(4usize, 24usize), (5, 23), (29, 30), (0, 30), (2, 3)] {
             let name = format!("cut_{start}_{end}");

@@ -12,19 +12,17 @@ use hdf5::{Dataset, Location};
 use hdf5_sys::h5::hsize_t;
 use hdf5_sys::h5a::{H5Acreate2, H5Aget_space, H5Aget_type, H5Aopen, H5Aread, H5Awrite};
 use hdf5_sys::h5d::{
-    H5D_layout_t, H5Dcreate2, H5Dget_create_plist, H5Dget_space, H5Dget_type, H5Dread,
-    H5Dvlen_reclaim, H5Dwrite,
+    H5D_layout_t, H5Dcreate2, H5Dget_create_plist, H5Dget_space, H5Dget_type, H5Dread, H5Dvlen_reclaim, H5Dwrite,
 };
 use hdf5_sys::h5i::{hid_t, H5Idec_ref};
 use hdf5_sys::h5p::{H5Pcopy, H5Pget_chunk, H5Pget_layout, H5Pset_chunk, H5P_DEFAULT};
 use hdf5_sys::h5s::{
-    H5S_seloper_t, H5Screate_simple, H5Sget_simple_extent_dims, H5Sget_simple_extent_ndims,
-    H5Sget_simple_extent_type, H5Sselect_hyperslab, H5S_class_t, H5S_ALL, H5S_UNLIMITED,
+    H5S_class_t, H5S_seloper_t, H5Screate_simple, H5Sget_simple_extent_dims, H5Sget_simple_extent_ndims,
+    H5Sget_simple_extent_type, H5Sselect_hyperslab, H5S_ALL, H5S_UNLIMITED,
 };
 use hdf5_sys::h5t::{
-    H5T_class_t, H5T_cset_t, H5T_str_t, H5Tcopy, H5Tget_class, H5Tget_member_type,
-    H5Tget_nmembers, H5Tget_size, H5Tget_super, H5Tis_variable_str, H5Tset_cset, H5Tset_size,
-    H5Tset_strpad,
+    H5T_class_t, H5T_cset_t, H5T_str_t, H5Tcopy, H5Tget_class, H5Tget_member_type, H5Tget_nmembers, H5Tget_size,
+    H5Tget_super, H5Tis_variable_str, H5Tset_cset, H5Tset_size, H5Tset_strpad,
 };
 
 /// Bytes moved per read/write call when copying rows: large enough to amortise the call,
@@ -147,10 +145,7 @@ fn copy_attribute(src: hid_t, dst: hid_t, name: &str) -> RawResult<()> {
         };
         let elem = H5Tget_size(dtype.0);
         let mut buf = vec![0u8; (count * elem).max(1)];
-        let out = check_id(
-            H5Acreate2(dst, cname.as_ptr(), dtype.0, space.0, H5P_DEFAULT, H5P_DEFAULT),
-            &what,
-        )?;
+        let out = check_id(H5Acreate2(dst, cname.as_ptr(), dtype.0, space.0, H5P_DEFAULT, H5P_DEFAULT), &what)?;
         if count > 0 {
             check(H5Aread(attr.0, dtype.0, buf.as_mut_ptr() as *mut c_void), &what)?;
             let written = H5Awrite(out.0, dtype.0, buf.as_ptr() as *const c_void);
@@ -233,8 +228,7 @@ fn create_row_slice(src: &Dataset, dst_parent: &Location, name: &str, start: usi
                 out_chunk = Some(chunk);
             }
         }
-        let out_space =
-            check_id(H5Screate_simple(out_dims.len() as i32, out_dims.as_ptr(), out_max.as_ptr()), &what)?;
+        let out_space = check_id(H5Screate_simple(out_dims.len() as i32, out_dims.as_ptr(), out_max.as_ptr()), &what)?;
         let out = check_id(
             H5Dcreate2(dst_parent.id(), cname.as_ptr(), dtype.0, out_space.0, H5P_DEFAULT, dcpl.0, H5P_DEFAULT),
             &what,
@@ -315,16 +309,34 @@ fn copy_rows_through_hdf5(src: &Dataset, slice: &RowSlice, name: &str, start: us
             let mem = check_id(H5Screate_simple(count.len() as i32, count.as_ptr(), std::ptr::null()), &what)?;
             let file_sel = check_id(H5Dget_space(src.id()), &what)?;
             check(
-                H5Sselect_hyperslab(file_sel.0, H5S_seloper_t::H5S_SELECT_SET, src_offset.as_ptr(), std::ptr::null(), count.as_ptr(), std::ptr::null()),
+                H5Sselect_hyperslab(
+                    file_sel.0,
+                    H5S_seloper_t::H5S_SELECT_SET,
+                    src_offset.as_ptr(),
+                    std::ptr::null(),
+                    count.as_ptr(),
+                    std::ptr::null(),
+                ),
                 &what,
             )?;
             let dst_sel = check_id(H5Dget_space(slice.out.0), &what)?;
             check(
-                H5Sselect_hyperslab(dst_sel.0, H5S_seloper_t::H5S_SELECT_SET, dst_offset.as_ptr(), std::ptr::null(), count.as_ptr(), std::ptr::null()),
+                H5Sselect_hyperslab(
+                    dst_sel.0,
+                    H5S_seloper_t::H5S_SELECT_SET,
+                    dst_offset.as_ptr(),
+                    std::ptr::null(),
+                    count.as_ptr(),
+                    std::ptr::null(),
+                ),
                 &what,
             )?;
-            check(H5Dread(src.id(), slice.dtype.0, mem.0, file_sel.0, H5P_DEFAULT, buf.as_mut_ptr() as *mut c_void), &what)?;
-            let written = H5Dwrite(slice.out.0, slice.dtype.0, mem.0, dst_sel.0, H5P_DEFAULT, buf.as_ptr() as *const c_void);
+            check(
+                H5Dread(src.id(), slice.dtype.0, mem.0, file_sel.0, H5P_DEFAULT, buf.as_mut_ptr() as *mut c_void),
+                &what,
+            )?;
+            let written =
+                H5Dwrite(slice.out.0, slice.dtype.0, mem.0, dst_sel.0, H5P_DEFAULT, buf.as_ptr() as *const c_void);
             if slice.variable {
                 H5Dvlen_reclaim(slice.dtype.0, mem.0, H5P_DEFAULT, buf.as_mut_ptr() as *mut c_void);
             }
@@ -458,13 +470,27 @@ pub fn write_int_attr(loc: &Location, name: &str, value: i64) -> RawResult<()> {
     }
     use hdf5::types::{IntSize, TypeDescriptor};
     let result = match existing {
-        Some(TypeDescriptor::Integer(IntSize::U1)) => loc.new_attr::<i8>().create(name).and_then(|a| a.write_scalar(&(value as i8))),
-        Some(TypeDescriptor::Integer(IntSize::U2)) => loc.new_attr::<i16>().create(name).and_then(|a| a.write_scalar(&(value as i16))),
-        Some(TypeDescriptor::Integer(IntSize::U4)) => loc.new_attr::<i32>().create(name).and_then(|a| a.write_scalar(&(value as i32))),
-        Some(TypeDescriptor::Unsigned(IntSize::U1)) => loc.new_attr::<u8>().create(name).and_then(|a| a.write_scalar(&(value as u8))),
-        Some(TypeDescriptor::Unsigned(IntSize::U2)) => loc.new_attr::<u16>().create(name).and_then(|a| a.write_scalar(&(value as u16))),
-        Some(TypeDescriptor::Unsigned(IntSize::U4)) => loc.new_attr::<u32>().create(name).and_then(|a| a.write_scalar(&(value as u32))),
-        Some(TypeDescriptor::Unsigned(IntSize::U8)) => loc.new_attr::<u64>().create(name).and_then(|a| a.write_scalar(&(value as u64))),
+        Some(TypeDescriptor::Integer(IntSize::U1)) => {
+            loc.new_attr::<i8>().create(name).and_then(|a| a.write_scalar(&(value as i8)))
+        }
+        Some(TypeDescriptor::Integer(IntSize::U2)) => {
+            loc.new_attr::<i16>().create(name).and_then(|a| a.write_scalar(&(value as i16)))
+        }
+        Some(TypeDescriptor::Integer(IntSize::U4)) => {
+            loc.new_attr::<i32>().create(name).and_then(|a| a.write_scalar(&(value as i32)))
+        }
+        Some(TypeDescriptor::Unsigned(IntSize::U1)) => {
+            loc.new_attr::<u8>().create(name).and_then(|a| a.write_scalar(&(value as u8)))
+        }
+        Some(TypeDescriptor::Unsigned(IntSize::U2)) => {
+            loc.new_attr::<u16>().create(name).and_then(|a| a.write_scalar(&(value as u16)))
+        }
+        Some(TypeDescriptor::Unsigned(IntSize::U4)) => {
+            loc.new_attr::<u32>().create(name).and_then(|a| a.write_scalar(&(value as u32)))
+        }
+        Some(TypeDescriptor::Unsigned(IntSize::U8)) => {
+            loc.new_attr::<u64>().create(name).and_then(|a| a.write_scalar(&(value as u64)))
+        }
         _ => loc.new_attr::<i64>().create(name).and_then(|a| a.write_scalar(&value)),
     };
     result.map_err(|e| RawError(format!("writing attribute {name}: {e}")))
@@ -557,7 +583,9 @@ mod tests {
     fn reads_fixed_and_variable_length_strings_of_real_files() {
         for name in ["test_string_datasets_earliest.hdf5", "test_string_datasets_latest.hdf5"] {
             let file = hdf5::File::open(fixture(name)).unwrap();
-            for key in ["fixed_length_ascii", "fixed_length_ascii_1_char", "variable_length_ascii", "variable_length_utf8"] {
+            for key in
+                ["fixed_length_ascii", "fixed_length_ascii_1_char", "variable_length_ascii", "variable_length_utf8"]
+            {
                 let ds = file.dataset(key).unwrap();
                 assert_eq!(read_string_array(&ds).unwrap(), expected_strings(), "{name}: {key}");
             }
@@ -589,7 +617,10 @@ mod tests {
                 let expected: Vec<f64> = (10..30).map(|v| v as f64).collect();
                 assert_eq!(values, expected, "{name}: {key}");
                 assert_eq!(copy.filters(), ds.filters(), "{name}: {key} keeps its filters");
-                assert_eq!(copy.dtype().unwrap().to_descriptor().unwrap(), ds.dtype().unwrap().to_descriptor().unwrap());
+                assert_eq!(
+                    copy.dtype().unwrap().to_descriptor().unwrap(),
+                    ds.dtype().unwrap().to_descriptor().unwrap()
+                );
                 let (src_chunk, out_chunk) = (ds.chunk().unwrap(), copy.chunk().unwrap());
                 assert_eq!(out_chunk[0], src_chunk[0].min(4), "{name}: {key}");
                 assert_eq!(out_chunk[1..], src_chunk[1..], "{name}: {key}");
@@ -611,12 +642,23 @@ mod tests {
             for attr in &copied {
                 let (a, b) = (src.attr(attr).unwrap(), out.attr(attr).unwrap());
                 assert_eq!(a.shape(), b.shape(), "{name}: {attr}");
-                assert_eq!(a.dtype().unwrap().to_descriptor().ok(), b.dtype().unwrap().to_descriptor().ok(), "{name}: {attr}");
+                assert_eq!(
+                    a.dtype().unwrap().to_descriptor().ok(),
+                    b.dtype().unwrap().to_descriptor().ok(),
+                    "{name}: {attr}"
+                );
                 if let (Ok(x), Ok(y)) = (a.read_raw::<f64>(), b.read_raw::<f64>()) {
-                    assert_eq!(x.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), y.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), "{name}: {attr}");
+                    assert_eq!(
+                        x.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                        y.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                        "{name}: {attr}"
+                    );
                 }
             }
-            assert_eq!(read_string_attr(&out, "scalar_string").unwrap(), read_string_attr(&src, "scalar_string").unwrap());
+            assert_eq!(
+                read_string_attr(&out, "scalar_string").unwrap(),
+                read_string_attr(&src, "scalar_string").unwrap()
+            );
             assert_eq!(read_string_attr(&out, "scalar_string").unwrap(), "hello");
             let grid: Vec<hdf5::types::VarLenUnicode> = out.attr("2d_string").unwrap().read_raw().unwrap();
             let expected: Vec<hdf5::types::VarLenUnicode> = src.attr("2d_string").unwrap().read_raw().unwrap();

@@ -75,9 +75,7 @@ pub fn read_num_samples(file: &Path, demo: &str, group: &Group) -> Result<usize,
             .key("num_samples")
     })?;
     let value: i64 = attr.read_scalar().map_err(|e| {
-        DriverError::new(file, format!("num_samples is not an integer scalar: {e}"))
-            .episode(demo)
-            .key("num_samples")
+        DriverError::new(file, format!("num_samples is not an integer scalar: {e}")).episode(demo).key("num_samples")
     })?;
     usize::try_from(value).map_err(|_| {
         DriverError::new(file, format!("num_samples is negative ({value})")).episode(demo).key("num_samples")
@@ -105,11 +103,7 @@ pub struct Member {
 /// Every dataset of a demo, recursing into groups (obs, next_obs, action_dict, datagen_info,
 /// `states` when it is a group), classified for cutting. Group paths come back separately so
 /// a writer can recreate them with their attributes.
-pub fn walk_demo(
-    file: &Path,
-    demo: &Demo,
-    group: &Group,
-) -> Result<(Vec<Member>, Vec<String>), DriverError> {
+pub fn walk_demo(file: &Path, demo: &Demo, group: &Group) -> Result<(Vec<Member>, Vec<String>), DriverError> {
     let (members, groups, mut problems) = walk_demo_reporting(file, demo, group)?;
     match problems.is_empty() {
         true => Ok((members, groups)),
@@ -157,11 +151,10 @@ fn walk(
         let shape = dataset.shape();
         if must_be_per_step(&path) && shape.first() != Some(&demo.num_samples) {
             problems.push(
-                DriverError::new(file, format!(
-                    "has {} rows but num_samples is {}",
-                    shape.first().copied().unwrap_or(0),
-                    demo.num_samples
-                ))
+                DriverError::new(
+                    file,
+                    format!("has {} rows but num_samples is {}", shape.first().copied().unwrap_or(0), demo.num_samples),
+                )
                 .episode(demo.name.clone())
                 .key(path),
             );

@@ -140,10 +140,13 @@ impl NeutralSink {
             episode.provenance.source_file.as_path()
         };
         let at_source = |key: &str, message: String| {
-            DriverError::new(source_file, format!("writing {name}: {message}")).episode(episode.key.clone()).key(key.to_string())
+            DriverError::new(source_file, format!("writing {name}: {message}"))
+                .episode(episode.key.clone())
+                .key(key.to_string())
         };
-        let at_output =
-            |key: &str, what: &str, e: &dyn std::fmt::Display| h5_error(&self.path, what, e).episode(name.to_string()).key(key.to_string());
+        let at_output = |key: &str, what: &str, e: &dyn std::fmt::Display| {
+            h5_error(&self.path, what, e).episode(name.to_string()).key(key.to_string())
+        };
 
         let (start, end) = (segment.start, segment.end);
         if start > end || end > episode.len {
@@ -174,26 +177,42 @@ impl NeutralSink {
             for depth in 1..parts.len() {
                 let prefix = parts[..depth].join("/");
                 if let Some(other) = planned.get(&prefix) {
-                    return Err(at_source(key, format!("{out} needs a group {prefix}, but {other:?} is written there as a dataset")));
+                    return Err(at_source(
+                        key,
+                        format!("{out} needs a group {prefix}, but {other:?} is written there as a dataset"),
+                    ));
                 }
             }
         }
 
-        let demo =
-            self.data.create_group(name).map_err(|e| h5_error(&self.path, "creating the demo", e).episode(name.to_string()))?;
+        let demo = self
+            .data
+            .create_group(name)
+            .map_err(|e| h5_error(&self.path, "creating the demo", e).episode(name.to_string()))?;
         let rows = end - start;
         for (key, column) in &episode.steps {
             let Some(out) = robomimic_key(key) else { continue };
             let (parent, leaf) = open_parent(&demo, &out).map_err(|e| at_output(&out, "creating its group", &e))?;
             let written = match column {
                 Column::Numeric(c) if key == "is_terminal" => {
-                    let flags: Vec<u8> =
-                        c.slice(start, end).to_f64().into_iter().flat_map(|v| i64::from(v != 0.0).to_le_bytes()).collect();
+                    let flags: Vec<u8> = c
+                        .slice(start, end)
+                        .to_f64()
+                        .into_iter()
+                        .flat_map(|v| i64::from(v != 0.0).to_le_bytes())
+                        .collect();
                     write_array(&parent, &leaf, DType::I64, &step_dims(rows, &c.step_shape), &flags, true)
                 }
                 Column::Numeric(c) => {
                     let step = c.step_bytes();
-                    write_array(&parent, &leaf, c.dtype, &step_dims(rows, &c.step_shape), &c.data[start * step..end * step], true)
+                    write_array(
+                        &parent,
+                        &leaf,
+                        c.dtype,
+                        &step_dims(rows, &c.step_shape),
+                        &c.data[start * step..end * step],
+                        true,
+                    )
                 }
                 Column::EncodedImages { format, frames } => {
                     let (dtype, shape, pixels) =
@@ -202,8 +221,8 @@ impl NeutralSink {
                 }
                 Column::VideoFrames { file, timestamps } => {
                     // robomimic stores pixels: the frames are decoded (lerobot's timestamp rule).
-                    let (shape, pixels) =
-                        scizor_video::decode_rgb(file, &timestamps[start..end]).map_err(|e| at_source(key, e.to_string()))?;
+                    let (shape, pixels) = scizor_video::decode_rgb(file, &timestamps[start..end])
+                        .map_err(|e| at_source(key, e.to_string()))?;
                     write_array(&parent, &leaf, scizor_episode::DType::U8, &step_dims(rows, &shape), &pixels, true)
                 }
                 Column::Text(text) => {
@@ -211,12 +230,16 @@ impl NeutralSink {
                         .iter()
                         .map(|t| t.parse::<VarLenUnicode>())
                         .collect::<Result<Vec<_>, _>>()
-                        .map_err(|_| at_source(key, "text contains a NUL byte, which HDF5 strings cannot hold".into()))?;
-                    parent
-                        .new_dataset::<VarLenUnicode>()
-                        .shape(rows)
-                        .create(leaf.as_str())
-                        .and_then(|d| if values.is_empty() { Ok(()) } else { d.write_raw(&values) })
+                        .map_err(|_| {
+                            at_source(key, "text contains a NUL byte, which HDF5 strings cannot hold".into())
+                        })?;
+                    parent.new_dataset::<VarLenUnicode>().shape(rows).create(leaf.as_str()).and_then(|d| {
+                        if values.is_empty() {
+                            Ok(())
+                        } else {
+                            d.write_raw(&values)
+                        }
+                    })
                 }
             };
             written.map_err(|e| at_output(&out, "writing", &e))?;
@@ -230,13 +253,19 @@ impl NeutralSink {
             } else if value.step_bytes() > 0 && value.data.len() % value.step_bytes() == 0 {
                 step_dims(value.len(), &value.step_shape)
             } else {
-                return Err(at_source(key, format!(
-                    "per-episode value holds {} bytes, which is no whole number of {:?} {} elements",
-                    value.data.len(), value.step_shape, value.dtype
-                )));
+                return Err(at_source(
+                    key,
+                    format!(
+                        "per-episode value holds {} bytes, which is no whole number of {:?} {} elements",
+                        value.data.len(),
+                        value.step_shape,
+                        value.dtype
+                    ),
+                ));
             };
             let (parent, leaf) = open_parent(&demo, &out).map_err(|e| at_output(&out, "creating its group", &e))?;
-            write_array(&parent, &leaf, value.dtype, &dims, &value.data, false).map_err(|e| at_output(&out, "writing", &e))?;
+            write_array(&parent, &leaf, value.dtype, &dims, &value.data, false)
+                .map_err(|e| at_output(&out, "writing", &e))?;
         }
 
         for (attr, value) in &episode.attributes {
@@ -249,7 +278,8 @@ impl NeutralSink {
             let lang = language(episode, start, end).or(self.options.language_instruction.as_deref());
             if let Some(lang) = lang {
                 let meta = serde_json::json!({ "lang": lang }).to_string();
-                h5::write_string_attr(&demo, "ep_meta", &meta).map_err(|e| at_output("ep_meta", "writing attribute", &e))?;
+                h5::write_string_attr(&demo, "ep_meta", &meta)
+                    .map_err(|e| at_output("ep_meta", "writing attribute", &e))?;
             }
         }
         h5::write_int_attr(&demo, "num_samples", rows as i64).map_err(|e| at_output("num_samples", "writing", &e))?;
@@ -288,7 +318,8 @@ impl Sink for NeutralSink {
         let err = |what: &str, e: &dyn std::fmt::Display| h5_error(&self.path, what, e).key("data");
         h5::write_int_attr(&self.data, "total", self.total).map_err(|e| err("writing total", &e))?;
         if let Some(settings) = &self.options.run_settings {
-            h5::write_string_attr(&self.data, "scizor_settings", settings).map_err(|e| err("writing scizor_settings", &e))?;
+            h5::write_string_attr(&self.data, "scizor_settings", settings)
+                .map_err(|e| err("writing scizor_settings", &e))?;
         }
         self.file.flush().map_err(|e| err("flushing the output", &e))?;
         Ok(SinkReport { episodes: self.demos, steps: self.total as usize, episodes_copied_whole: 0 })
@@ -345,7 +376,14 @@ fn row_chunk(dims: &[usize], elem_bytes: usize) -> Option<Vec<usize>> {
 
 /// Creates `parent/leaf` with `dims` and writes little-endian `bytes` of `dtype` into it;
 /// per-step data (`chunked`) is chunked by rows and gzip'd.
-fn write_array(parent: &Group, leaf: &str, dtype: DType, dims: &[usize], bytes: &[u8], chunked: bool) -> hdf5::Result<()> {
+fn write_array(
+    parent: &Group,
+    leaf: &str,
+    dtype: DType,
+    dims: &[usize],
+    bytes: &[u8],
+    chunked: bool,
+) -> hdf5::Result<()> {
     fn put<T: H5Type>(parent: &Group, leaf: &str, dims: &[usize], chunked: bool, values: &[T]) -> hdf5::Result<()> {
         let extents: hdf5::Extents = if dims.is_empty() { hdf5::Extents::Scalar } else { dims.to_vec().into() };
         let mut builder = parent.new_dataset::<T>().shape(extents);

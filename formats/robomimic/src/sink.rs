@@ -51,7 +51,9 @@ impl RobomimicSink {
         h5::copy_attributes(&src.file, &file, &[]).map_err(|e| fail("copying file attributes", &e))?;
         for name in src.file.member_names().map_err(|e| fail("listing the source root", &e))? {
             if name != "data" && name != "mask" {
-                src.file.group("/").and_then(|root| root.loc_type_by_name(&name).map(|_| root))
+                src.file
+                    .group("/")
+                    .and_then(|root| root.loc_type_by_name(&name).map(|_| root))
                     .and_then(|root| copy_member(&root, &name, &file))
                     .map_err(|e| fail(&format!("copying /{name}"), &e))?;
             }
@@ -116,7 +118,9 @@ impl RobomimicSink {
                     out.group(parent_path).map_err(|e| self.error(name, "opening output group", e))?
                 };
                 match m.role {
-                    Role::PerStep => targets.push((hdf5::Location::clone(&parent), leaf.to_string(), segment.start, segment.end)),
+                    Role::PerStep => {
+                        targets.push((hdf5::Location::clone(&parent), leaf.to_string(), segment.start, segment.end))
+                    }
                     _ => m.dataset.copy_to(&parent, leaf).map_err(|e| located(&e))?,
                 }
             }
@@ -144,25 +148,40 @@ impl RobomimicSink {
         };
         if let Some(subop) = &scores.subop {
             replace("subop_score")?;
-            out.new_dataset::<f64>().shape(subop.len()).create("subop_score")
-                .and_then(|d| d.write_raw(subop)).map_err(|e| err("writing subop_score", &e))?;
+            out.new_dataset::<f64>()
+                .shape(subop.len())
+                .create("subop_score")
+                .and_then(|d| d.write_raw(subop))
+                .map_err(|e| err("writing subop_score", &e))?;
         }
         if !scores.dedup_chunks.is_empty() {
             replace("max_sim")?;
             replace("max_sim_idx")?;
             let sims: Vec<f64> = scores.dedup_chunks.iter().map(|c| c.max_sim).collect();
             let rows: Vec<i64> = scores.dedup_chunks.iter().flat_map(|c| [c.start as i64, c.end as i64]).collect();
-            out.new_dataset::<f64>().shape(sims.len()).create("max_sim")
-                .and_then(|d| d.write_raw(&sims)).map_err(|e| err("writing max_sim", &e))?;
-            out.new_dataset::<i64>().shape((sims.len(), 2)).create("max_sim_idx")
-                .and_then(|d| d.write_raw(&rows)).map_err(|e| err("writing max_sim_idx", &e))?;
+            out.new_dataset::<f64>()
+                .shape(sims.len())
+                .create("max_sim")
+                .and_then(|d| d.write_raw(&sims))
+                .map_err(|e| err("writing max_sim", &e))?;
+            out.new_dataset::<i64>()
+                .shape((sims.len(), 2))
+                .create("max_sim_idx")
+                .and_then(|d| d.write_raw(&rows))
+                .map_err(|e| err("writing max_sim_idx", &e))?;
         }
         Ok(())
     }
 
     /// Provenance attributes, the sample mask and scores of one written demo; shared with the
     /// neutral writer (`neutral.rs`) so both paths record the same.
-    pub(crate) fn annotate(path: &Path, options: &SinkOptions, out: &Group, name: &str, segment: &Segment) -> Result<(), DriverError> {
+    pub(crate) fn annotate(
+        path: &Path,
+        options: &SinkOptions,
+        out: &Group,
+        name: &str,
+        segment: &Segment,
+    ) -> Result<(), DriverError> {
         let err = |what: &str, e: &dyn std::fmt::Display| h5_error(path, what, e).episode(name.to_string());
         if options.reference_scores {
             return match &segment.scores {
@@ -181,18 +200,30 @@ impl RobomimicSink {
                 if out.attr(attr).is_ok() {
                     out.delete_attr(attr).map_err(|e| err("provenance", &e))?;
                 }
-                out.new_attr::<i64>().create(attr).and_then(|a| a.write_scalar(&(value as i64))).map_err(|e| err("provenance", &e))?;
+                out.new_attr::<i64>()
+                    .create(attr)
+                    .and_then(|a| a.write_scalar(&(value as i64)))
+                    .map_err(|e| err("provenance", &e))?;
             }
         }
         let mask = segment.sample_mask();
-        out.new_dataset::<u8>().shape(mask.len()).create(SAMPLE_MASK)
-            .and_then(|d| d.write_raw(&mask)).map_err(|e| err("writing scizor_sample_mask", &e))?;
+        out.new_dataset::<u8>()
+            .shape(mask.len())
+            .create(SAMPLE_MASK)
+            .and_then(|d| d.write_raw(&mask))
+            .map_err(|e| err("writing scizor_sample_mask", &e))?;
         if let Some(scores) = &segment.scores {
-            out.new_dataset::<u8>().shape(scores.removal_reason.len()).create(REMOVAL_REASON)
-                .and_then(|d| d.write_raw(&scores.removal_reason)).map_err(|e| err("writing scizor_removal_reason", &e))?;
+            out.new_dataset::<u8>()
+                .shape(scores.removal_reason.len())
+                .create(REMOVAL_REASON)
+                .and_then(|d| d.write_raw(&scores.removal_reason))
+                .map_err(|e| err("writing scizor_removal_reason", &e))?;
             if let (Some(subop), false) = (&scores.subop, out.link_exists("subop_score")) {
-                out.new_dataset::<f64>().shape(subop.len()).create("subop_score")
-                    .and_then(|d| d.write_raw(subop)).map_err(|e| err("writing subop_score", &e))?;
+                out.new_dataset::<f64>()
+                    .shape(subop.len())
+                    .create("subop_score")
+                    .and_then(|d| d.write_raw(subop))
+                    .map_err(|e| err("writing subop_score", &e))?;
             }
         }
         Ok(())
@@ -205,7 +236,10 @@ impl RobomimicSink {
         }
         let src_mask = self.source_file.group("mask").map_err(|e| err("opening the source /mask", &e))?;
         if self.options.keep_episode_keys {
-            return self.source_file.group("/").and_then(|root| root.loc_type_by_name("mask").map(|_| root))
+            return self
+                .source_file
+                .group("/")
+                .and_then(|root| root.loc_type_by_name("mask").map(|_| root))
                 .and_then(|root| copy_member(&root, "mask", &self.file))
                 .map_err(|e| err("copying /mask", &e));
         }
@@ -287,10 +321,12 @@ impl Sink for RobomimicSink {
             h5::write_int_attr(&self.data, "total", self.total).map_err(|e| err("writing total", &e))?;
         }
         if self.source_had_num_demos {
-            h5::write_int_attr(&self.data, "num_demos", self.outputs.len() as i64).map_err(|e| err("writing num_demos", &e))?;
+            h5::write_int_attr(&self.data, "num_demos", self.outputs.len() as i64)
+                .map_err(|e| err("writing num_demos", &e))?;
         }
         if let Some(settings) = &self.options.run_settings {
-            h5::write_string_attr(&self.data, "scizor_settings", settings).map_err(|e| err("writing scizor_settings", &e))?;
+            h5::write_string_attr(&self.data, "scizor_settings", settings)
+                .map_err(|e| err("writing scizor_settings", &e))?;
         }
         self.write_masks()?;
         self.file.flush().map_err(|e| err("flushing the output", &e))?;

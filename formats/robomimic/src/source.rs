@@ -40,15 +40,19 @@ pub(crate) fn open_file(path: &Path) -> Result<File, DriverError> {
 impl RobomimicSource {
     pub fn open(path: &Path) -> Result<Self, DriverError> {
         let file = open_file(path)?;
-        let data = file.group("data").map_err(|_| {
-            DriverError::new(path, "no /data group: not a robomimic-layout file").key("data")
-        })?;
+        let data = file
+            .group("data")
+            .map_err(|_| DriverError::new(path, "no /data group: not a robomimic-layout file").key("data"))?;
         let (demos, data_extras) = layout::list_demos(path, &data)?;
         let entries = demos.iter().map(|d| EpisodeEntry { key: d.name.clone(), len: d.num_samples }).collect();
         let env_args = h5::read_string_attr(&data, "env_args").ok();
         let (fps, fps_source) = layout::control_frequency(env_args.as_deref());
         let features = match demos.first() {
-            Some(first) => describe_features(path, first, &data.group(&first.name).map_err(|e| h5_error(path, "opening demo", e))?)?,
+            Some(first) => describe_features(
+                path,
+                first,
+                &data.group(&first.name).map_err(|e| h5_error(path, "opening demo", e))?,
+            )?,
             None => vec![],
         };
         let info = DatasetInfo {
@@ -89,7 +93,8 @@ pub(crate) fn read_masks(path: &Path, file: &File) -> Result<Vec<(String, Vec<St
     let names = mask.member_names().map_err(|e| h5_error(path, "listing /mask", e))?;
     let mut out = Vec::new();
     for name in names {
-        let ds = mask.dataset(&name).map_err(|e| h5_error(path, "opening filter key", e).key(format!("mask/{name}")))?;
+        let ds =
+            mask.dataset(&name).map_err(|e| h5_error(path, "opening filter key", e).key(format!("mask/{name}")))?;
         let demos = h5::read_string_array(&ds)
             .map_err(|e| DriverError::new(path, e.to_string()).key(format!("mask/{name}")))?;
         out.push((name, demos));
@@ -105,9 +110,8 @@ fn describe_features(path: &Path, demo: &Demo, group: &Group) -> Result<Vec<Feat
         .map(|m| {
             let dtype = h5::neutral_dtype(&m.dataset);
             let step_shape = m.shape[1..].to_vec();
-            let is_image = dtype == Some(scizor_episode::DType::U8)
-                && step_shape.len() == 3
-                && matches!(step_shape[2], 1 | 3 | 4);
+            let is_image =
+                dtype == Some(scizor_episode::DType::U8) && step_shape.len() == 3 && matches!(step_shape[2], 1 | 3 | 4);
             let storage = h5::storage(&m.dataset);
             let mut parts = Vec::new();
             if let Some(chunks) = &storage.chunks {
@@ -139,10 +143,15 @@ pub(crate) fn read_attributes(loc: &hdf5::Location) -> Vec<(String, AttrValue)> 
         let descriptor = attr.dtype().ok().and_then(|t| t.to_descriptor().ok());
         let scalar = attr.shape().iter().product::<usize>() == 1;
         let value = match descriptor {
-            Some(T::Integer(_) | T::Unsigned(_)) if scalar => attr.read_scalar::<i64>().ok().map(AttrValue::Int)
+            Some(T::Integer(_) | T::Unsigned(_)) if scalar => attr
+                .read_scalar::<i64>()
+                .ok()
+                .map(AttrValue::Int)
                 .or_else(|| attr.read_raw::<i64>().ok().and_then(|v| v.first().copied()).map(AttrValue::Int)),
             Some(T::Integer(_) | T::Unsigned(_)) => attr.read_raw::<i64>().ok().map(AttrValue::IntArray),
-            Some(T::Float(_)) if scalar => attr.read_raw::<f64>().ok().and_then(|v| v.first().copied()).map(AttrValue::Float),
+            Some(T::Float(_)) if scalar => {
+                attr.read_raw::<f64>().ok().and_then(|v| v.first().copied()).map(AttrValue::Float)
+            }
             Some(T::Float(_)) => attr.read_raw::<f64>().ok().map(AttrValue::FloatArray),
             Some(T::VarLenUnicode | T::VarLenAscii | T::FixedAscii(_) | T::FixedUnicode(_)) if scalar => {
                 h5::read_string_attr(loc, &name).ok().map(AttrValue::Text)
@@ -182,7 +191,10 @@ impl Source for RobomimicSource {
             let (dtype, data) = h5::read_numeric(&m.dataset).map_err(locate)?;
             match m.role {
                 Role::PerStep => {
-                    steps.insert(m.path.clone(), Column::Numeric(NumericColumn::new(dtype, m.shape[1..].to_vec(), data)));
+                    steps.insert(
+                        m.path.clone(),
+                        Column::Numeric(NumericColumn::new(dtype, m.shape[1..].to_vec(), data)),
+                    );
                 }
                 Role::PerEpisode | Role::PerChunk => {
                     values.insert(m.path.clone(), NumericColumn::new(dtype, m.shape.clone(), data));
@@ -215,12 +227,16 @@ impl Source for RobomimicSource {
             })?;
             let shape = ds.shape();
             if shape.first() != Some(&demo.num_samples) {
-                return Err(DriverError::new(&self.path, format!("has {:?} rows but num_samples is {}", shape.first(), demo.num_samples))
-                    .episode(demo.name.clone())
-                    .key(key.to_string()));
+                return Err(DriverError::new(
+                    &self.path,
+                    format!("has {:?} rows but num_samples is {}", shape.first(), demo.num_samples),
+                )
+                .episode(demo.name.clone())
+                .key(key.to_string()));
             }
-            let (dtype, data) = h5::read_numeric(&ds)
-                .map_err(|e| DriverError::new(&self.path, e.to_string()).episode(demo.name.clone()).key(key.to_string()))?;
+            let (dtype, data) = h5::read_numeric(&ds).map_err(|e| {
+                DriverError::new(&self.path, e.to_string()).episode(demo.name.clone()).key(key.to_string())
+            })?;
             steps.insert(key.to_string(), Column::Numeric(NumericColumn::new(dtype, shape[1..].to_vec(), data)));
         }
         Ok(Episode { key: demo.name.clone(), len: demo.num_samples, steps, fps: self.info.fps, ..Default::default() })
@@ -228,14 +244,16 @@ impl Source for RobomimicSource {
 
     fn native_scores(&self, index: usize) -> Result<Option<EpisodeScores>, DriverError> {
         let (demo, group) = self.demo_group(index)?;
-        let at = |key: &str, msg: String| DriverError::new(&self.path, msg).episode(demo.name.clone()).key(key.to_string());
+        let at =
+            |key: &str, msg: String| DriverError::new(&self.path, msg).episode(demo.name.clone()).key(key.to_string());
         let subop = match group.dataset("subop_score") {
             Ok(ds) => {
                 let values: Vec<f64> = ds.read_raw().map_err(|e| at("subop_score", format!("not numeric: {e}")))?;
                 if values.len() != demo.num_samples {
-                    return Err(at("subop_score", format!(
-                        "has {} values but the demo has {} steps", values.len(), demo.num_samples
-                    )));
+                    return Err(at(
+                        "subop_score",
+                        format!("has {} values but the demo has {} steps", values.len(), demo.num_samples),
+                    ));
                 }
                 Some(values)
             }
@@ -246,18 +264,24 @@ impl Source for RobomimicSource {
                 let sims: Vec<f64> = sim.read_raw().map_err(|e| at("max_sim", format!("not numeric: {e}")))?;
                 let shape = idx.shape();
                 if shape.len() != 2 || shape[1] != 2 || shape[0] != sims.len() {
-                    return Err(at("max_sim_idx", format!(
-                        "shape {shape:?} does not match max_sim ({} chunks): expected ({}, 2)", sims.len(), sims.len()
-                    )));
+                    return Err(at(
+                        "max_sim_idx",
+                        format!(
+                            "shape {shape:?} does not match max_sim ({} chunks): expected ({}, 2)",
+                            sims.len(),
+                            sims.len()
+                        ),
+                    ));
                 }
                 let ranges: Vec<i64> = idx.read_raw().map_err(|e| at("max_sim_idx", format!("not integer: {e}")))?;
                 let mut chunks = Vec::with_capacity(sims.len());
                 for (row, sim) in ranges.chunks_exact(2).zip(sims) {
                     let (start, end) = (row[0], row[1]);
                     if start < 0 || end <= start || end as usize > demo.num_samples {
-                        return Err(at("max_sim_idx", format!(
-                            "chunk [{start}, {end}) is outside the demo's {} steps", demo.num_samples
-                        )));
+                        return Err(at(
+                            "max_sim_idx",
+                            format!("chunk [{start}, {end}) is outside the demo's {} steps", demo.num_samples),
+                        ));
                     }
                     chunks.push(ChunkSimilarity { start: start as usize, end: end as usize, max_sim: sim });
                 }

@@ -41,7 +41,9 @@ pub fn validate(path: &Path) -> Result<Vec<Violation>, DriverError> {
     let sum: usize = demos.iter().map(|d| d.num_samples).sum();
     match data.attr("total").and_then(|a| a.read_scalar::<i64>()) {
         Ok(total) if total == sum as i64 => {}
-        Ok(total) => out.push(violation(None, Some("data/total"), format!("total is {total} but the demos hold {sum} samples"))),
+        Ok(total) => {
+            out.push(violation(None, Some("data/total"), format!("total is {total} but the demos hold {sum} samples")))
+        }
         Err(_) => out.push(violation(None, Some("data/total"), "missing or non-integer attribute total".into())),
     }
     if let Ok(env_args) = h5::read_string_attr(&data, "env_args") {
@@ -87,15 +89,22 @@ fn check_demo(path: &Path, demo: &layout::Demo, group: &hdf5::Group, out: &mut V
         let end = group.attr("scizor_source_end").and_then(|a| a.read_scalar::<i64>());
         if let (Ok(s), Ok(e)) = (start, end) {
             if e - s != demo.num_samples as i64 {
-                out.push(violation(name, Some("scizor_source_end"), format!(
-                    "source range [{s}, {e}) does not match num_samples {}", demo.num_samples
-                )));
+                out.push(violation(
+                    name,
+                    Some("scizor_source_end"),
+                    format!("source range [{s}, {e}) does not match num_samples {}", demo.num_samples),
+                ));
             }
         }
     }
 }
 
-fn check_masks(path: &Path, file: &hdf5::File, demos: &[layout::Demo], out: &mut Vec<Violation>) -> Result<(), DriverError> {
+fn check_masks(
+    path: &Path,
+    file: &hdf5::File,
+    demos: &[layout::Demo],
+    out: &mut Vec<Violation>,
+) -> Result<(), DriverError> {
     let names: HashSet<&str> = demos.iter().map(|d| d.name.as_str()).collect();
     let masks = match read_masks(path, file) {
         Ok(m) => m,
@@ -116,15 +125,17 @@ fn check_masks(path: &Path, file: &hdf5::File, demos: &[layout::Demo], out: &mut
         }
     }
     let find = |k: &str| masks.iter().find(|(name, _)| name == k).map(|(_, v)| v);
-    for (train_key, valid_key) in masks.iter().filter_map(|(k, _)| {
-        k.strip_suffix("train").map(|stem| (k.clone(), format!("{stem}valid")))
-    }) {
+    for (train_key, valid_key) in
+        masks.iter().filter_map(|(k, _)| k.strip_suffix("train").map(|stem| (k.clone(), format!("{stem}valid"))))
+    {
         if let (Some(train), Some(valid)) = (find(&train_key), find(&valid_key)) {
             let train: HashSet<&String> = train.iter().collect();
             for demo in valid.iter().filter(|d| train.contains(d)) {
-                out.push(violation(Some(demo), Some(&format!("mask/{valid_key}")), format!(
-                    "in both {train_key} and {valid_key}; robomimic requires them disjoint"
-                )));
+                out.push(violation(
+                    Some(demo),
+                    Some(&format!("mask/{valid_key}")),
+                    format!("in both {train_key} and {valid_key}; robomimic requires them disjoint"),
+                ));
             }
         }
     }

@@ -31,7 +31,10 @@ impl Source for MemorySource {
         &self.entries
     }
     fn read_episode(&self, index: usize) -> Result<Episode, DriverError> {
-        self.episodes.get(index).cloned().ok_or_else(|| DriverError::new(&self.info.path, format!("no episode {index}")))
+        self.episodes
+            .get(index)
+            .cloned()
+            .ok_or_else(|| DriverError::new(&self.info.path, format!("no episode {index}")))
     }
     fn native_scores(&self, _index: usize) -> Result<Option<EpisodeScores>, DriverError> {
         Ok(None)
@@ -151,7 +154,12 @@ fn whole(src: &MemorySource, index: usize) -> Segment {
     s
 }
 
-fn write(path: &Path, src: &MemorySource, segments: &[Vec<Segment>], options: &SinkOptions) -> Result<Vec<String>, DriverError> {
+fn write(
+    path: &Path,
+    src: &MemorySource,
+    segments: &[Vec<Segment>],
+    options: &SinkOptions,
+) -> Result<Vec<String>, DriverError> {
     let mut sink = RobomimicDriver.create(path, src, options)?;
     let mut keys = Vec::new();
     for per_episode in segments {
@@ -164,7 +172,8 @@ fn write(path: &Path, src: &MemorySource, segments: &[Vec<Segment>], options: &S
 }
 
 fn numeric<'a>(ep: &'a Episode, key: &str) -> &'a NumericColumn {
-    ep.numeric(key).unwrap_or_else(|| panic!("{key} is missing or not numeric: {:?}", ep.steps.keys().collect::<Vec<_>>()))
+    ep.numeric(key)
+        .unwrap_or_else(|| panic!("{key} is missing or not numeric: {:?}", ep.steps.keys().collect::<Vec<_>>()))
 }
 
 #[test]
@@ -201,7 +210,11 @@ fn writes_every_episode_of_a_foreign_source() {
         let image = numeric(&got, "obs/image");
         assert_eq!((image.dtype, image.step_shape.clone()), (DType::U8, vec![IMAGE_H as usize, IMAGE_W as usize, 3]));
         for t in 0..*len {
-            assert_eq!(image.step(t).unwrap(), pixels(ep, t, IMAGE_W, IMAGE_H).as_raw().as_slice(), "episode {ep} frame {t}");
+            assert_eq!(
+                image.step(t).unwrap(),
+                pixels(ep, t, IMAGE_W, IMAGE_H).as_raw().as_slice(),
+                "episode {ep} frame {t}"
+            );
         }
 
         assert_eq!(got.steps["language_instruction"], Column::Text(vec![format!("pick up cube {ep}"); *len]));
@@ -221,10 +234,16 @@ fn writes_every_episode_of_a_foreign_source() {
     let file = hdf5::File::open(&path).unwrap();
     let data = file.group("data").unwrap();
     let total = data.attr("total").unwrap();
-    assert_eq!(total.dtype().unwrap().to_descriptor().unwrap(), hdf5::types::TypeDescriptor::Integer(hdf5::types::IntSize::U8));
+    assert_eq!(
+        total.dtype().unwrap().to_descriptor().unwrap(),
+        hdf5::types::TypeDescriptor::Integer(hdf5::types::IntSize::U8)
+    );
     assert_eq!(total.read_scalar::<i64>().unwrap(), 10);
     let num_samples = data.group("demo_0").unwrap().attr("num_samples").unwrap();
-    assert_eq!(num_samples.dtype().unwrap().to_descriptor().unwrap(), hdf5::types::TypeDescriptor::Integer(hdf5::types::IntSize::U8));
+    assert_eq!(
+        num_samples.dtype().unwrap().to_descriptor().unwrap(),
+        hdf5::types::TypeDescriptor::Integer(hdf5::types::IntSize::U8)
+    );
     let env_args: hdf5::types::VarLenUnicode = data.attr("env_args").unwrap().read_scalar().unwrap();
     let env_args: serde_json::Value = serde_json::from_str(env_args.as_str()).unwrap();
     assert_eq!(env_args["env_name"], "toy_pick");
@@ -289,9 +308,13 @@ fn video_frames_are_decoded_and_a_missing_video_is_an_error_naming_key_and_file(
     let len = src.episodes[0].len;
     src.episodes[0].steps.insert(
         "observation/wrist".into(),
-        Column::VideoFrames { file: "videos/wrist.mp4".into(), timestamps: (0..len).map(|t| t as f64 / 10.0).collect() },
+        Column::VideoFrames {
+            file: "videos/wrist.mp4".into(),
+            timestamps: (0..len).map(|t| t as f64 / 10.0).collect(),
+        },
     );
-    let err = write(&dir.path().join("video.hdf5"), &src, &[vec![whole(&src, 0)]], &SinkOptions::default()).unwrap_err();
+    let err =
+        write(&dir.path().join("video.hdf5"), &src, &[vec![whole(&src, 0)]], &SinkOptions::default()).unwrap_err();
     assert_eq!(err.location.key.as_deref(), Some("observation/wrist"));
     // Frames are decoded from the video (tests/lerobot.rs writes real ones back to robomimic);
     // a video that is not there fails with the key and the file.
@@ -304,7 +327,8 @@ fn colliding_names_are_an_error_not_an_overwrite() {
     let mut src = source();
     let actions = src.episodes[0].steps["action"].clone();
     src.episodes[0].steps.insert("actions".into(), actions);
-    let err = write(&dir.path().join("clash.hdf5"), &src, &[vec![whole(&src, 0)]], &SinkOptions::default()).unwrap_err();
+    let err =
+        write(&dir.path().join("clash.hdf5"), &src, &[vec![whole(&src, 0)]], &SinkOptions::default()).unwrap_err();
     assert!(err.to_string().contains("would be written as actions"), "{err}");
 }
 
@@ -337,7 +361,9 @@ fn jpeg_frames_decode_to_raw_pixels_and_empty_arrays_stay_attributes() {
             out.into_inner()
         })
         .collect();
-    src.episodes[0].steps.insert("observation/wrist_image".into(), Column::EncodedImages { format: "jpeg".into(), frames });
+    src.episodes[0]
+        .steps
+        .insert("observation/wrist_image".into(), Column::EncodedImages { format: "jpeg".into(), frames });
     src.episodes[0].attributes.insert("tags".into(), AttrValue::IntArray(vec![]));
     write(&path, &src, &[vec![whole(&src, 0)]], &SinkOptions::default()).unwrap();
 

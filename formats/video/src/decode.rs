@@ -34,23 +34,13 @@ const SEEK_AHEAD_S: f64 = 2.0;
 /// forward, re-seeking only when a query is more than [`SEEK_AHEAD_S`] past the decode position.
 /// A query whose nearest frame is `tolerance_s` or more away is an error naming file and
 /// timestamp (lerobot's `FrameTimestampError`; lerobot's default tolerance is `1e-4`).
-pub fn decode_at(
-    path: &Path,
-    timestamps: &[f64],
-    tolerance_s: f64,
-) -> Result<Vec<RgbFrame>, VideoError> {
+pub fn decode_at(path: &Path, timestamps: &[f64], tolerance_s: f64) -> Result<Vec<RgbFrame>, VideoError> {
     crate::init();
     if let Some(t) = timestamps.iter().find(|t| !t.is_finite()) {
-        return Err(VideoError::invalid(
-            path,
-            format!("timestamp {t} is not finite"),
-        ));
+        return Err(VideoError::invalid(path, format!("timestamp {t} is not finite")));
     }
     if tolerance_s.is_nan() || tolerance_s <= 0.0 {
-        return Err(VideoError::invalid(
-            path,
-            format!("tolerance {tolerance_s} s must be positive"),
-        ));
+        return Err(VideoError::invalid(path, format!("tolerance {tolerance_s} s must be positive")));
     }
     if timestamps.is_empty() {
         return Ok(Vec::new());
@@ -72,11 +62,7 @@ pub fn decode_at(
         Ok(())
     })?;
     slot.iter()
-        .map(|&s| {
-            found[s]
-                .clone()
-                .ok_or_else(|| VideoError::invalid(path, "internal error: query left unanswered"))
-        })
+        .map(|&s| found[s].clone().ok_or_else(|| VideoError::invalid(path, "internal error: query left unanswered")))
         .collect()
 }
 
@@ -93,12 +79,7 @@ pub(crate) fn decode_sorted(
         return Ok(());
     }
     let mut reader = Reader::open(path)?;
-    let mut out = Emitter {
-        path,
-        tolerance_s,
-        rgb: ToRgb::default(),
-        last: None,
-    };
+    let mut out = Emitter { path, tolerance_s, rgb: ToRgb::default(), last: None };
     let mut qi = 0;
     // The last decoded frame before the current one: the nearest frame is either it or the first
     // frame at or after the query.
@@ -177,10 +158,7 @@ impl Emitter<'_> {
         }
         match &self.last {
             Some(rgb) => sink(i, rgb),
-            None => Err(VideoError::invalid(
-                self.path,
-                "internal error: no converted frame",
-            )),
+            None => Err(VideoError::invalid(self.path, "internal error: no converted frame")),
         }
     }
 }
@@ -193,47 +171,27 @@ pub(crate) struct ToRgb {
 }
 
 impl ToRgb {
-    pub(crate) fn convert(
-        &mut self,
-        path: &Path,
-        src: &frame::Video,
-        pts_s: f64,
-    ) -> Result<RgbFrame, VideoError> {
+    pub(crate) fn convert(&mut self, path: &Path, src: &frame::Video, pts_s: f64) -> Result<RgbFrame, VideoError> {
         let (fmt, w, h) = (src.format(), src.width(), src.height());
         if w == 0 || h == 0 {
             return Err(VideoError::invalid(path, "decoded an empty frame"));
         }
         if !matches!(&self.state, Some((f, sw, sh, _, _)) if (*f, *sw, *sh) == (fmt, w, h)) {
-            let ctx =
-                scaling::Context::get(fmt, w, h, Pixel::RGB24, w, h, scaling::Flags::BILINEAR)
-                    .map_err(ff(path, "cannot convert frames to RGB"))?;
-            self.state = Some((
-                fmt,
-                w,
-                h,
-                Scaler(ctx),
-                crate::allocated_frame(path, Pixel::RGB24, w, h)?,
-            ));
+            let ctx = scaling::Context::get(fmt, w, h, Pixel::RGB24, w, h, scaling::Flags::BILINEAR)
+                .map_err(ff(path, "cannot convert frames to RGB"))?;
+            self.state = Some((fmt, w, h, Scaler(ctx), crate::allocated_frame(path, Pixel::RGB24, w, h)?));
         }
         let Some((_, _, _, scaler, out)) = &mut self.state else {
             return Err(VideoError::invalid(path, "internal error: no scaler"));
         };
-        scaler
-            .0
-            .run(src, out)
-            .map_err(ff(path, "cannot convert frame to RGB"))?;
+        scaler.0.run(src, out).map_err(ff(path, "cannot convert frame to RGB"))?;
         let (row, stride) = (w as usize * 3, out.stride(0));
         let plane = out.data(0);
         let mut data = Vec::with_capacity(row * h as usize);
         for y in 0..h as usize {
             data.extend_from_slice(&plane[y * stride..y * stride + row]);
         }
-        Ok(RgbFrame {
-            width: w,
-            height: h,
-            data,
-            pts_s,
-        })
+        Ok(RgbFrame { width: w, height: h, data, pts_s })
     }
 }
 
@@ -252,9 +210,7 @@ struct Reader<'p> {
 impl<'p> Reader<'p> {
     fn open(path: &'p Path) -> Result<Self, VideoError> {
         let (ictx, index) = open_video(path)?;
-        let stream = ictx
-            .stream(index)
-            .ok_or_else(|| VideoError::invalid(path, "video stream vanished"))?;
+        let stream = ictx.stream(index).ok_or_else(|| VideoError::invalid(path, "video stream vanished"))?;
         let tb = stream.time_base();
         if tb.numerator() <= 0 || tb.denominator() <= 0 {
             return Err(VideoError::invalid(path, "video stream has no time base"));
@@ -262,24 +218,9 @@ impl<'p> Reader<'p> {
         let mut ctx = ffmpeg::codec::context::Context::from_parameters(stream.parameters())
             .map_err(ff(path, "cannot read codec parameters"))?;
         // Count 0 lets FFmpeg pick the number of threads.
-        ctx.set_threading(threading::Config {
-            kind: threading::Type::Frame,
-            count: 0,
-            ..Default::default()
-        });
-        let decoder = ctx
-            .decoder()
-            .video()
-            .map_err(ff(path, "cannot open video decoder"))?;
-        Ok(Reader {
-            path,
-            ictx,
-            index,
-            tb,
-            decoder,
-            demux_done: false,
-            pending: None,
-        })
+        ctx.set_threading(threading::Config { kind: threading::Type::Frame, count: 0, ..Default::default() });
+        let decoder = ctx.decoder().video().map_err(ff(path, "cannot open video decoder"))?;
+        Ok(Reader { path, ictx, index, tb, decoder, demux_done: false, pending: None })
     }
 
     fn pts_s(&self, frame: &frame::Video) -> Result<f64, VideoError> {
@@ -321,9 +262,7 @@ impl<'p> Reader<'p> {
         let ts = (t * 1e6).floor() as i64;
         let landed = t > 0.0 && self.ictx.seek(ts, ..ts).is_ok();
         if !landed {
-            self.ictx
-                .seek(0, ..)
-                .map_err(ff(self.path, "cannot seek to start"))?;
+            self.ictx.seek(0, ..).map_err(ff(self.path, "cannot seek to start"))?;
         }
         self.decoder.flush();
         self.demux_done = false;
@@ -345,16 +284,13 @@ impl<'p> Reader<'p> {
             }
             let mut packet = Packet::empty();
             match packet.read(&mut self.ictx) {
-                Ok(()) if packet.stream() == self.index => self
-                    .decoder
-                    .send_packet(&packet)
-                    .map_err(ff(self.path, "cannot decode video packet"))?,
+                Ok(()) if packet.stream() == self.index => {
+                    self.decoder.send_packet(&packet).map_err(ff(self.path, "cannot decode video packet"))?
+                }
                 Ok(()) => {}
                 Err(ffmpeg::Error::Eof) => {
                     self.demux_done = true;
-                    self.decoder
-                        .send_eof()
-                        .map_err(ff(self.path, "cannot flush video decoder"))?;
+                    self.decoder.send_eof().map_err(ff(self.path, "cannot flush video decoder"))?;
                 }
                 Err(e) => return Err(ff(self.path, "cannot read video packets")(e)),
             }

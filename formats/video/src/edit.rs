@@ -25,41 +25,26 @@ pub fn concat_copy(inputs: &[PathBuf], output: &Path) -> Result<Vec<f64>, VideoE
         return Err(VideoError::invalid(output, "no inputs to concatenate"));
     };
     if inputs.iter().any(|p| p == output) {
-        return Err(VideoError::invalid(
-            output,
-            "output is also one of the inputs",
-        ));
+        return Err(VideoError::invalid(output, "output is also one of the inputs"));
     }
-    let infos = inputs
-        .iter()
-        .map(|p| probe(p))
-        .collect::<Result<Vec<_>, _>>()?;
+    let infos = inputs.iter().map(|p| probe(p)).collect::<Result<Vec<_>, _>>()?;
     let first = &infos[0];
     for (path, info) in inputs.iter().zip(&infos).skip(1) {
         let diff = differences(first, info);
         if !diff.is_empty() {
             return Err(VideoError::invalid(
                 path,
-                format!(
-                    "cannot be concatenated with {}: {}",
-                    first_path.display(),
-                    diff.join(", ")
-                ),
+                format!("cannot be concatenated with {}: {}", first_path.display(), diff.join(", ")),
             ));
         }
     }
     let fps = Rational(first.fps_num, first.fps_den);
 
-    let mut octx =
-        ffmpeg::format::output_as(output, "mp4").map_err(ff(output, "cannot create output"))?;
+    let mut octx = ffmpeg::format::output_as(output, "mp4").map_err(ff(output, "cannot create output"))?;
     {
         let (ictx, index) = open_video(first_path)?;
-        let ist = ictx
-            .stream(index)
-            .ok_or_else(|| VideoError::invalid(first_path, "video stream vanished"))?;
-        let mut ost = octx
-            .add_stream(encoder::find(codec::Id::None))
-            .map_err(ff(output, "cannot add video stream"))?;
+        let ist = ictx.stream(index).ok_or_else(|| VideoError::invalid(first_path, "video stream vanished"))?;
+        let mut ost = octx.add_stream(encoder::find(codec::Id::None)).map_err(ff(output, "cannot add video stream"))?;
         ost.set_parameters(ist.parameters());
         // The input's codec tag belongs to its container; let the muxer choose its own.
         // SAFETY: plain field write on the stream's own AVCodecParameters.
@@ -70,33 +55,23 @@ pub fn concat_copy(inputs: &[PathBuf], output: &Path) -> Result<Vec<f64>, VideoE
     }
     let mut opts = Dictionary::new();
     opts.set("movflags", "faststart");
-    octx.write_header_with(opts)
-        .map_err(ff(output, "cannot write MP4 header"))?;
-    let out_tb = octx
-        .stream(0)
-        .map(|s| s.time_base())
-        .ok_or_else(|| VideoError::invalid(output, "output stream vanished"))?;
+    octx.write_header_with(opts).map_err(ff(output, "cannot write MP4 header"))?;
+    let out_tb =
+        octx.stream(0).map(|s| s.time_base()).ok_or_else(|| VideoError::invalid(output, "output stream vanished"))?;
     let frame_ticks = frames_to_ticks(1, fps, out_tb).max(1);
 
     let mut starts = Vec::with_capacity(inputs.len());
     let mut frames_before: u64 = 0;
     for (path, info) in inputs.iter().zip(&infos) {
-        starts
-            .push(frames_before as f64 * f64::from(fps.denominator()) / f64::from(fps.numerator()));
+        starts.push(frames_before as f64 * f64::from(fps.denominator()) / f64::from(fps.numerator()));
         let offset = frames_to_ticks(frames_before, fps, out_tb);
         let (mut ictx, index) = open_video(path)?;
         let (in_tb, in_start) = {
-            let s = ictx
-                .stream(index)
-                .ok_or_else(|| VideoError::invalid(path, "video stream vanished"))?;
+            let s = ictx.stream(index).ok_or_else(|| VideoError::invalid(path, "video stream vanished"))?;
             (s.time_base(), s.start_time())
         };
         // Like the concat demuxer: shift each file so its own start time maps to its offset.
-        let in_start = if in_start == ffmpeg::ffi::AV_NOPTS_VALUE {
-            0
-        } else {
-            in_start
-        };
+        let in_start = if in_start == ffmpeg::ffi::AV_NOPTS_VALUE { 0 } else { in_start };
         let mut packets = 0u64;
         let mut packet = Packet::empty();
         loop {
@@ -119,22 +94,23 @@ pub fn concat_copy(inputs: &[PathBuf], output: &Path) -> Result<Vec<f64>, VideoE
             }
             packet.set_stream(0);
             packet.set_position(-1);
-            packet.write_interleaved(&mut octx).map_err(ff(
-                path,
-                &format!("cannot copy packet into {}", output.display()),
-            ))?;
+            packet
+                .write_interleaved(&mut octx)
+                .map_err(ff(path, &format!("cannot copy packet into {}", output.display())))?;
             packets += 1;
         }
         if packets != info.frame_count {
             return Err(VideoError::invalid(
                 path,
-                format!("has {packets} video packets but {} frames; timestamps of later inputs would be wrong", info.frame_count),
+                format!(
+                    "has {packets} video packets but {} frames; timestamps of later inputs would be wrong",
+                    info.frame_count
+                ),
             ));
         }
         frames_before += info.frame_count;
     }
-    octx.write_trailer()
-        .map_err(ff(output, "cannot finish MP4"))?;
+    octx.write_trailer().map_err(ff(output, "cannot finish MP4"))?;
     Ok(starts)
 }
 
@@ -145,19 +121,13 @@ fn differences(a: &StreamInfo, b: &StreamInfo) -> Vec<String> {
         d.push(format!("codec {} vs {}", b.codec, a.codec));
     }
     if (a.width, a.height) != (b.width, b.height) {
-        d.push(format!(
-            "size {}x{} vs {}x{}",
-            b.width, b.height, a.width, a.height
-        ));
+        d.push(format!("size {}x{} vs {}x{}", b.width, b.height, a.width, a.height));
     }
     if a.pix_fmt != b.pix_fmt {
         d.push(format!("pix_fmt {} vs {}", b.pix_fmt, a.pix_fmt));
     }
     if i64::from(a.fps_num) * i64::from(b.fps_den) != i64::from(b.fps_num) * i64::from(a.fps_den) {
-        d.push(format!(
-            "fps {}/{} vs {}/{}",
-            b.fps_num, b.fps_den, a.fps_num, a.fps_den
-        ));
+        d.push(format!("fps {}/{} vs {}/{}", b.fps_num, b.fps_den, a.fps_num, a.fps_den));
     }
     d
 }
@@ -188,10 +158,7 @@ pub fn trim_reencode(
 ) -> Result<u64, VideoError> {
     crate::init();
     if end_frame <= start_frame {
-        return Err(VideoError::invalid(
-            input,
-            format!("empty frame range [{start_frame}, {end_frame})"),
-        ));
+        return Err(VideoError::invalid(input, format!("empty frame range [{start_frame}, {end_frame})")));
     }
     if fps == 0 {
         return Err(VideoError::invalid(input, "frame rate 0"));
@@ -199,23 +166,14 @@ pub fn trim_reencode(
     if input == output {
         return Err(VideoError::invalid(output, "output is the input"));
     }
-    let queries: Vec<f64> = (start_frame..end_frame)
-        .map(|i| i as f64 / f64::from(fps))
-        .collect();
+    let queries: Vec<f64> = (start_frame..end_frame).map(|i| i as f64 / f64::from(fps)).collect();
     let mut enc: Option<Encoder> = None;
     decode_sorted(input, &queries, 0.5 / f64::from(fps), |_, frame| {
         let e = match &mut enc {
             Some(e) => e,
-            None => enc.insert(Encoder::create(
-                output,
-                frame.width,
-                frame.height,
-                fps,
-                settings,
-            )?),
+            None => enc.insert(Encoder::create(output, frame.width, frame.height, fps, settings)?),
         };
         e.push_rgb(&frame.data)
     })?;
-    enc.ok_or_else(|| VideoError::invalid(input, "no frames decoded"))?
-        .finish()
+    enc.ok_or_else(|| VideoError::invalid(input, "no frames decoded"))?.finish()
 }

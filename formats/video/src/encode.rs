@@ -48,11 +48,7 @@ impl EncoderSettings {
     /// numeric preset means nothing to x264/x265, and libaom-av1 has none).
     pub fn for_codec(codec: &str) -> Self {
         let preset = (resolve_codec(codec) == "libsvtav1").then(|| "12".to_string());
-        EncoderSettings {
-            codec: codec.to_string(),
-            preset,
-            ..Default::default()
-        }
+        EncoderSettings { codec: codec.to_string(), preset, ..Default::default() }
     }
 }
 
@@ -96,26 +92,16 @@ impl Encoder {
         check_path(path)?;
         let name = resolve_codec(&settings.codec);
         let codec = encoder::find_by_name(name).ok_or_else(|| {
-            VideoError::invalid(
-                path,
-                format!("encoder {name} is not available in this FFmpeg build"),
-            )
+            VideoError::invalid(path, format!("encoder {name} is not available in this FFmpeg build"))
         })?;
-        let pix = Pixel::from_str(&settings.pix_fmt).map_err(|_| {
-            VideoError::invalid(path, format!("unknown pixel format {:?}", settings.pix_fmt))
-        })?;
+        let pix = Pixel::from_str(&settings.pix_fmt)
+            .map_err(|_| VideoError::invalid(path, format!("unknown pixel format {:?}", settings.pix_fmt)))?;
         let fps_i = i32::try_from(fps).ok().filter(|&f| f > 0);
         let Some(fps_i) = fps_i else {
-            return Err(VideoError::invalid(
-                path,
-                format!("invalid frame rate {fps}"),
-            ));
+            return Err(VideoError::invalid(path, format!("invalid frame rate {fps}")));
         };
         if width == 0 || height == 0 || width > 16384 || height > 16384 {
-            return Err(VideoError::invalid(
-                path,
-                format!("invalid frame size {width}x{height}"),
-            ));
+            return Err(VideoError::invalid(path, format!("invalid frame size {width}x{height}")));
         }
         // 4:2:0 (and 4:2:2) chroma is subsampled by 2: an odd size cannot be represented. We do not
         // pad, because the decoded frames would then not be the frames we were given.
@@ -124,28 +110,21 @@ impl Encoder {
             if width % cw != 0 || height % ch != 0 {
                 return Err(VideoError::invalid(
                     path,
-                    format!("frame size {width}x{height} is not a multiple of {cw}x{ch}, which {} requires", settings.pix_fmt),
+                    format!(
+                        "frame size {width}x{height} is not a multiple of {cw}x{ch}, which {} requires",
+                        settings.pix_fmt
+                    ),
                 ));
             }
         }
 
         // Always MP4, whatever the extension (temporary files often have none).
-        let mut octx =
-            ffmpeg::format::output_as(path, "mp4").map_err(ff(path, "cannot create output"))?;
-        let global_header = octx
-            .format()
-            .flags()
-            .contains(ffmpeg::format::Flags::GLOBAL_HEADER);
+        let mut octx = ffmpeg::format::output_as(path, "mp4").map_err(ff(path, "cannot create output"))?;
+        let global_header = octx.format().flags().contains(ffmpeg::format::Flags::GLOBAL_HEADER);
         let encoder_tb = Rational(1, fps_i);
         let mut ctx = codec::context::Context::new_with_codec(codec);
-        ctx.set_threading(threading::Config {
-            count: 0,
-            ..Default::default()
-        });
-        let mut enc = ctx
-            .encoder()
-            .video()
-            .map_err(ff(path, "cannot set up encoder"))?;
+        ctx.set_threading(threading::Config { count: 0, ..Default::default() });
+        let mut enc = ctx.encoder().video().map_err(ff(path, "cannot set up encoder"))?;
         enc.set_width(width);
         enc.set_height(height);
         enc.set_format(pix);
@@ -174,28 +153,17 @@ impl Encoder {
         };
         let encoder = Lifecycle(Some(open_encoder(enc, codec, opts, path, name, &hint)?));
 
-        let mut ost = octx
-            .add_stream(codec)
-            .map_err(ff(path, "cannot add video stream"))?;
+        let mut ost = octx.add_stream(codec).map_err(ff(path, "cannot add video stream"))?;
         ost.set_parameters(&*encoder);
         ost.set_time_base(encoder_tb);
         ost.set_avg_frame_rate(Rational(fps_i, 1));
         ost.set_rate(Rational(fps_i, 1));
-        octx.write_header()
-            .map_err(ff(path, "cannot write MP4 header"))?;
+        octx.write_header().map_err(ff(path, "cannot write MP4 header"))?;
         // The muxer picks its own time base (1/15360 for 30 fps); read it back after the header.
         let stream_tb = octx.stream(0).map(|s| s.time_base()).unwrap_or(encoder_tb);
 
-        let scaler = scaling::Context::get(
-            Pixel::RGB24,
-            width,
-            height,
-            pix,
-            width,
-            height,
-            scaling::Flags::BILINEAR,
-        )
-        .map_err(ff(path, "cannot convert RGB frames"))?;
+        let scaler = scaling::Context::get(Pixel::RGB24, width, height, pix, width, height, scaling::Flags::BILINEAR)
+            .map_err(ff(path, "cannot convert RGB frames"))?;
         Ok(Encoder {
             path: path.to_path_buf(),
             octx,
@@ -234,33 +202,21 @@ impl Encoder {
         }
         // A fresh yuv frame each time: the encoder may keep a reference to the one it was sent.
         let mut yuv = crate::allocated_frame(&self.path, self.pix, self.width, self.height)?;
-        self.scaler
-            .0
-            .run(&self.rgb, &mut yuv)
-            .map_err(ff(&self.path, "cannot convert RGB frame"))?;
+        self.scaler.0.run(&self.rgb, &mut yuv).map_err(ff(&self.path, "cannot convert RGB frame"))?;
         yuv.set_pts(Some(self.next_pts));
         self.next_pts += 1;
-        self.encoder
-            .send_frame(&yuv)
-            .map_err(ff(&self.path, "cannot encode frame"))?;
+        self.encoder.send_frame(&yuv).map_err(ff(&self.path, "cannot encode frame"))?;
         self.drain()
     }
 
     /// Flush the encoder and finish the file; returns the number of frames (packets) written.
     pub fn finish(mut self) -> Result<u64, VideoError> {
         if self.next_pts == 0 {
-            return Err(VideoError::invalid(
-                &self.path,
-                "no frames were pushed; an empty MP4 is not a video",
-            ));
+            return Err(VideoError::invalid(&self.path, "no frames were pushed; an empty MP4 is not a video"));
         }
-        self.encoder
-            .send_eof()
-            .map_err(ff(&self.path, "cannot flush encoder"))?;
+        self.encoder.send_eof().map_err(ff(&self.path, "cannot flush encoder"))?;
         self.drain()?;
-        self.octx
-            .write_trailer()
-            .map_err(ff(&self.path, "cannot finish MP4"))?;
+        self.octx.write_trailer().map_err(ff(&self.path, "cannot finish MP4"))?;
         Ok(self.packets)
     }
 
@@ -269,9 +225,7 @@ impl Encoder {
         loop {
             match self.encoder.receive_packet(&mut packet) {
                 Ok(()) => {}
-                Err(ffmpeg::Error::Other { errno: EAGAIN }) | Err(ffmpeg::Error::Eof) => {
-                    return Ok(())
-                }
+                Err(ffmpeg::Error::Other { errno: EAGAIN }) | Err(ffmpeg::Error::Eof) => return Ok(()),
                 Err(e) => return Err(ff(&self.path, "cannot encode frame")(e)),
             }
             packet.set_stream(0);
@@ -280,9 +234,7 @@ impl Encoder {
             packet.set_duration(1);
             packet.rescale_ts(self.encoder_tb, self.stream_tb);
             packet.set_position(-1);
-            packet
-                .write_interleaved(&mut self.octx)
-                .map_err(ff(&self.path, "cannot write packet"))?;
+            packet.write_interleaved(&mut self.octx).map_err(ff(&self.path, "cannot write packet"))?;
             self.packets += 1;
         }
     }
@@ -345,13 +297,9 @@ fn open_encoder(
     if res < 0 {
         drop(enc);
         drop(guard);
-        return Err(ff(
-            path,
-            &format!(
-                "cannot open encoder {name} with {}{hint}",
-                described.join(" ")
-            ),
-        )(ffmpeg::Error::from(res)));
+        return Err(ff(path, &format!("cannot open encoder {name} with {}{hint}", described.join(" ")))(
+            ffmpeg::Error::from(res),
+        ));
     }
     let unused: Vec<String> = left.iter().map(|(k, v)| format!("{k}={v}")).collect();
     if !unused.is_empty() {
@@ -359,10 +307,7 @@ fn open_encoder(
         drop(guard);
         return Err(VideoError::invalid(
             path,
-            format!(
-                "encoder {name} does not accept option(s) {}",
-                unused.join(" ")
-            ),
+            format!("encoder {name} does not accept option(s) {}", unused.join(" ")),
         ));
     }
     Ok(encoder::video::Encoder(enc))

@@ -23,31 +23,16 @@ pub enum VideoError {
         path.display(),
         nearest_s.map_or_else(|| "none decoded".to_string(), |t| format!("{t} s"))
     )]
-    Timestamp {
-        path: PathBuf,
-        timestamp_s: f64,
-        nearest_s: Option<f64>,
-        tolerance_s: f64,
-    },
+    Timestamp { path: PathBuf, timestamp_s: f64, nearest_s: Option<f64>, tolerance_s: f64 },
 }
 
 impl VideoError {
     pub(crate) fn invalid(path: &Path, message: impl Into<String>) -> Self {
-        VideoError::Invalid {
-            path: path.to_path_buf(),
-            message: message.into(),
-        }
+        VideoError::Invalid { path: path.to_path_buf(), message: message.into() }
     }
 }
 
 /// `map_err` helper: `.map_err(ff(path, "opening input"))`.
-pub(crate) fn ff<'a>(
-    path: &'a Path,
-    context: &'a str,
-) -> impl FnOnce(ffmpeg_next::Error) -> VideoError + 'a {
-    move |source| VideoError::Ffmpeg {
-        path: path.to_path_buf(),
-        context: context.to_string(),
-        source,
-    }
+pub(crate) fn ff<'a>(path: &'a Path, context: &'a str) -> impl FnOnce(ffmpeg_next::Error) -> VideoError + 'a {
+    move |source| VideoError::Ffmpeg { path: path.to_path_buf(), context: context.to_string(), source }
 }

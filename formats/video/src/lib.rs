@@ -49,17 +49,12 @@ pub fn init() {
 pub(crate) fn check_path(path: &Path) -> Result<(), VideoError> {
     match path.to_str() {
         Some(s) if !s.contains('\0') => Ok(()),
-        _ => Err(VideoError::invalid(
-            path,
-            "path is not valid UTF-8 or contains a NUL byte",
-        )),
+        _ => Err(VideoError::invalid(path, "path is not valid UTF-8 or contains a NUL byte")),
     }
 }
 
 /// Open a container and pick its best video stream.
-pub(crate) fn open_video(
-    path: &Path,
-) -> Result<(ffmpeg::format::context::Input, usize), VideoError> {
+pub(crate) fn open_video(path: &Path) -> Result<(ffmpeg::format::context::Input, usize), VideoError> {
     init();
     check_path(path)?;
     let ictx = ffmpeg::format::input(path).map_err(error::ff(path, "cannot open video"))?;

@@ -29,17 +29,12 @@ pub struct StreamInfo {
 
 pub fn probe(path: &Path) -> Result<StreamInfo, VideoError> {
     let (mut ictx, index) = open_video(path)?;
-    let has_audio = ictx
-        .streams()
-        .any(|s| s.parameters().medium() == ffmpeg::media::Type::Audio);
-    let stream = ictx
-        .stream(index)
-        .ok_or_else(|| VideoError::invalid(path, "video stream vanished"))?;
+    let has_audio = ictx.streams().any(|s| s.parameters().medium() == ffmpeg::media::Type::Audio);
+    let stream = ictx.stream(index).ok_or_else(|| VideoError::invalid(path, "video stream vanished"))?;
     let params = stream.parameters();
     let codec_name = params.id().name().to_string();
     // Parameters expose width/format only through a codec context; this does not open a decoder.
-    let ctx = codec::context::Context::from_parameters(params)
-        .map_err(ff(path, "cannot read codec parameters"))?;
+    let ctx = codec::context::Context::from_parameters(params).map_err(ff(path, "cannot read codec parameters"))?;
     // SAFETY: `ctx` owns a valid AVCodecContext; these are plain field reads.
     let (width, height, pix) = unsafe {
         let p = ctx.as_ptr();
@@ -47,16 +42,9 @@ pub fn probe(path: &Path) -> Result<StreamInfo, VideoError> {
     };
     let (width, height) = match (u32::try_from(width), u32::try_from(height)) {
         (Ok(w), Ok(h)) if w > 0 && h > 0 => (w, h),
-        _ => {
-            return Err(VideoError::invalid(
-                path,
-                format!("invalid frame size {width}x{height}"),
-            ))
-        }
+        _ => return Err(VideoError::invalid(path, format!("invalid frame size {width}x{height}"))),
     };
-    let pix_fmt = pix
-        .descriptor()
-        .map_or_else(|| "unknown".to_string(), |d| d.name().to_string());
+    let pix_fmt = pix.descriptor().map_or_else(|| "unknown".to_string(), |d| d.name().to_string());
     let tb = stream.time_base();
     let fps = [stream.avg_frame_rate(), stream.rate()]
         .into_iter()
@@ -65,11 +53,7 @@ pub fn probe(path: &Path) -> Result<StreamInfo, VideoError> {
     let declared_frames = stream.frames();
     let stream_duration = stream.duration();
 
-    let frame_count = if declared_frames > 0 {
-        declared_frames as u64
-    } else {
-        count_packets(&mut ictx, index, path)?
-    };
+    let frame_count = if declared_frames > 0 { declared_frames as u64 } else { count_packets(&mut ictx, index, path)? };
     let duration_s = if stream_duration > 0 && tb.denominator() > 0 {
         seconds(stream_duration, tb)
     } else if ictx.duration() > 0 {
@@ -92,11 +76,7 @@ pub fn probe(path: &Path) -> Result<StreamInfo, VideoError> {
     })
 }
 
-fn count_packets(
-    ictx: &mut ffmpeg::format::context::Input,
-    index: usize,
-    path: &Path,
-) -> Result<u64, VideoError> {
+fn count_packets(ictx: &mut ffmpeg::format::context::Input, index: usize, path: &Path) -> Result<u64, VideoError> {
     let mut n = 0;
     let mut packet = Packet::empty();
     loop {

@@ -2,9 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use scizor_video::{
-    concat_copy, decode_at, probe, trim_reencode, Encoder, EncoderSettings, RgbFrame, VideoError,
-};
+use scizor_video::{concat_copy, decode_at, probe, trim_reencode, Encoder, EncoderSettings, RgbFrame, VideoError};
 
 const W: u32 = 64;
 const H: u32 = 48;
@@ -12,13 +10,10 @@ const FPS: u32 = 30;
 
 /// The G1 episode 1 camera video (av1, 640x480, 30 fps, 393 frames). Read in place; never copied.
 fn fixture() -> PathBuf {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/fixtures/lerobot/v21_g1/videos/chunk-000/observation.images.cam_high/episode_000001.mp4");
-    assert!(
-        p.exists(),
-        "fixture missing: {} (the tests need /work/shared/fixtures)",
-        p.display()
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join(
+        "../../../shared/fixtures/lerobot/v21_g1/videos/chunk-000/observation.images.cam_high/episode_000001.mp4",
     );
+    assert!(p.exists(), "fixture missing: {} (the tests need /work/shared/fixtures)", p.display());
     p
 }
 
@@ -39,11 +34,7 @@ fn synthetic(k: u32, w: u32, h: u32) -> Vec<u8> {
 
 fn mean_abs(a: &[u8], b: &[u8]) -> f64 {
     assert_eq!(a.len(), b.len());
-    a.iter()
-        .zip(b)
-        .map(|(&x, &y)| (x as f64 - y as f64).abs())
-        .sum::<f64>()
-        / a.len() as f64
+    a.iter().zip(b).map(|(&x, &y)| (x as f64 - y as f64).abs()).sum::<f64>() / a.len() as f64
 }
 
 /// SVT-AV1 1.4 (Debian 12) refuses frames under 64x64, so AV1 clips are 64x64, H.264 ones 64x48.
@@ -93,21 +84,14 @@ fn decode_fixture_at_frame_times() {
     for (fr, &i) in frames.iter().zip(&idx) {
         assert_eq!((fr.width, fr.height), (640, 480));
         assert_eq!(fr.data.len(), 640 * 480 * 3);
-        assert!(
-            (fr.pts_s - i as f64 / 30.0).abs() < 1e-4,
-            "frame {i}: pts {}",
-            fr.pts_s
-        );
+        assert!((fr.pts_s - i as f64 / 30.0).abs() < 1e-4, "frame {i}: pts {}", fr.pts_s);
     }
     assert_eq!(frames[1], frames[5]);
     assert_ne!(frames[0].data, frames[3].data);
     // The same frame reached by its own seek, and by decoding forward / re-seeking in a batch.
     for (k, &i) in idx.iter().enumerate() {
         let alone = decode_at(&f, &[i as f64 / 30.0], 1e-4).unwrap();
-        assert_eq!(
-            alone[0].data, frames[k].data,
-            "frame {i} differs between single and batch decode"
-        );
+        assert_eq!(alone[0].data, frames[k].data, "frame {i} differs between single and batch decode");
     }
 }
 
@@ -125,12 +109,7 @@ fn decode_off_by_half_a_frame_is_an_error() {
     let f = fixture();
     let err = decode_at(&f, &[10.5 / 30.0], 1e-4).unwrap_err();
     match &err {
-        VideoError::Timestamp {
-            path,
-            timestamp_s,
-            nearest_s: Some(n),
-            ..
-        } => {
+        VideoError::Timestamp { path, timestamp_s, nearest_s: Some(n), .. } => {
             assert_eq!(path, &f);
             assert!((timestamp_s - 10.5 / 30.0).abs() < 1e-12);
             assert!((n - 10.0 / 30.0).abs() < 1e-4 || (n - 11.0 / 30.0).abs() < 1e-4);
@@ -138,15 +117,9 @@ fn decode_off_by_half_a_frame_is_an_error() {
         other => panic!("expected a timestamp error, got {other:?}"),
     }
     let msg = err.to_string();
-    assert!(
-        msg.contains("episode_000001.mp4") && msg.contains("0.35"),
-        "{msg}"
-    );
+    assert!(msg.contains("episode_000001.mp4") && msg.contains("0.35"), "{msg}");
     // Past the end: the last frame is nearest, and too far away.
-    assert!(matches!(
-        decode_at(&f, &[20.0], 1e-4),
-        Err(VideoError::Timestamp { .. })
-    ));
+    assert!(matches!(decode_at(&f, &[20.0], 1e-4), Err(VideoError::Timestamp { .. })));
 }
 
 fn roundtrip(codec: &str) {
@@ -159,18 +132,10 @@ fn roundtrip(codec: &str) {
     let (w, h) = size_for(codec);
     assert_eq!((info.width, info.height), (w, h));
     assert_eq!(info.pix_fmt, "yuv420p");
-    assert!(
-        (info.duration_s - 32.0 / 30.0).abs() < 1e-3,
-        "{}",
-        info.duration_s
-    );
+    assert!((info.duration_s - 32.0 / 30.0).abs() < 1e-3, "{}", info.duration_s);
     let frames = decode_at(&path, &times(0..32), 1e-4).unwrap();
     for (k, fr) in frames.iter().enumerate() {
-        assert!(
-            (fr.pts_s - k as f64 / 30.0).abs() < 1e-4,
-            "{codec} frame {k}: pts {}",
-            fr.pts_s
-        );
+        assert!((fr.pts_s - k as f64 / 30.0).abs() < 1e-4, "{codec} frame {k}: pts {}", fr.pts_s);
         let err = mean_abs(&fr.data, &synthetic(k as u32, w, h));
         assert!(err < 12.0, "{codec} frame {k}: mean abs error {err}");
     }
@@ -196,51 +161,21 @@ fn roundtrip_libsvtav1() {
     assert_eq!(enc.finish().unwrap(), 1);
     assert_eq!(probe(&p).unwrap().codec, "av1");
     // 64x48 is below SVT-AV1's minimum: a clear error naming the file, not a crash.
-    let err = Encoder::create(&p, 64, 48, FPS, &EncoderSettings::default())
-        .err()
-        .unwrap();
-    assert!(
-        err.to_string().contains("a.mp4") && err.to_string().contains("64x64"),
-        "{err}"
-    );
+    let err = Encoder::create(&p, 64, 48, FPS, &EncoderSettings::default()).err().unwrap();
+    assert!(err.to_string().contains("a.mp4") && err.to_string().contains("64x64"), "{err}");
 }
 
 #[test]
 fn encoder_rejects_bad_input() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("odd.mp4");
-    let err = Encoder::create(&p, 63, 48, FPS, &EncoderSettings::for_codec("libx264"))
-        .err()
-        .unwrap();
-    assert!(
-        matches!(err, VideoError::Invalid { .. }) && err.to_string().contains("odd.mp4"),
-        "{err}"
-    );
-    let err = Encoder::create(
-        &p,
-        W,
-        H,
-        FPS,
-        &EncoderSettings {
-            codec: "nope".into(),
-            ..Default::default()
-        },
-    )
-    .err()
-    .unwrap();
+    let err = Encoder::create(&p, 63, 48, FPS, &EncoderSettings::for_codec("libx264")).err().unwrap();
+    assert!(matches!(err, VideoError::Invalid { .. }) && err.to_string().contains("odd.mp4"), "{err}");
+    let err =
+        Encoder::create(&p, W, H, FPS, &EncoderSettings { codec: "nope".into(), ..Default::default() }).err().unwrap();
     assert!(err.to_string().contains("nope"), "{err}");
     // A numeric SVT-AV1 preset is not an x264 preset.
-    assert!(Encoder::create(
-        &p,
-        W,
-        H,
-        FPS,
-        &EncoderSettings {
-            codec: "libx264".into(),
-            ..Default::default()
-        }
-    )
-    .is_err());
+    assert!(Encoder::create(&p, W, H, FPS, &EncoderSettings { codec: "libx264".into(), ..Default::default() }).is_err());
     let mut enc = Encoder::create(&p, W, H, FPS, &EncoderSettings::for_codec("libx264")).unwrap();
     assert!(enc.push_rgb(&[0u8; 10]).is_err());
 }
@@ -248,11 +183,7 @@ fn encoder_rejects_bad_input() {
 #[test]
 fn concat_two_clips() {
     let dir = tempfile::tempdir().unwrap();
-    let (a, b, out) = (
-        dir.path().join("a.mp4"),
-        dir.path().join("b.mp4"),
-        dir.path().join("out.mp4"),
-    );
+    let (a, b, out) = (dir.path().join("a.mp4"), dir.path().join("b.mp4"), dir.path().join("out.mp4"));
     encode(&a, "libx264", 0..32);
     encode(&b, "libx264", 10..30); // 20 frames, content of synthetic frames 10..30
     let starts = concat_copy(&[a.clone(), b.clone()], &out).unwrap();
@@ -281,10 +212,7 @@ fn concat_two_clips() {
     let c = dir.path().join("c.mp4");
     encode(&c, "libsvtav1", 0..4);
     let err = concat_copy(&[a.clone(), c.clone()], &dir.path().join("bad.mp4")).unwrap_err();
-    assert!(
-        err.to_string().contains("c.mp4") && err.to_string().contains("codec"),
-        "{err}"
-    );
+    assert!(err.to_string().contains("c.mp4") && err.to_string().contains("codec"), "{err}");
 }
 
 #[test]
@@ -292,15 +220,7 @@ fn trim_frames_5_to_20() {
     let dir = tempfile::tempdir().unwrap();
     let (src, out) = (dir.path().join("src.mp4"), dir.path().join("trim.mp4"));
     encode(&src, "libx264", 0..32);
-    let n = trim_reencode(
-        &src,
-        5,
-        20,
-        FPS,
-        &out,
-        &EncoderSettings::for_codec("libx264"),
-    )
-    .unwrap();
+    let n = trim_reencode(&src, 5, 20, FPS, &out, &EncoderSettings::for_codec("libx264")).unwrap();
     assert_eq!(n, 15);
     let info = probe(&out).unwrap();
     assert_eq!(info.frame_count, 15);
@@ -309,25 +229,15 @@ fn trim_frames_5_to_20() {
     for (j, fr) in frames.iter().enumerate() {
         assert!((fr.pts_s - j as f64 / 30.0).abs() < 1e-4);
         // The best-matching source frame is exactly 5 + j.
-        let errs: Vec<f64> = (0..32)
-            .map(|k| mean_abs(&fr.data, &synthetic(k, W, H)))
-            .collect();
-        let best = (0..32)
-            .min_by(|&a, &b| errs[a].total_cmp(&errs[b]))
-            .unwrap();
+        let errs: Vec<f64> = (0..32).map(|k| mean_abs(&fr.data, &synthetic(k, W, H))).collect();
+        let best = (0..32).min_by(|&a, &b| errs[a].total_cmp(&errs[b])).unwrap();
         assert_eq!(best, 5 + j, "trimmed frame {j}: errors {errs:?}");
         assert!(errs[5 + j] < 12.0);
     }
     // Past the end of the source is an error, not a repeated last frame.
-    assert!(trim_reencode(
-        &src,
-        20,
-        40,
-        FPS,
-        &dir.path().join("t2.mp4"),
-        &EncoderSettings::for_codec("libx264")
-    )
-    .is_err());
+    assert!(
+        trim_reencode(&src, 20, 40, FPS, &dir.path().join("t2.mp4"), &EncoderSettings::for_codec("libx264")).is_err()
+    );
 }
 
 #[test]
@@ -338,10 +248,7 @@ fn errors_name_the_file() {
     let junk = dir.path().join("junk.mp4");
     std::fs::write(&junk, b"not a video at all").unwrap();
     assert!(probe(&junk).unwrap_err().to_string().contains("junk.mp4"));
-    assert!(decode_at(&junk, &[0.0], 1e-4)
-        .unwrap_err()
-        .to_string()
-        .contains("junk.mp4"));
+    assert!(decode_at(&junk, &[0.0], 1e-4).unwrap_err().to_string().contains("junk.mp4"));
 }
 
 #[test]

@@ -140,7 +140,9 @@ pub fn locate(name: &str) -> Result<PathBuf, String> {
     }
     let hub_id = HUB_NAMES.iter().find(|(short, id)| *short == name || *id == name).map(|(_, id)| *id);
     let Some(hub_id) = hub_id.or_else(|| name.contains('/').then_some(name)).filter(|_| !as_folder.exists()) else {
-        return Err(format!("{name}: no config.json in this folder (a DINOv2 model folder holds config.json and model.safetensors)"));
+        return Err(format!(
+            "{name}: no config.json in this folder (a DINOv2 model folder holds config.json and model.safetensors)"
+        ));
     };
     let cache = std::env::var_os("HF_HUB_CACHE")
         .map(PathBuf::from)
@@ -174,12 +176,17 @@ impl Dinov2 {
     pub fn load(folder: &Path, device: &Device) -> Result<Self, String> {
         let config_path = folder.join("config.json");
         let text = std::fs::read_to_string(&config_path).map_err(|e| format!("{}: {e}", config_path.display()))?;
-        let config: Dinov2Config = serde_json::from_str(&text).map_err(|e| format!("{}: not a DINOv2 config: {e}", config_path.display()))?;
+        let config: Dinov2Config =
+            serde_json::from_str(&text).map_err(|e| format!("{}: not a DINOv2 config: {e}", config_path.display()))?;
         if config.use_swiglu_ffn {
             return Err(format!("{}: use_swiglu_ffn (DINOv2 giant) is not supported", config_path.display()));
         }
         if config.hidden_act != "gelu" {
-            return Err(format!("{}: hidden_act {:?} is not supported (DINOv2 uses gelu)", config_path.display(), config.hidden_act));
+            return Err(format!(
+                "{}: hidden_act {:?} is not supported (DINOv2 uses gelu)",
+                config_path.display(),
+                config.hidden_act
+            ));
         }
         if config.hidden_size % config.num_attention_heads != 0 {
             return Err(format!("{}: hidden_size is not a multiple of num_attention_heads", config_path.display()));
@@ -194,14 +201,32 @@ impl Dinov2 {
             let h = config.hidden_size;
             let embeddings = vb.pp("embeddings");
             let conv = Conv2dConfig { stride: config.patch_size, ..Default::default() };
-            let patch = conv2d(config.num_channels, h, config.patch_size, conv, embeddings.pp("patch_embeddings").pp("projection"))?;
+            let patch = conv2d(
+                config.num_channels,
+                h,
+                config.patch_size,
+                conv,
+                embeddings.pp("patch_embeddings").pp("projection"),
+            )?;
             let cls_token = embeddings.get((1, 1, h), "cls_token")?;
             let grid = config.image_size / config.patch_size;
-            let positions = embeddings.get((1, grid * grid + 1, h), "position_embeddings")?.flatten_all()?.to_vec1::<f32>()?;
+            let positions =
+                embeddings.get((1, grid * grid + 1, h), "position_embeddings")?.flatten_all()?.to_vec1::<f32>()?;
             let encoder = vb.pp("encoder").pp("layer");
-            let layers = (0..config.num_hidden_layers).map(|i| Layer::new(&config, encoder.pp(i))).collect::<candle_core::Result<_>>()?;
+            let layers = (0..config.num_hidden_layers)
+                .map(|i| Layer::new(&config, encoder.pp(i)))
+                .collect::<candle_core::Result<_>>()?;
             let norm = layer_norm(h, config.layer_norm_eps, vb.pp("layernorm"))?;
-            Ok(Self { config: config.clone(), folder: folder.to_path_buf(), patch, cls_token, positions, layers, norm, device: device.clone() })
+            Ok(Self {
+                config: config.clone(),
+                folder: folder.to_path_buf(),
+                patch,
+                cls_token,
+                positions,
+                layers,
+                norm,
+                device: device.clone(),
+            })
         };
         build().map_err(|e| format!("{}: {e}", weights.display()))
     }
@@ -228,7 +253,8 @@ impl Dinov2 {
         let (gh, gw) = (patches.dim(2)?, patches.dim(3)?);
         let patches = patches.flatten_from(2)?.transpose(1, 2)?; // [B, P, hidden]
         let cls = self.cls_token.broadcast_as((b, 1, self.config.hidden_size))?;
-        let x = Tensor::cat(&[&cls, &patches], 1)?.broadcast_add(&self.position_embeddings(gh, gw, height == width)?)?;
+        let x =
+            Tensor::cat(&[&cls, &patches], 1)?.broadcast_add(&self.position_embeddings(gh, gw, height == width)?)?;
         let n = x.dim(1)?;
         let mut x = x.reshape((b * n, self.config.hidden_size))?;
         for layer in &self.layers {

@@ -36,16 +36,27 @@ pub fn resize(image: &[u8], height: usize, width: usize, channels: usize, size: 
 }
 
 /// Reads one camera of one episode and resizes every frame.
-pub fn read_episode_frames(source: &dyn Source, index: usize, camera: &str, size: usize) -> Result<EpisodeFrames, DriverError> {
+pub fn read_episode_frames(
+    source: &dyn Source,
+    index: usize,
+    camera: &str,
+    size: usize,
+) -> Result<EpisodeFrames, DriverError> {
     let mut sized = read_episode_frames_sized(source, index, camera, &[size])?;
     Ok(sized.remove(0))
 }
 
 /// Reads one camera of one episode once and resizes every frame to each of `sizes` (the
 /// progress model's input and the thumbnails), decoding each frame only once.
-pub fn read_episode_frames_sized(source: &dyn Source, index: usize, camera: &str, sizes: &[usize]) -> Result<Vec<EpisodeFrames>, DriverError> {
+pub fn read_episode_frames_sized(
+    source: &dyn Source,
+    index: usize,
+    camera: &str,
+    sizes: &[usize],
+) -> Result<Vec<EpisodeFrames>, DriverError> {
     let split = |per_frame: Vec<Vec<Vec<u8>>>| -> Vec<EpisodeFrames> {
-        let mut out: Vec<EpisodeFrames> = sizes.iter().map(|s| EpisodeFrames { size: *s, frames: Vec::with_capacity(per_frame.len()) }).collect();
+        let mut out: Vec<EpisodeFrames> =
+            sizes.iter().map(|s| EpisodeFrames { size: *s, frames: Vec::with_capacity(per_frame.len()) }).collect();
         for frame in per_frame {
             for (slot, resized) in out.iter_mut().zip(frame) {
                 slot.frames.push(resized);
@@ -53,13 +64,19 @@ pub fn read_episode_frames_sized(source: &dyn Source, index: usize, camera: &str
         }
         out
     };
-    let all_sizes = |image: &[u8], h: usize, w: usize, c: usize| -> Vec<Vec<u8>> { sizes.iter().map(|s| resize(image, h, w, c, *s)).collect() };
+    let all_sizes = |image: &[u8], h: usize, w: usize, c: usize| -> Vec<Vec<u8>> {
+        sizes.iter().map(|s| resize(image, h, w, c, *s)).collect()
+    };
     let episode = source.read_columns(index, &[camera])?;
     let key = &source.episodes()[index].key;
     if let Some(Column::EncodedImages { frames, .. }) = episode.steps.get(camera) {
         let decode = |bytes: &Vec<u8>| -> Result<Vec<Vec<u8>>, DriverError> {
             let image = image::load_from_memory(bytes)
-                .map_err(|e| DriverError::new(&source.info().path, format!("cannot decode image: {e}")).episode(key.clone()).key(camera))?
+                .map_err(|e| {
+                    DriverError::new(&source.info().path, format!("cannot decode image: {e}"))
+                        .episode(key.clone())
+                        .key(camera)
+                })?
                 .to_rgb8();
             let (w, h) = image.dimensions();
             Ok(all_sizes(image.as_raw(), h as usize, w as usize, 3))
@@ -75,17 +92,25 @@ pub fn read_episode_frames_sized(source: &dyn Source, index: usize, camera: &str
         return Ok(split(frames));
     }
     let Some(Column::Numeric(col)) = episode.steps.get(camera) else {
-        return Err(DriverError::new(&source.info().path, "not a numeric image column").episode(key.clone()).key(camera));
+        return Err(DriverError::new(&source.info().path, "not a numeric image column")
+            .episode(key.clone())
+            .key(camera));
     };
     let [h, w, c] = col.step_shape[..] else {
-        return Err(DriverError::new(&source.info().path, format!("image shape {:?} is not H x W x C", col.step_shape))
-            .episode(key.clone())
-            .key(camera));
+        return Err(DriverError::new(
+            &source.info().path,
+            format!("image shape {:?} is not H x W x C", col.step_shape),
+        )
+        .episode(key.clone())
+        .key(camera));
     };
     if col.dtype != scizor_episode::DType::U8 || c == 0 {
-        return Err(DriverError::new(&source.info().path, format!("camera frames must be uint8 H x W x C, found {} {:?}", col.dtype, col.step_shape))
-            .episode(key.clone())
-            .key(camera));
+        return Err(DriverError::new(
+            &source.info().path,
+            format!("camera frames must be uint8 H x W x C, found {} {:?}", col.dtype, col.step_shape),
+        )
+        .episode(key.clone())
+        .key(camera));
     }
     let frames = (0..col.len()).map(|t| all_sizes(col.step(t).unwrap(), h, w, c)).collect();
     Ok(split(frames))

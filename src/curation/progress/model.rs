@@ -274,16 +274,31 @@ impl ProgressModel {
         let patch_pos = vb.get_with_hints((config.tokens(), d), "patch_pos", small)?;
         let frame_pos = vb.get_with_hints((2, d), "frame_pos", small)?;
         let queries = vb.get_with_hints((2, d), "queries", small)?;
-        let blocks = (0..config.blocks).map(|i| Block::new(&config, vb.pp(format!("block{i}")))).collect::<candle_core::Result<_>>()?;
+        let blocks = (0..config.blocks)
+            .map(|i| Block::new(&config, vb.pp(format!("block{i}"))))
+            .collect::<candle_core::Result<_>>()?;
         let head = linear(d, config.bins(), vb.pp("head"))?;
-        Ok(Self { config, vars, patch_embed, delta_mlp, state_layers, patch_pos, frame_pos, queries, blocks, head, device })
+        Ok(Self {
+            config,
+            vars,
+            patch_embed,
+            delta_mlp,
+            state_layers,
+            patch_pos,
+            frame_pos,
+            queries,
+            blocks,
+            head,
+            device,
+        })
     }
 
     /// Loads `dir/model.safetensors` with `dir/config.json`.
     pub fn load(dir: &Path, device: &Device) -> Result<Self, String> {
         let config_path = dir.join("config.json");
         let text = std::fs::read_to_string(&config_path).map_err(|e| format!("{}: {e}", config_path.display()))?;
-        let config: ProgressConfig = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", config_path.display()))?;
+        let config: ProgressConfig =
+            serde_json::from_str(&text).map_err(|e| format!("{}: {e}", config_path.display()))?;
         let mut model = Self::new(config, device).map_err(|e| e.to_string())?;
         let weights = dir.join("model.safetensors");
         model.vars.load(&weights).map_err(|e| format!("{}: {e}", weights.display()))?;
@@ -311,7 +326,8 @@ impl ProgressModel {
     /// the frozen encoder's pooled tokens, each frame's followed by its normalised state when
     /// the model has one (`ProgressConfig::frame_width` values a frame).
     pub fn logits(&self, current: &[f32], goal: &[f32], batch: usize) -> candle_core::Result<Tensor> {
-        let (tokens, width, image) = (self.config.tokens(), self.config.token_dim(), self.config.tokens() * self.config.token_dim());
+        let (tokens, width, image) =
+            (self.config.tokens(), self.config.token_dim(), self.config.tokens() * self.config.token_dim());
         let rows = |values: &[f32]| Tensor::from_slice(values, (batch, self.config.frame_width()), &self.device);
         let (a_all, b_all) = (rows(current)?, rows(goal)?);
         let a = a_all.narrow(1, 0, image)?.reshape((batch, tokens, width))?;
@@ -336,7 +352,9 @@ impl ProgressModel {
             let moved = (&sb - &sa)?;
             let change = layers.change.forward(&Tensor::cat(&[&moved, &moved.abs()?], 1)?)?;
             let change = (&change + layers.down.forward(&layers.up.forward(&change)?.gelu_erf()?)?)?;
-            let frame = |s: &Tensor, at: usize| layers.embed.forward(s)?.broadcast_add(&(self.frame_pos.narrow(0, at, 1)? * 0.5)?);
+            let frame = |s: &Tensor, at: usize| {
+                layers.embed.forward(s)?.broadcast_add(&(self.frame_pos.narrow(0, at, 1)? * 0.5)?)
+            };
             context.push(Tensor::stack(&[frame(&sa, 0)?, frame(&sb, 1)?, change.clone()], 1)?);
             state_change = Some(change);
         }

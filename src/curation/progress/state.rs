@@ -43,7 +43,8 @@ impl std::str::FromStr for StateChoice {
             "auto" => Ok(Self::Auto),
             "none" => Ok(Self::None),
             keys => {
-                let keys: Vec<String> = keys.split(',').map(str::trim).filter(|k| !k.is_empty()).map(String::from).collect();
+                let keys: Vec<String> =
+                    keys.split(',').map(str::trim).filter(|k| !k.is_empty()).map(String::from).collect();
                 if keys.is_empty() {
                     Err("expected auto, none or a comma-separated list of state keys".into())
                 } else {
@@ -71,7 +72,11 @@ pub fn resolve_keys(source: &dyn Source, choice: &StateChoice) -> Vec<String> {
             if robomimic.iter().all(|k| numeric(k)) {
                 return robomimic.iter().map(|k| k.to_string()).collect();
             }
-            ["observation.state", "observation/state"].iter().find(|k| numeric(k)).map(|k| vec![k.to_string()]).unwrap_or_default()
+            ["observation.state", "observation/state"]
+                .iter()
+                .find(|k| numeric(k))
+                .map(|k| vec![k.to_string()])
+                .unwrap_or_default()
         }
     }
 }
@@ -82,7 +87,10 @@ pub fn read_states(source: &dyn Source, keys: &[String]) -> Result<Vec<Vec<Vec<f
     if let Some(missing) = keys.iter().find(|k| !numeric.contains(&k.as_str())) {
         return Err(DriverError::new(
             &source.info().path,
-            format!("the progress model's state is not a numeric feature of this dataset (it has: {})", numeric.join(", ")),
+            format!(
+                "the progress model's state is not a numeric feature of this dataset (it has: {})",
+                numeric.join(", ")
+            ),
         )
         .key(missing));
     }
@@ -97,9 +105,12 @@ pub fn read_states(source: &dyn Source, keys: &[String]) -> Result<Vec<Vec<Vec<f
             let mut rows: Vec<Vec<f32>> = Vec::new();
             for key in keys {
                 let Some(Column::Numeric(col)) = episode.steps.get(key) else {
-                    return Err(DriverError::new(&source.info().path, "progress state: not a numeric per-step feature")
-                        .episode(episode_key.clone())
-                        .key(key));
+                    return Err(DriverError::new(
+                        &source.info().path,
+                        "progress state: not a numeric per-step feature",
+                    )
+                    .episode(episode_key.clone())
+                    .key(key));
                 };
                 let dims = col.step_shape.iter().product::<usize>();
                 let values = col.to_f64();
@@ -107,9 +118,16 @@ pub fn read_states(source: &dyn Source, keys: &[String]) -> Result<Vec<Vec<Vec<f
                     rows = vec![Vec::new(); col.len()];
                 }
                 if col.len() != rows.len() || dims == 0 {
-                    return Err(DriverError::new(&source.info().path, format!("progress state: {} steps of {dims} values, the other keys have {}", col.len(), rows.len()))
-                        .episode(episode_key.clone())
-                        .key(key));
+                    return Err(DriverError::new(
+                        &source.info().path,
+                        format!(
+                            "progress state: {} steps of {dims} values, the other keys have {}",
+                            col.len(),
+                            rows.len()
+                        ),
+                    )
+                    .episode(episode_key.clone())
+                    .key(key));
                 }
                 for (row, step) in rows.iter_mut().zip(values.chunks_exact(dims)) {
                     row.extend(step.iter().map(|v| *v as f32));
@@ -118,17 +136,23 @@ pub fn read_states(source: &dyn Source, keys: &[String]) -> Result<Vec<Vec<Vec<f
             if let Some(row) = rows.first() {
                 match width {
                     Some(w) if w != row.len() => {
-                        return Err(DriverError::new(&source.info().path, format!("progress state: {} values a step, earlier episodes have {w}", row.len()))
-                            .episode(episode_key.clone())
-                            .key(keys.join(",")));
+                        return Err(DriverError::new(
+                            &source.info().path,
+                            format!("progress state: {} values a step, earlier episodes have {w}", row.len()),
+                        )
+                        .episode(episode_key.clone())
+                        .key(keys.join(",")));
                     }
                     _ => width = Some(row.len()),
                 }
             }
             if let Some(bad) = rows.iter().flatten().find(|v| !v.is_finite()) {
-                return Err(DriverError::new(&source.info().path, format!("progress state: non-finite value {bad} (--progress-state none scores without the state)"))
-                    .episode(episode_key.clone())
-                    .key(keys.join(",")));
+                return Err(DriverError::new(
+                    &source.info().path,
+                    format!("progress state: non-finite value {bad} (--progress-state none scores without the state)"),
+                )
+                .episode(episode_key.clone())
+                .key(keys.join(",")));
             }
             Ok(rows)
         })
@@ -155,7 +179,11 @@ pub fn statistics(keys: Vec<String>, states: &[Vec<Vec<f32>>]) -> StateInput {
         .zip(&mean)
         .map(|(sq, m)| {
             let s = (sq / count - m * m).max(0.0).sqrt();
-            if s > 1e-8 { s as f32 } else { 1.0 }
+            if s > 1e-8 {
+                s as f32
+            } else {
+                1.0
+            }
         })
         .collect();
     StateInput { keys, mean: mean.into_iter().map(|m| m as f32).collect(), std }

@@ -3,12 +3,12 @@
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use scizor_episode::{DriverError, Source};
 
-use super::frames::{self, EpisodeFrames};
 use super::dinov2::{self, Dinov2};
+use super::frames::{self, EpisodeFrames};
 use super::model::{patchify_into, FrozenEncoder, ProgressConfig, ProgressModel};
-use candle_core::Tensor;
 use crate::curation::dedup::SplitMix64;
 use crate::curation::subopt::goal_distances;
+use candle_core::Tensor;
 
 /// Every episode's frames of one camera, resized, in memory (bytes: 12 KB a frame at 64 px),
 /// and with a frozen encoder each frame's pooled tokens (17 x 384 floats, 26 KB a frame, for
@@ -56,7 +56,9 @@ impl FrameStore {
             let mut sized = frames::read_episode_frames_sized(source, i, camera, &[thumb_size, setup.image_size])?;
             let full = sized.pop().expect("two sizes");
             let tokens = encode_frames(encoder, &full.frames, setup).map_err(|e| {
-                DriverError::new(&source.info().path, format!("DINOv2 encoder: {e}")).episode(source.episodes()[i].key.clone()).key(camera)
+                DriverError::new(&source.info().path, format!("DINOv2 encoder: {e}"))
+                    .episode(source.episodes()[i].key.clone())
+                    .key(camera)
             })?;
             episodes.push(sized.pop().expect("two sizes"));
             features.push(tokens);
@@ -82,13 +84,25 @@ impl FrameStore {
     }
 
     /// Adds the robot state the model watches, normalised with the model's statistics.
-    pub fn with_states(mut self, mut states: Vec<Vec<Vec<f32>>>, input: &super::state::StateInput) -> Result<Self, String> {
+    pub fn with_states(
+        mut self,
+        mut states: Vec<Vec<Vec<f32>>>,
+        input: &super::state::StateInput,
+    ) -> Result<Self, String> {
         for (e, (episode, frames)) in states.iter().zip(&self.episodes).enumerate() {
             if episode.len() != frames.frames.len() {
-                return Err(format!("episode {e}: {} state steps and {} camera frames", episode.len(), frames.frames.len()));
+                return Err(format!(
+                    "episode {e}: {} state steps and {} camera frames",
+                    episode.len(),
+                    frames.frames.len()
+                ));
             }
             if let Some(row) = episode.iter().find(|r| r.len() != input.dims()) {
-                return Err(format!("episode {e}: the state has {} values a step, the model expects {}", row.len(), input.dims()));
+                return Err(format!(
+                    "episode {e}: the state has {} values a step, the model expects {}",
+                    row.len(),
+                    input.dims()
+                ));
             }
         }
         super::state::normalise(&mut states, input);
@@ -98,13 +112,18 @@ impl FrameStore {
 }
 
 /// Frames through the frozen encoder, in batches, to pooled tokens per frame.
-pub fn encode_frames(encoder: &Dinov2, frames: &[Vec<u8>], setup: &FrozenEncoder) -> candle_core::Result<Vec<Vec<f32>>> {
+pub fn encode_frames(
+    encoder: &Dinov2,
+    frames: &[Vec<u8>],
+    setup: &FrozenEncoder,
+) -> candle_core::Result<Vec<Vec<f32>>> {
     const BATCH: usize = 16;
     let size = setup.image_size;
     let mut out = Vec::with_capacity(frames.len());
     for batch in frames.chunks(BATCH) {
         let refs: Vec<&[u8]> = batch.iter().map(Vec::as_slice).collect();
-        let pixels = Tensor::from_vec(dinov2::pixel_values(&refs, size), (refs.len(), 3, size, size), encoder.device())?;
+        let pixels =
+            Tensor::from_vec(dinov2::pixel_values(&refs, size), (refs.len(), 3, size, size), encoder.device())?;
         out.extend(dinov2::pooled_tokens(&encoder.forward(&pixels)?, setup.pool)?);
     }
     Ok(out)
@@ -125,7 +144,14 @@ impl Default for TrainSettings {
     fn default() -> Self {
         // Tuned on synthetic progress videos and the defect benchmark: smaller or shorter runs
         // stall near chance; 6000 steps beat 3000 there (loss 1.17 against 1.30 at 64 px).
-        Self { steps: 6000, batch: 32, learning_rate: 3e-3, weight_decay: 1e-3, seed: 0, device: super::ComputeDevice::Cpu }
+        Self {
+            steps: 6000,
+            batch: 32,
+            learning_rate: 3e-3,
+            weight_decay: 1e-3,
+            seed: 0,
+            device: super::ComputeDevice::Cpu,
+        }
     }
 }
 
@@ -154,7 +180,8 @@ pub fn sample_pair(rng: &mut SplitMix64, len: usize, fps: f64, edges: &[f64]) ->
 fn one_cycle(step: usize, steps: usize, peak: f64) -> f64 {
     // torch OneCycleLR defaults: 10% warm-up from peak/25, cosine down to peak/25/1e4.
     let warm = ((steps as f64) * 0.1).max(1.0);
-    let cos = |from: f64, to: f64, x: f64| to + (from - to) * (1.0 + (std::f64::consts::PI * x.clamp(0.0, 1.0)).cos()) / 2.0;
+    let cos =
+        |from: f64, to: f64, x: f64| to + (from - to) * (1.0 + (std::f64::consts::PI * x.clamp(0.0, 1.0)).cos()) / 2.0;
     let s = step as f64;
     if s < warm {
         cos(peak / 25.0, peak, s / warm)
@@ -226,7 +253,11 @@ pub fn train(
 }
 
 /// Bin probabilities for every frame against its goal frame min(i + W, L - 1).
-pub fn predict_probabilities(model: &ProgressModel, store: &FrameStore, window: usize) -> Result<Vec<Vec<Vec<f64>>>, String> {
+pub fn predict_probabilities(
+    model: &ProgressModel,
+    store: &FrameStore,
+    window: usize,
+) -> Result<Vec<Vec<Vec<f64>>>, String> {
     const BATCH: usize = 256;
     store
         .episodes
@@ -241,7 +272,11 @@ pub fn predict_probabilities(model: &ProgressModel, store: &FrameStore, window: 
                 let current: Vec<(usize, usize)> = (start..end).map(|i| (ep, i)).collect();
                 let goal: Vec<(usize, usize)> = (start..end).map(|i| (ep, i + goals[i])).collect();
                 let probs = model
-                    .probabilities(&store.inputs(&current, &model.config), &store.inputs(&goal, &model.config), end - start)
+                    .probabilities(
+                        &store.inputs(&current, &model.config),
+                        &store.inputs(&goal, &model.config),
+                        end - start,
+                    )
                     .map_err(|e| e.to_string())?;
                 out.extend(probs.into_iter().map(|p| p.into_iter().map(f64::from).collect()));
             }
@@ -329,12 +364,19 @@ mod tests {
         let steady: Vec<Vec<f32>> = (0..160).map(pose).collect();
         let paused = with_pause(&steady);
         let store_of = |states: Vec<Vec<Vec<f32>>>| {
-            FrameStore::from_frames(states.iter().map(|s| EpisodeFrames { size, frames: vec![blank.clone(); s.len()] }).collect(), 20.0)
+            FrameStore::from_frames(
+                states.iter().map(|s| EpisodeFrames { size, frames: vec![blank.clone(); s.len()] }).collect(),
+                20.0,
+            )
         };
         let training_states = vec![steady.clone(); 6];
         let input = state::statistics(vec!["obs/robot0_eef_pos".into()], &training_states);
         let store = store_of(training_states.clone()).with_states(training_states, &input).unwrap();
-        let config = ProgressConfig { image_size: size, state: Some(input.clone()), ..ProgressConfig::small(REFERENCE_BIN_EDGES.to_vec()) };
+        let config = ProgressConfig {
+            image_size: size,
+            state: Some(input.clone()),
+            ..ProgressConfig::small(REFERENCE_BIN_EDGES.to_vec())
+        };
         let settings = TrainSettings { steps: 1500, batch: 32, ..Default::default() };
         let mut last = f32::MAX;
         let model = train(&store, config, &settings, |_, loss| last = loss).unwrap();
@@ -356,7 +398,10 @@ mod tests {
         let mut last = f32::MAX;
         let model = train(&store, config, &settings, |_, loss| last = loss).unwrap();
         assert!(last < 1.2, "the loss should fall well below ln 5 = 1.61: {last}");
-        let test = FrameStore::from_frames(vec![EpisodeFrames { size, frames: paused }, EpisodeFrames { size, frames: steady }], 20.0);
+        let test = FrameStore::from_frames(
+            vec![EpisodeFrames { size, frames: paused }, EpisodeFrames { size, frames: steady }],
+            20.0,
+        );
         assert_the_pause_scores_higher(&model, &test);
     }
 }

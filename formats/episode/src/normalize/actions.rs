@@ -35,33 +35,17 @@ pub struct OscPoseScale {
 
 impl OscPoseScale {
     /// robosuite's default `osc_pose.json` (`output_max = [0.05] * 3 + [0.5] * 3`).
-    pub const ROBOSUITE_DEFAULT: OscPoseScale = OscPoseScale {
-        position: 0.05,
-        rotation: 0.5,
-    };
+    pub const ROBOSUITE_DEFAULT: OscPoseScale = OscPoseScale { position: 0.05, rotation: 0.5 };
 
     /// The scale robosuite derives from a controller config's limits, for
     /// datasets recorded with a non-default `output_max` / `output_min`.
-    pub fn scale_from_limits(
-        input_min: f64,
-        input_max: f64,
-        output_min: f64,
-        output_max: f64,
-    ) -> NormalizeResult<f64> {
-        if ![input_min, input_max, output_min, output_max]
-            .iter()
-            .all(|v| v.is_finite())
-        {
-            return Err(NormalizeError::NonFinite {
-                quantity: "OSC_POSE controller limits",
-            });
+    pub fn scale_from_limits(input_min: f64, input_max: f64, output_min: f64, output_max: f64) -> NormalizeResult<f64> {
+        if ![input_min, input_max, output_min, output_max].iter().all(|v| v.is_finite()) {
+            return Err(NormalizeError::NonFinite { quantity: "OSC_POSE controller limits" });
         }
         let input_span = (input_max - input_min).abs();
         if input_span == 0.0 {
-            return Err(NormalizeError::EmptyInputRange {
-                input_min,
-                input_max,
-            });
+            return Err(NormalizeError::EmptyInputRange { input_min, input_max });
         }
         Ok((output_max - output_min).abs() / input_span)
     }
@@ -86,10 +70,7 @@ pub struct OscPoseOptions {
 
 impl Default for OscPoseOptions {
     fn default() -> Self {
-        OscPoseOptions {
-            scale: OscPoseScale::ROBOSUITE_DEFAULT,
-            clip_inputs: true,
-        }
+        OscPoseOptions { scale: OscPoseScale::ROBOSUITE_DEFAULT, clip_inputs: true }
     }
 }
 
@@ -120,9 +101,7 @@ fn check_gripper(value: f64) -> NormalizeResult<f64> {
     if value.is_finite() {
         Ok(value)
     } else {
-        Err(NormalizeError::NonFinite {
-            quantity: "gripper value",
-        })
+        Err(NormalizeError::NonFinite { quantity: "gripper value" })
     }
 }
 
@@ -155,18 +134,13 @@ pub fn open_is_one_from_closed_is_one(value: f64) -> NormalizeResult<f64> {
 /// roll-pitch-yaw of that rotation rather than copied, because Open-X
 /// consumers read `a[3..6]` as Euler angles; for small deltas the two differ
 /// only at second order, but not for the large ones.
-pub fn oxe_action_from_osc_pose(
-    action: &[f64],
-    options: &OscPoseOptions,
-) -> NormalizeResult<DeltaAction> {
+pub fn oxe_action_from_osc_pose(action: &[f64], options: &OscPoseOptions) -> NormalizeResult<DeltaAction> {
     if action.len() < DELTA_ACTION_DIMS {
         return Err(NormalizeError::ActionTooShort { dims: action.len() });
     }
     let used = &action[..DELTA_ACTION_DIMS];
     if !used.iter().all(|value| value.is_finite()) {
-        return Err(NormalizeError::NonFinite {
-            quantity: "OSC_POSE action",
-        });
+        return Err(NormalizeError::NonFinite { quantity: "OSC_POSE action" });
     }
     let input = |index: usize| {
         if options.clip_inputs {
@@ -177,11 +151,7 @@ pub fn oxe_action_from_osc_pose(
     };
     let position_scale = options.scale.position;
     let rotation_scale = options.scale.rotation;
-    let axis_angle = [
-        input(3) * rotation_scale,
-        input(4) * rotation_scale,
-        input(5) * rotation_scale,
-    ];
+    let axis_angle = [input(3) * rotation_scale, input(4) * rotation_scale, input(5) * rotation_scale];
     let [droll, dpitch, dyaw] = RotMatrix::from_rotvec(axis_angle)?.to_rpy();
     Ok([
         input(0) * position_scale,
@@ -206,18 +176,12 @@ pub fn oxe_actions_from_osc_pose_buffer(
         return Err(NormalizeError::ActionTooShort { dims: action_dims });
     }
     if actions.len() % action_dims != 0 {
-        return Err(NormalizeError::RaggedBuffer {
-            quantity: "action",
-            len: actions.len(),
-            row_len: action_dims,
-        });
+        return Err(NormalizeError::RaggedBuffer { quantity: "action", len: actions.len(), row_len: action_dims });
     }
     actions
         .chunks_exact(action_dims)
         .enumerate()
-        .map(|(step, row)| {
-            oxe_action_from_osc_pose(row, options).map_err(|error| error.in_step(step))
-        })
+        .map(|(step, row)| oxe_action_from_osc_pose(row, options).map_err(|error| error.in_step(step)))
         .collect()
 }
 
@@ -282,8 +246,8 @@ pub fn oxe_actions_from_poses(
     let mut orientations = Vec::with_capacity(poses.len());
     let mut open_is_one = Vec::with_capacity(poses.len());
     for (step, (pose, gripper_value)) in poses.iter().zip(gripper).enumerate() {
-        let (orientation, gripper_open) = validate_pose(pose, *gripper_value, options.gripper)
-            .map_err(|error| error.in_step(step))?;
+        let (orientation, gripper_open) =
+            validate_pose(pose, *gripper_value, options.gripper).map_err(|error| error.in_step(step))?;
         orientations.push(orientation);
         open_is_one.push(gripper_open);
     }
@@ -302,34 +266,17 @@ pub fn oxe_actions_from_poses(
         };
         let [droll, dpitch, dyaw] = delta.to_rpy();
         let (p, q) = (poses[step].position, poses[next].position);
-        actions.push([
-            q[0] - p[0],
-            q[1] - p[1],
-            q[2] - p[2],
-            droll,
-            dpitch,
-            dyaw,
-            open_is_one[next],
-        ]);
+        actions.push([q[0] - p[0], q[1] - p[1], q[2] - p[2], droll, dpitch, dyaw, open_is_one[next]]);
     }
     Ok(actions)
 }
 
 /// The unit orientation and converted gripper value of one step.
-fn validate_pose(
-    pose: &EefPose,
-    gripper_value: f64,
-    convention: GripperConvention,
-) -> NormalizeResult<(Quat, f64)> {
+fn validate_pose(pose: &EefPose, gripper_value: f64, convention: GripperConvention) -> NormalizeResult<(Quat, f64)> {
     if !pose.position.iter().all(|value| value.is_finite()) {
-        return Err(NormalizeError::NonFinite {
-            quantity: "end-effector position",
-        });
+        return Err(NormalizeError::NonFinite { quantity: "end-effector position" });
     }
-    Ok((
-        pose.orientation.normalized()?,
-        convention.to_open_is_one(gripper_value)?,
-    ))
+    Ok((pose.orientation.normalized()?, convention.to_open_is_one(gripper_value)?))
 }
 
 /// [`oxe_actions_from_poses`] over flat row-major dataset arrays: positions
@@ -342,18 +289,10 @@ pub fn oxe_actions_from_pose_buffers(
     options: &PoseDeltaOptions,
 ) -> NormalizeResult<Vec<DeltaAction>> {
     if positions.len() % 3 != 0 {
-        return Err(NormalizeError::RaggedBuffer {
-            quantity: "position",
-            len: positions.len(),
-            row_len: 3,
-        });
+        return Err(NormalizeError::RaggedBuffer { quantity: "position", len: positions.len(), row_len: 3 });
     }
     if quaternions_xyzw.len() % 4 != 0 {
-        return Err(NormalizeError::RaggedBuffer {
-            quantity: "quaternion",
-            len: quaternions_xyzw.len(),
-            row_len: 4,
-        });
+        return Err(NormalizeError::RaggedBuffer { quantity: "quaternion", len: quaternions_xyzw.len(), row_len: 4 });
     }
     let steps = positions.len() / 3;
     if quaternions_xyzw.len() / 4 != steps {
@@ -371,12 +310,7 @@ pub fn oxe_actions_from_pose_buffers(
             position: [position[0], position[1], position[2]],
             // Unnormalized on purpose: oxe_actions_from_poses validates and
             // reports the step of a bad quaternion.
-            orientation: Quat {
-                x: xyzw[0],
-                y: xyzw[1],
-                z: xyzw[2],
-                w: xyzw[3],
-            },
+            orientation: Quat { x: xyzw[0], y: xyzw[1], z: xyzw[2], w: xyzw[3] },
         })
         .collect();
     oxe_actions_from_poses(&poses, gripper, options)
@@ -397,10 +331,7 @@ mod tests {
     }
 
     fn yaw_pose(position: [f64; 3], yaw_degrees: f64) -> EefPose {
-        EefPose {
-            position,
-            orientation: Quat::from_rpy([0.0, 0.0, yaw_degrees.to_radians()]).unwrap(),
-        }
+        EefPose { position, orientation: Quat::from_rpy([0.0, 0.0, yaw_degrees.to_radians()]).unwrap() }
     }
 
     #[test]
@@ -417,21 +348,14 @@ mod tests {
         assert_eq!(open_is_one_from_closed_is_one(1.0), Ok(0.0));
         assert_eq!(open_is_one_from_closed_is_one(0.25), Ok(0.75));
         assert_eq!(GripperConvention::OpenIsOne.to_open_is_one(0.3), Ok(0.3));
-        assert_eq!(
-            GripperConvention::RobosuiteSign.to_open_is_one(1.0),
-            Ok(0.0)
-        );
+        assert_eq!(GripperConvention::RobosuiteSign.to_open_is_one(1.0), Ok(0.0));
         assert_eq!(GripperConvention::ClosedIsOne.to_open_is_one(0.0), Ok(1.0));
-        for convention in [
-            GripperConvention::OpenIsOne,
-            GripperConvention::RobosuiteSign,
-            GripperConvention::ClosedIsOne,
-        ] {
+        for convention in
+            [GripperConvention::OpenIsOne, GripperConvention::RobosuiteSign, GripperConvention::ClosedIsOne]
+        {
             assert_eq!(
                 convention.to_open_is_one(f64::NAN),
-                Err(NormalizeError::NonFinite {
-                    quantity: "gripper value"
-                })
+                Err(NormalizeError::NonFinite { quantity: "gripper value" })
             );
         }
     }
@@ -439,24 +363,20 @@ mod tests {
     #[test]
     fn osc_pose_scales_and_flips_the_gripper() {
         let options = OscPoseOptions::default();
-        let action =
-            oxe_action_from_osc_pose(&[1.0, -0.5, 0.2, 0.0, 0.0, 1.0, -1.0], &options).unwrap();
+        let action = oxe_action_from_osc_pose(&[1.0, -0.5, 0.2, 0.0, 0.0, 1.0, -1.0], &options).unwrap();
         assert_close(&action, &[0.05, -0.025, 0.01, 0.0, 0.0, 0.5, 1.0], 1e-15);
 
-        let roll_only =
-            oxe_action_from_osc_pose(&[0.0, 0.0, 0.0, -0.4, 0.0, 0.0, 1.0], &options).unwrap();
+        let roll_only = oxe_action_from_osc_pose(&[0.0, 0.0, 0.0, -0.4, 0.0, 0.0, 1.0], &options).unwrap();
         assert_close(&roll_only, &[0.0, 0.0, 0.0, -0.2, 0.0, 0.0, 0.0], 1e-15);
 
-        let pitch_only =
-            oxe_action_from_osc_pose(&[0.0, 0.0, 0.0, 0.0, 0.6, 0.0, 0.0], &options).unwrap();
+        let pitch_only = oxe_action_from_osc_pose(&[0.0, 0.0, 0.0, 0.0, 0.6, 0.0, 0.0], &options).unwrap();
         assert_close(&pitch_only, &[0.0, 0.0, 0.0, 0.0, 0.3, 0.0, 0.5], 1e-15);
     }
 
     #[test]
     fn osc_pose_combined_axis_angle_becomes_rpy_of_that_rotation() {
         let options = OscPoseOptions::default();
-        let action =
-            oxe_action_from_osc_pose(&[0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0], &options).unwrap();
+        let action = oxe_action_from_osc_pose(&[0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0], &options).unwrap();
         // Rotation vector (0.5, 0.5, 0): angle t = 0.5 sqrt(2) about (1,1,0)/sqrt(2).
         // Rodrigues by hand: with c = cos t, s = sin t,
         // r20 = -s/sqrt(2), r21 = s/sqrt(2), r22 = c, r00 = (1 + c)/2, r10 = (1 - c)/2.
@@ -469,11 +389,7 @@ mod tests {
         // Evaluated: (0.5435, 0.4773, 0.1354), not the axis-angle (0.5, 0.5, 0) copied over.
         assert_close(
             &action[3..6],
-            &[
-                0.543_524_079_557_588_3,
-                0.477_277_569_169_178_1,
-                0.135_372_688_468_644_95,
-            ],
+            &[0.543_524_079_557_588_3, 0.477_277_569_169_178_1, 0.135_372_688_468_644_95],
             1e-14,
         );
     }
@@ -484,10 +400,7 @@ mod tests {
         let clipped = oxe_action_from_osc_pose(&raw, &OscPoseOptions::default()).unwrap();
         assert_close(&clipped, &[0.05, -0.05, 0.025, 0.5, 0.0, 0.0, 1.0], 1e-15);
 
-        let unclipped_options = OscPoseOptions {
-            clip_inputs: false,
-            ..OscPoseOptions::default()
-        };
+        let unclipped_options = OscPoseOptions { clip_inputs: false, ..OscPoseOptions::default() };
         let unclipped = oxe_action_from_osc_pose(&raw, &unclipped_options).unwrap();
         // Roll of 2 rad (4 * 0.5); the gripper result is still clipped to [0, 1].
         assert_close(&unclipped, &[0.1, -0.15, 0.025, 2.0, 0.0, 0.0, 1.0], 1e-15);
@@ -499,19 +412,12 @@ mod tests {
             },
             clip_inputs: true,
         };
-        let scaled =
-            oxe_action_from_osc_pose(&[1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 1.0], &custom).unwrap();
+        let scaled = oxe_action_from_osc_pose(&[1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 1.0], &custom).unwrap();
         assert_close(&scaled, &[0.1, 0.0, 0.0, 0.0, 0.0, -0.25, 0.0], 1e-15);
-        assert_eq!(
-            OscPoseScale::scale_from_limits(-1.0, 1.0, -0.05, 0.05),
-            Ok(0.05)
-        );
+        assert_eq!(OscPoseScale::scale_from_limits(-1.0, 1.0, -0.05, 0.05), Ok(0.05));
         assert_eq!(
             OscPoseScale::scale_from_limits(1.0, 1.0, -0.05, 0.05),
-            Err(NormalizeError::EmptyInputRange {
-                input_min: 1.0,
-                input_max: 1.0
-            })
+            Err(NormalizeError::EmptyInputRange { input_min: 1.0, input_max: 1.0 })
         );
     }
 
@@ -526,9 +432,7 @@ mod tests {
             Err(NormalizeError::NonFinite { .. })
         ));
         // base_mode at index 7 is ignored, even when it is garbage.
-        let eight =
-            oxe_action_from_osc_pose(&[0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, f64::NAN], &options)
-                .unwrap();
+        let eight = oxe_action_from_osc_pose(&[0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, f64::NAN], &options).unwrap();
         assert_close(&eight, &[0.0, 0.0, 0.05, 0.0, 0.0, 0.0, 0.0], 1e-15);
     }
 
@@ -543,42 +447,26 @@ mod tests {
         assert_eq!(actions.len(), 2);
         assert_close(&actions[0], &[0.05, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], 1e-15);
         assert_close(&actions[1], &[0.0, 0.05, 0.0, 0.0, 0.0, 0.0, 0.0], 1e-15);
-        assert_eq!(
-            oxe_actions_from_osc_pose_buffer(&[], 7, &options),
-            Ok(vec![])
-        );
+        assert_eq!(oxe_actions_from_osc_pose_buffer(&[], 7, &options), Ok(vec![]));
         assert_eq!(
             oxe_actions_from_osc_pose_buffer(&buffer, 6, &options),
             Err(NormalizeError::ActionTooShort { dims: 6 })
         );
         assert_eq!(
             oxe_actions_from_osc_pose_buffer(&buffer, 7, &options),
-            Err(NormalizeError::RaggedBuffer {
-                quantity: "action",
-                len: 16,
-                row_len: 7
-            })
+            Err(NormalizeError::RaggedBuffer { quantity: "action", len: 16, row_len: 7 })
         );
         let mut bad = buffer;
         bad[9] = f64::INFINITY;
         let error = oxe_actions_from_osc_pose_buffer(&bad, 8, &options).unwrap_err();
-        assert_eq!(
-            error,
-            NormalizeError::NonFinite {
-                quantity: "OSC_POSE action"
-            }
-            .in_step(1)
-        );
+        assert_eq!(error, NormalizeError::NonFinite { quantity: "OSC_POSE action" }.in_step(1));
     }
 
     /// Deterministic small deltas, integrated into poses and recovered.
     fn integrate(deltas: &[[f64; 6]], frame: RotationDeltaFrame) -> Vec<EefPose> {
         let mut position = [0.4, -0.1, 0.9];
         let mut orientation = Quat::from_rpy([3.0, 0.2, -1.0]).unwrap();
-        let mut poses = vec![EefPose {
-            position,
-            orientation,
-        }];
+        let mut poses = vec![EefPose { position, orientation }];
         for delta in deltas {
             for axis in 0..3 {
                 position[axis] += delta[axis];
@@ -588,10 +476,7 @@ mod tests {
                 RotationDeltaFrame::Base => step * orientation,
                 RotationDeltaFrame::Body => orientation * step,
             };
-            poses.push(EefPose {
-                position,
-                orientation,
-            });
+            poses.push(EefPose { position, orientation });
         }
         poses
     }
@@ -617,13 +502,8 @@ mod tests {
         let deltas = known_deltas();
         for frame in [RotationDeltaFrame::Base, RotationDeltaFrame::Body] {
             let poses = integrate(&deltas, frame);
-            let gripper: Vec<f64> = (0..poses.len())
-                .map(|i| if i % 10 < 5 { -1.0 } else { 1.0 })
-                .collect();
-            let options = PoseDeltaOptions {
-                rotation_frame: frame,
-                gripper: GripperConvention::RobosuiteSign,
-            };
+            let gripper: Vec<f64> = (0..poses.len()).map(|i| if i % 10 < 5 { -1.0 } else { 1.0 }).collect();
+            let options = PoseDeltaOptions { rotation_frame: frame, gripper: GripperConvention::RobosuiteSign };
             let actions = oxe_actions_from_poses(&poses, &gripper, &options).unwrap();
             assert_eq!(actions.len(), poses.len());
             for (step, delta) in deltas.iter().enumerate() {
@@ -636,60 +516,32 @@ mod tests {
         }
         // Using the wrong frame must not recover the deltas (the test can fail).
         let poses = integrate(&deltas, RotationDeltaFrame::Body);
-        let actions = oxe_actions_from_poses(
-            &poses,
-            &vec![0.0; poses.len()],
-            &PoseDeltaOptions::default(),
-        )
-        .unwrap();
+        let actions = oxe_actions_from_poses(&poses, &vec![0.0; poses.len()], &PoseDeltaOptions::default()).unwrap();
         let worst = (0..deltas.len())
             .flat_map(|step| (3..6).map(move |axis| (step, axis)))
             .map(|(step, axis)| (actions[step][axis] - deltas[step][axis]).abs())
             .fold(0.0, f64::max);
-        assert!(
-            worst > 1e-3,
-            "base-frame differencing of body-frame poses matched: {worst}"
-        );
+        assert!(worst > 1e-3, "base-frame differencing of body-frame poses matched: {worst}");
     }
 
     #[test]
     fn buffers_give_the_same_actions_as_poses() {
         let poses = integrate(&known_deltas()[..5], RotationDeltaFrame::Base);
         let positions: Vec<f64> = poses.iter().flat_map(|pose| pose.position).collect();
-        let quaternions: Vec<f64> = poses
-            .iter()
-            .flat_map(|pose| pose.orientation.to_xyzw())
-            .collect();
+        let quaternions: Vec<f64> = poses.iter().flat_map(|pose| pose.orientation.to_xyzw()).collect();
         let gripper = vec![0.2; poses.len()];
-        let options = PoseDeltaOptions {
-            gripper: GripperConvention::ClosedIsOne,
-            ..Default::default()
-        };
-        let from_buffers =
-            oxe_actions_from_pose_buffers(&positions, &quaternions, &gripper, &options).unwrap();
-        assert_eq!(
-            from_buffers,
-            oxe_actions_from_poses(&poses, &gripper, &options).unwrap()
-        );
-        assert!(from_buffers
-            .iter()
-            .all(|action| (action[6] - 0.8).abs() < 1e-15));
+        let options = PoseDeltaOptions { gripper: GripperConvention::ClosedIsOne, ..Default::default() };
+        let from_buffers = oxe_actions_from_pose_buffers(&positions, &quaternions, &gripper, &options).unwrap();
+        assert_eq!(from_buffers, oxe_actions_from_poses(&poses, &gripper, &options).unwrap());
+        assert!(from_buffers.iter().all(|action| (action[6] - 0.8).abs() < 1e-15));
 
         assert_eq!(
             oxe_actions_from_pose_buffers(&positions[..7], &quaternions, &gripper, &options),
-            Err(NormalizeError::RaggedBuffer {
-                quantity: "position",
-                len: 7,
-                row_len: 3
-            })
+            Err(NormalizeError::RaggedBuffer { quantity: "position", len: 7, row_len: 3 })
         );
         assert_eq!(
             oxe_actions_from_pose_buffers(&positions, &quaternions[..23], &gripper, &options),
-            Err(NormalizeError::RaggedBuffer {
-                quantity: "quaternion",
-                len: 23,
-                row_len: 4
-            })
+            Err(NormalizeError::RaggedBuffer { quantity: "quaternion", len: 23, row_len: 4 })
         );
         assert_eq!(
             oxe_actions_from_pose_buffers(&positions, &quaternions[..20], &gripper, &options),
@@ -709,10 +561,7 @@ mod tests {
                 second_len: 5
             })
         );
-        assert_eq!(
-            oxe_actions_from_pose_buffers(&[], &[], &[], &options),
-            Ok(vec![])
-        );
+        assert_eq!(oxe_actions_from_pose_buffers(&[], &[], &[], &options), Ok(vec![]));
     }
 
     #[test]
@@ -726,95 +575,44 @@ mod tests {
             yaw_pose([0.0; 3], -15.0),  // -190 deg the long way is +170 deg the short way
         ];
         let actions = oxe_actions_from_poses(&poses, &[1.0; 5], &options).unwrap();
-        let dyaw_degrees: Vec<f64> = actions
-            .iter()
-            .map(|action| action[5].to_degrees())
-            .collect();
+        let dyaw_degrees: Vec<f64> = actions.iter().map(|action| action[5].to_degrees()).collect();
         assert_close(&dyaw_degrees, &[170.0, 20.0, -15.0, 170.0, 0.0], 1e-9);
         for action in &actions {
             assert_close(&action[3..5], &[0.0, 0.0], 1e-12);
         }
         // The body frame agrees for pure yaw (rotations about one axis commute).
-        let body = PoseDeltaOptions {
-            rotation_frame: RotationDeltaFrame::Body,
-            ..options
-        };
-        assert_eq!(
-            oxe_actions_from_poses(&poses, &[1.0; 5], &body)
-                .unwrap()
-                .len(),
-            5
-        );
-        let body_yaw: Vec<f64> = oxe_actions_from_poses(&poses, &[1.0; 5], &body)
-            .unwrap()
-            .iter()
-            .map(|a| a[5].to_degrees())
-            .collect();
+        let body = PoseDeltaOptions { rotation_frame: RotationDeltaFrame::Body, ..options };
+        assert_eq!(oxe_actions_from_poses(&poses, &[1.0; 5], &body).unwrap().len(), 5);
+        let body_yaw: Vec<f64> =
+            oxe_actions_from_poses(&poses, &[1.0; 5], &body).unwrap().iter().map(|a| a[5].to_degrees()).collect();
         assert_close(&body_yaw, &[170.0, 20.0, -15.0, 170.0, 0.0], 1e-9);
     }
 
     #[test]
     fn last_step_holds_still_with_its_own_gripper() {
-        let poses = [
-            yaw_pose([0.0, 0.0, 0.0], 0.0),
-            yaw_pose([0.1, 0.2, 0.3], 10.0),
-        ];
-        let actions =
-            oxe_actions_from_poses(&poses, &[0.0, 1.0], &PoseDeltaOptions::default()).unwrap();
-        assert_close(
-            &actions[0],
-            &[0.1, 0.2, 0.3, 0.0, 0.0, 10f64.to_radians(), 1.0],
-            1e-15,
-        );
+        let poses = [yaw_pose([0.0, 0.0, 0.0], 0.0), yaw_pose([0.1, 0.2, 0.3], 10.0)];
+        let actions = oxe_actions_from_poses(&poses, &[0.0, 1.0], &PoseDeltaOptions::default()).unwrap();
+        assert_close(&actions[0], &[0.1, 0.2, 0.3, 0.0, 0.0, 10f64.to_radians(), 1.0], 1e-15);
         assert_eq!(actions[1], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
 
-        let single =
-            oxe_actions_from_poses(&poses[..1], &[0.25], &PoseDeltaOptions::default()).unwrap();
+        let single = oxe_actions_from_poses(&poses[..1], &[0.25], &PoseDeltaOptions::default()).unwrap();
         assert_eq!(single, vec![[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.25]]);
-        assert_eq!(
-            oxe_actions_from_poses(&[], &[], &PoseDeltaOptions::default()),
-            Ok(vec![])
-        );
+        assert_eq!(oxe_actions_from_poses(&[], &[], &PoseDeltaOptions::default()), Ok(vec![]));
     }
 
     #[test]
     fn quaternion_sign_flips_are_no_rotation() {
         let q = Quat::from_rpy([0.4, -0.3, 2.0]).unwrap();
-        let flipped = Quat {
-            x: -q.x,
-            y: -q.y,
-            z: -q.z,
-            w: -q.w,
-        };
-        let unnormalized = Quat {
-            x: 3.0 * q.x,
-            y: 3.0 * q.y,
-            z: 3.0 * q.z,
-            w: 3.0 * q.w,
-        };
+        let flipped = Quat { x: -q.x, y: -q.y, z: -q.z, w: -q.w };
+        let unnormalized = Quat { x: 3.0 * q.x, y: 3.0 * q.y, z: 3.0 * q.z, w: 3.0 * q.w };
         let poses = [
-            EefPose {
-                position: [0.0; 3],
-                orientation: q,
-            },
-            EefPose {
-                position: [0.0; 3],
-                orientation: flipped,
-            },
-            EefPose {
-                position: [0.0; 3],
-                orientation: q,
-            },
-            EefPose {
-                position: [0.0; 3],
-                orientation: unnormalized,
-            },
+            EefPose { position: [0.0; 3], orientation: q },
+            EefPose { position: [0.0; 3], orientation: flipped },
+            EefPose { position: [0.0; 3], orientation: q },
+            EefPose { position: [0.0; 3], orientation: unnormalized },
         ];
         for frame in [RotationDeltaFrame::Base, RotationDeltaFrame::Body] {
-            let options = PoseDeltaOptions {
-                rotation_frame: frame,
-                gripper: GripperConvention::OpenIsOne,
-            };
+            let options = PoseDeltaOptions { rotation_frame: frame, gripper: GripperConvention::OpenIsOne };
             let actions = oxe_actions_from_poses(&poses, &[1.0; 4], &options).unwrap();
             for action in &actions {
                 assert_close(&action[..6], &[0.0; 6], 1e-15);
@@ -825,19 +623,8 @@ mod tests {
     #[test]
     fn bad_poses_name_their_step() {
         let good = yaw_pose([0.0; 3], 0.0);
-        let zero_quat = EefPose {
-            position: [0.0; 3],
-            orientation: Quat {
-                x: 0.0,
-                y: 0.0,
-                z: 0.0,
-                w: 0.0,
-            },
-        };
-        let nan_position = EefPose {
-            position: [0.0, f64::NAN, 0.0],
-            ..good
-        };
+        let zero_quat = EefPose { position: [0.0; 3], orientation: Quat { x: 0.0, y: 0.0, z: 0.0, w: 0.0 } };
+        let nan_position = EefPose { position: [0.0, f64::NAN, 0.0], ..good };
         let options = PoseDeltaOptions::default();
         assert_eq!(
             oxe_actions_from_poses(&[good, zero_quat], &[1.0; 2], &options),
@@ -845,17 +632,11 @@ mod tests {
         );
         assert_eq!(
             oxe_actions_from_poses(&[nan_position, good], &[1.0; 2], &options),
-            Err(NormalizeError::NonFinite {
-                quantity: "end-effector position"
-            }
-            .in_step(0))
+            Err(NormalizeError::NonFinite { quantity: "end-effector position" }.in_step(0))
         );
         assert_eq!(
             oxe_actions_from_poses(&[good, good], &[1.0, f64::NAN], &options),
-            Err(NormalizeError::NonFinite {
-                quantity: "gripper value"
-            }
-            .in_step(1))
+            Err(NormalizeError::NonFinite { quantity: "gripper value" }.in_step(1))
         );
     }
 }

@@ -48,33 +48,17 @@ pub enum NormalizeError {
     /// A quaternion too short to define a rotation (its norm is given).
     DegenerateQuaternion { norm: f64 },
     /// A 3x3 matrix that is not a proper rotation (orthonormal, determinant +1).
-    NotARotationMatrix {
-        orthogonality_error: f64,
-        determinant: f64,
-    },
+    NotARotationMatrix { orthogonality_error: f64, determinant: f64 },
     /// A slice had the wrong number of elements.
-    WrongLength {
-        quantity: &'static str,
-        expected: usize,
-        actual: usize,
-    },
+    WrongLength { quantity: &'static str, expected: usize, actual: usize },
     /// Two per-step sequences that must be parallel have different lengths.
-    LengthMismatch {
-        first: &'static str,
-        first_len: usize,
-        second: &'static str,
-        second_len: usize,
-    },
+    LengthMismatch { first: &'static str, first_len: usize, second: &'static str, second_len: usize },
     /// An action with fewer dimensions than the 7 that OSC_POSE + gripper needs.
     ActionTooShort { dims: usize },
     /// Controller limits whose input range is empty, so no scale follows.
     EmptyInputRange { input_min: f64, input_max: f64 },
     /// A flat row-major buffer whose length is not a multiple of its row length.
-    RaggedBuffer {
-        quantity: &'static str,
-        len: usize,
-        row_len: usize,
-    },
+    RaggedBuffer { quantity: &'static str, len: usize, row_len: usize },
     /// A control frequency that is not finite and positive.
     InvalidFrequency { fps: f64 },
     /// A frequency above 1 GHz, at which nanosecond ticks would collide.
@@ -90,26 +74,17 @@ pub enum NormalizeError {
     /// Frames were requested from a chunk with no steps.
     EmptyChunk,
     /// Timestamps that must be ascending decrease at `index`.
-    UnsortedTimestamps {
-        quantity: &'static str,
-        index: usize,
-    },
+    UnsortedTimestamps { quantity: &'static str, index: usize },
     /// A negative maximum sample age.
     NegativeMaxAge { max_age_ns: i64 },
     /// An error in one step (row) of a longer sequence.
-    InStep {
-        step: usize,
-        source: Box<NormalizeError>,
-    },
+    InStep { step: usize, source: Box<NormalizeError> },
 }
 
 impl NormalizeError {
     /// Attaches the step index, so errors from whole-episode conversions say where.
     pub fn in_step(self, step: usize) -> NormalizeError {
-        NormalizeError::InStep {
-            step,
-            source: Box::new(self),
-        }
+        NormalizeError::InStep { step, source: Box::new(self) }
     }
 }
 
@@ -119,10 +94,9 @@ impl fmt::Display for NormalizeError {
             NormalizeError::NonFinite { quantity } => {
                 write!(f, "{quantity} contains NaN or infinite values")
             }
-            NormalizeError::DegenerateQuaternion { norm } => write!(
-                f,
-                "quaternion has norm {norm:e}, too close to zero to define a rotation"
-            ),
+            NormalizeError::DegenerateQuaternion { norm } => {
+                write!(f, "quaternion has norm {norm:e}, too close to zero to define a rotation")
+            }
             NormalizeError::NotARotationMatrix { orthogonality_error, determinant } => write!(
                 f,
                 "matrix is not a rotation: max |R R^T - I| = {orthogonality_error:e}, \
@@ -131,30 +105,26 @@ impl fmt::Display for NormalizeError {
             NormalizeError::WrongLength { quantity, expected, actual } => {
                 write!(f, "{quantity} must have {expected} values, got {actual}")
             }
-            NormalizeError::LengthMismatch { first, first_len, second, second_len } => write!(
-                f,
-                "{first} has {first_len} steps but {second} has {second_len}; they must match"
-            ),
+            NormalizeError::LengthMismatch { first, first_len, second, second_len } => {
+                write!(f, "{first} has {first_len} steps but {second} has {second_len}; they must match")
+            }
             NormalizeError::ActionTooShort { dims } => write!(
                 f,
                 "action has {dims} dims; robosuite OSC_POSE actions need at least 7 \
                  (dx, dy, dz, ax, ay, az, gripper)"
             ),
-            NormalizeError::EmptyInputRange { input_min, input_max } => write!(
-                f,
-                "controller input range [{input_min}, {input_max}] is empty; no scale can be derived"
-            ),
-            NormalizeError::RaggedBuffer { quantity, len, row_len } => write!(
-                f,
-                "{quantity} buffer of {len} values is not a whole number of rows of {row_len}"
-            ),
+            NormalizeError::EmptyInputRange { input_min, input_max } => {
+                write!(f, "controller input range [{input_min}, {input_max}] is empty; no scale can be derived")
+            }
+            NormalizeError::RaggedBuffer { quantity, len, row_len } => {
+                write!(f, "{quantity} buffer of {len} values is not a whole number of rows of {row_len}")
+            }
             NormalizeError::InvalidFrequency { fps } => {
                 write!(f, "control frequency must be finite and > 0 Hz, got {fps} Hz")
             }
-            NormalizeError::FrequencyTooHighForNanoseconds { fps } => write!(
-                f,
-                "frequency {fps} Hz is above 1e9 Hz: ticks on a nanosecond grid would collide"
-            ),
+            NormalizeError::FrequencyTooHighForNanoseconds { fps } => {
+                write!(f, "frequency {fps} Hz is above 1e9 Hz: ticks on a nanosecond grid would collide")
+            }
             NormalizeError::InvalidDuration { seconds } => {
                 write!(f, "duration must be finite and > 0 s, got {seconds} s")
             }
@@ -205,28 +175,16 @@ mod tests {
         let window = NormalizeError::WindowTooShort { fps: 0.5, steps: 1 };
         assert!(window.to_string().contains("0.5 Hz"), "{window}");
 
-        let unsorted = NormalizeError::UnsortedTimestamps {
-            quantity: "sample times",
-            index: 3,
-        };
-        assert_eq!(
-            unsorted.to_string(),
-            "sample times must be sorted ascending, but index 3 is earlier than index 2"
-        );
+        let unsorted = NormalizeError::UnsortedTimestamps { quantity: "sample times", index: 3 };
+        assert_eq!(unsorted.to_string(), "sample times must be sorted ascending, but index 3 is earlier than index 2");
     }
 
     #[test]
     fn step_context_wraps_and_exposes_the_cause() {
         let error = NormalizeError::DegenerateQuaternion { norm: 0.0 }.in_step(4);
-        assert_eq!(
-            error.to_string(),
-            "step 4: quaternion has norm 0e0, too close to zero to define a rotation"
-        );
+        assert_eq!(error.to_string(), "step 4: quaternion has norm 0e0, too close to zero to define a rotation");
         let cause = error.source().expect("InStep has a source");
-        assert_eq!(
-            cause.to_string(),
-            NormalizeError::DegenerateQuaternion { norm: 0.0 }.to_string()
-        );
+        assert_eq!(cause.to_string(), NormalizeError::DegenerateQuaternion { norm: 0.0 }.to_string());
         assert!(NormalizeError::ZeroChunkSteps.source().is_none());
     }
 }

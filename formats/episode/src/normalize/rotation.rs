@@ -67,9 +67,7 @@ fn all_finite(values: &[f64]) -> bool {
 /// Euclidean norm scaled by the largest component, so that neither very large
 /// nor very small inputs overflow or underflow while squaring.
 fn scaled_norm(values: &[f64]) -> f64 {
-    let largest = values
-        .iter()
-        .fold(0.0_f64, |acc, value| acc.max(value.abs()));
+    let largest = values.iter().fold(0.0_f64, |acc, value| acc.max(value.abs()));
     if largest == 0.0 {
         return 0.0;
     }
@@ -79,34 +77,17 @@ fn scaled_norm(values: &[f64]) -> f64 {
 
 impl Quat {
     /// The rotation that does nothing.
-    pub const IDENTITY: Quat = Quat {
-        x: 0.0,
-        y: 0.0,
-        z: 0.0,
-        w: 1.0,
-    };
+    pub const IDENTITY: Quat = Quat { x: 0.0, y: 0.0, z: 0.0, w: 1.0 };
 
     /// Builds a unit quaternion from scalar-last storage (robosuite, scipy).
     pub fn from_xyzw(xyzw: [f64; 4]) -> NormalizeResult<Quat> {
-        Quat {
-            x: xyzw[0],
-            y: xyzw[1],
-            z: xyzw[2],
-            w: xyzw[3],
-        }
-        .normalized()
+        Quat { x: xyzw[0], y: xyzw[1], z: xyzw[2], w: xyzw[3] }.normalized()
     }
 
     /// Builds a unit quaternion from scalar-first storage (MuJoCo, Eigen's
     /// constructor order).
     pub fn from_wxyz(wxyz: [f64; 4]) -> NormalizeResult<Quat> {
-        Quat {
-            x: wxyz[1],
-            y: wxyz[2],
-            z: wxyz[3],
-            w: wxyz[0],
-        }
-        .normalized()
+        Quat { x: wxyz[1], y: wxyz[2], z: wxyz[3], w: wxyz[0] }.normalized()
     }
 
     /// Like [`Quat::from_xyzw`] for one row of a dataset array, checking that
@@ -141,42 +122,25 @@ impl Quat {
     pub fn normalized(self) -> NormalizeResult<Quat> {
         let components = self.to_xyzw();
         if !all_finite(&components) {
-            return Err(NormalizeError::NonFinite {
-                quantity: "quaternion",
-            });
+            return Err(NormalizeError::NonFinite { quantity: "quaternion" });
         }
         let norm = scaled_norm(&components);
         if norm < MIN_QUATERNION_NORM {
             return Err(NormalizeError::DegenerateQuaternion { norm });
         }
-        Ok(Quat {
-            x: self.x / norm,
-            y: self.y / norm,
-            z: self.z / norm,
-            w: self.w / norm,
-        })
+        Ok(Quat { x: self.x / norm, y: self.y / norm, z: self.z / norm, w: self.w / norm })
     }
 
     /// The inverse rotation for a unit quaternion.
     pub fn conjugate(self) -> Quat {
-        Quat {
-            x: -self.x,
-            y: -self.y,
-            z: -self.z,
-            w: self.w,
-        }
+        Quat { x: -self.x, y: -self.y, z: -self.z, w: self.w }
     }
 
     /// `q` and `-q` are the same rotation; this picks the one with `w >= 0`
     /// so that the rotation angle `2 * atan2(|v|, w)` lies in `[0, pi]`.
     pub fn canonical(self) -> Quat {
         if self.w < 0.0 {
-            Quat {
-                x: -self.x,
-                y: -self.y,
-                z: -self.z,
-                w: -self.w,
-            }
+            Quat { x: -self.x, y: -self.y, z: -self.z, w: -self.w }
         } else {
             self
         }
@@ -212,21 +176,9 @@ impl Quat {
         let Quat { x, y, z, w } = self;
         let s = 2.0 / (x * x + y * y + z * z + w * w);
         RotMatrix([
-            [
-                1.0 - s * (y * y + z * z),
-                s * (x * y - z * w),
-                s * (x * z + y * w),
-            ],
-            [
-                s * (x * y + z * w),
-                1.0 - s * (x * x + z * z),
-                s * (y * z - x * w),
-            ],
-            [
-                s * (x * z - y * w),
-                s * (y * z + x * w),
-                1.0 - s * (x * x + y * y),
-            ],
+            [1.0 - s * (y * y + z * z), s * (x * y - z * w), s * (x * z + y * w)],
+            [s * (x * y + z * w), 1.0 - s * (x * x + z * z), s * (y * z - x * w)],
+            [s * (x * z - y * w), s * (y * z + x * w), 1.0 - s * (x * x + y * y)],
         ])
     }
 
@@ -273,13 +225,7 @@ impl Quat {
         // Shepperd's square-root argument is >= 1, so the norm is far from
         // zero; dividing removes the drift of slightly non-orthonormal input.
         let norm = raw.norm();
-        Quat {
-            x: raw.x / norm,
-            y: raw.y / norm,
-            z: raw.z / norm,
-            w: raw.w / norm,
-        }
-        .canonical()
+        Quat { x: raw.x / norm, y: raw.y / norm, z: raw.z / norm, w: raw.w / norm }.canonical()
     }
 
     /// Rotation vector with angle in `[0, pi]`.
@@ -295,12 +241,7 @@ impl Quat {
         if q.w == 0.0 {
             let first_nonzero = [q.x, q.y, q.z].into_iter().find(|value| *value != 0.0);
             if first_nonzero.is_some_and(|value| value < 0.0) {
-                q = Quat {
-                    x: -q.x,
-                    y: -q.y,
-                    z: -q.z,
-                    w: 0.0,
-                };
+                q = Quat { x: -q.x, y: -q.y, z: -q.z, w: 0.0 };
             }
         }
         let vector_norm = scaled_norm(&[q.x, q.y, q.z]);
@@ -315,19 +256,13 @@ impl Quat {
         } else {
             2.0 * vector_norm.atan2(q.w) / vector_norm
         };
-        [
-            q.x * angle_per_vector_norm,
-            q.y * angle_per_vector_norm,
-            q.z * angle_per_vector_norm,
-        ]
+        [q.x * angle_per_vector_norm, q.y * angle_per_vector_norm, q.z * angle_per_vector_norm]
     }
 
     /// Quaternion of a rotation vector of any length (angles above pi wrap).
     pub fn from_rotvec(rotvec: RotVec) -> NormalizeResult<Quat> {
         if !all_finite(&rotvec) {
-            return Err(NormalizeError::NonFinite {
-                quantity: "rotation vector",
-            });
+            return Err(NormalizeError::NonFinite { quantity: "rotation vector" });
         }
         let angle = scaled_norm(&rotvec);
         let half_angle = 0.5 * angle;
@@ -356,9 +291,7 @@ impl Quat {
     /// `Rz * Ry * Rx`.
     pub fn from_rpy(rpy: Rpy) -> NormalizeResult<Quat> {
         if !all_finite(&rpy) {
-            return Err(NormalizeError::NonFinite {
-                quantity: "roll-pitch-yaw",
-            });
+            return Err(NormalizeError::NonFinite { quantity: "roll-pitch-yaw" });
         }
         let (sin_roll, cos_roll) = (0.5 * rpy[0]).sin_cos();
         let (sin_pitch, cos_pitch) = (0.5 * rpy[1]).sin_cos();
@@ -402,19 +335,14 @@ impl RotMatrix {
     /// reflection is not a rotation).
     pub fn from_rows(rows: [[f64; 3]; 3]) -> NormalizeResult<RotMatrix> {
         if !rows.iter().all(|row| all_finite(row)) {
-            return Err(NormalizeError::NonFinite {
-                quantity: "rotation matrix",
-            });
+            return Err(NormalizeError::NonFinite { quantity: "rotation matrix" });
         }
         let matrix = RotMatrix(rows);
         let gram = matrix.multiply(&matrix.transpose());
         let orthogonality_error = gram.max_abs_diff(&RotMatrix::IDENTITY);
         let determinant = matrix.determinant();
         if orthogonality_error > ROTATION_MATRIX_TOLERANCE || determinant <= 0.0 {
-            return Err(NormalizeError::NotARotationMatrix {
-                orthogonality_error,
-                determinant,
-            });
+            return Err(NormalizeError::NotARotationMatrix { orthogonality_error, determinant });
         }
         Ok(matrix)
     }
@@ -442,11 +370,7 @@ impl RotMatrix {
     /// The inverse of a rotation.
     pub fn transpose(&self) -> RotMatrix {
         let m = &self.0;
-        RotMatrix([
-            [m[0][0], m[1][0], m[2][0]],
-            [m[0][1], m[1][1], m[2][1]],
-            [m[0][2], m[1][2], m[2][2]],
-        ])
+        RotMatrix([[m[0][0], m[1][0], m[2][0]], [m[0][1], m[1][1], m[2][1]], [m[0][2], m[1][2], m[2][2]]])
     }
 
     /// Matrix product `self * rhs`: apply `rhs` first, then `self`.
@@ -472,8 +396,7 @@ impl RotMatrix {
 
     pub fn determinant(&self) -> f64 {
         let m = &self.0;
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
             + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
     }
 
@@ -508,24 +431,16 @@ impl RotMatrix {
     /// rotation vector, with series for `A` and `B` near `t = 0`.
     pub fn from_rotvec(rotvec: RotVec) -> NormalizeResult<RotMatrix> {
         if !all_finite(&rotvec) {
-            return Err(NormalizeError::NonFinite {
-                quantity: "rotation vector",
-            });
+            return Err(NormalizeError::NonFinite { quantity: "rotation vector" });
         }
         let angle = scaled_norm(&rotvec);
         let (sin_term, cos_term) = if angle < SMALL_ANGLE {
             let a2 = angle * angle;
-            (
-                1.0 - a2 / 6.0 + a2 * a2 / 120.0,
-                0.5 - a2 / 24.0 + a2 * a2 / 720.0,
-            )
+            (1.0 - a2 / 6.0 + a2 * a2 / 120.0, 0.5 - a2 / 24.0 + a2 * a2 / 720.0)
         } else {
             // (1 - cos t) = 2 sin^2(t/2) avoids cancellation for small t.
             let half_sin = (0.5 * angle).sin();
-            (
-                angle.sin() / angle,
-                2.0 * half_sin * half_sin / (angle * angle),
-            )
+            (angle.sin() / angle, 2.0 * half_sin * half_sin / (angle * angle))
         };
         let [x, y, z] = rotvec;
         let skew = [[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]];
@@ -553,23 +468,16 @@ impl RotMatrix {
         let m = &self.0;
         let cos_pitch = m[0][0].hypot(m[1][0]);
         let pitch = (-m[2][0]).atan2(cos_pitch);
-        let yaw = if cos_pitch < GIMBAL_LOCK_COS_PITCH {
-            0.0
-        } else {
-            m[1][0].atan2(m[0][0])
-        };
+        let yaw = if cos_pitch < GIMBAL_LOCK_COS_PITCH { 0.0 } else { m[1][0].atan2(m[0][0]) };
         let (sin_yaw, cos_yaw) = yaw.sin_cos();
-        let roll =
-            (sin_yaw * m[0][2] - cos_yaw * m[1][2]).atan2(cos_yaw * m[1][1] - sin_yaw * m[0][1]);
+        let roll = (sin_yaw * m[0][2] - cos_yaw * m[1][2]).atan2(cos_yaw * m[1][1] - sin_yaw * m[0][1]);
         [roll, pitch, yaw]
     }
 
     /// `Rz(yaw) * Ry(pitch) * Rx(roll)` written out.
     pub fn from_rpy(rpy: Rpy) -> NormalizeResult<RotMatrix> {
         if !all_finite(&rpy) {
-            return Err(NormalizeError::NonFinite {
-                quantity: "roll-pitch-yaw",
-            });
+            return Err(NormalizeError::NonFinite { quantity: "roll-pitch-yaw" });
         }
         let (sr, cr) = rpy[0].sin_cos();
         let (sp, cp) = rpy[1].sin_cos();
@@ -615,12 +523,7 @@ mod tests {
 
         fn unit_quat(&mut self) -> Quat {
             loop {
-                let candidate = [
-                    self.next_signed(),
-                    self.next_signed(),
-                    self.next_signed(),
-                    self.next_signed(),
-                ];
+                let candidate = [self.next_signed(), self.next_signed(), self.next_signed(), self.next_signed()];
                 if let Ok(quat) = Quat::from_xyzw(candidate) {
                     if scaled_norm(&candidate) > 0.1 {
                         return quat;
@@ -643,25 +546,15 @@ mod tests {
 
     fn assert_same_matrix(actual: &RotMatrix, expected: &RotMatrix, tolerance: f64) {
         let diff = actual.max_abs_diff(expected);
-        assert!(
-            diff <= tolerance,
-            "matrices differ by {diff:e}:\n{actual:?}\n{expected:?}"
-        );
+        assert!(diff <= tolerance, "matrices differ by {diff:e}:\n{actual:?}\n{expected:?}");
     }
 
     /// A rotation vector equal to `expected` or, when the angle is exactly pi,
     /// to `-expected` (the same rotation).
     fn assert_same_rotvec_up_to_pi_sign(actual: RotVec, expected: RotVec, tolerance: f64) {
-        let direct = (0..3)
-            .map(|i| (actual[i] - expected[i]).abs())
-            .fold(0.0, f64::max);
-        let flipped = (0..3)
-            .map(|i| (actual[i] + expected[i]).abs())
-            .fold(0.0, f64::max);
-        assert!(
-            direct.min(flipped) <= tolerance,
-            "rotvec {actual:?} is neither {expected:?} nor its negation"
-        );
+        let direct = (0..3).map(|i| (actual[i] - expected[i]).abs()).fold(0.0, f64::max);
+        let flipped = (0..3).map(|i| (actual[i] + expected[i]).abs()).fold(0.0, f64::max);
+        assert!(direct.min(flipped) <= tolerance, "rotvec {actual:?} is neither {expected:?} nor its negation");
     }
 
     fn yaw_90() -> [[f64; 3]; 3] {
@@ -673,11 +566,7 @@ mod tests {
         let half = FRAC_PI_4.sin();
         let quat = Quat::from_rotvec([0.0, 0.0, FRAC_PI_2]).unwrap();
         assert_close(&quat.to_xyzw(), &[0.0, 0.0, half, half], 1e-15);
-        assert_close(
-            &Quat::from_rpy([0.0, 0.0, FRAC_PI_2]).unwrap().to_xyzw(),
-            &[0.0, 0.0, half, half],
-            1e-15,
-        );
+        assert_close(&Quat::from_rpy([0.0, 0.0, FRAC_PI_2]).unwrap().to_xyzw(), &[0.0, 0.0, half, half], 1e-15);
 
         let matrix = RotMatrix::from_rows(yaw_90()).unwrap();
         assert_same_matrix(&quat.to_matrix(), &matrix, 1e-15);
@@ -685,16 +574,8 @@ mod tests {
         assert_close(&matrix.to_rpy(), &[0.0, 0.0, FRAC_PI_2], 1e-15);
         assert_close(&quat.to_rpy(), &[0.0, 0.0, FRAC_PI_2], 1e-15);
         assert_close(&matrix.to_rotvec(), &[0.0, 0.0, FRAC_PI_2], 1e-15);
-        assert_same_matrix(
-            &RotMatrix::from_rotvec([0.0, 0.0, FRAC_PI_2]).unwrap(),
-            &matrix,
-            1e-15,
-        );
-        assert_close(
-            &quat.rotate_vector([1.0, 0.0, 0.0]),
-            &[0.0, 1.0, 0.0],
-            1e-15,
-        );
+        assert_same_matrix(&RotMatrix::from_rotvec([0.0, 0.0, FRAC_PI_2]).unwrap(), &matrix, 1e-15);
+        assert_close(&quat.rotate_vector([1.0, 0.0, 0.0]), &[0.0, 1.0, 0.0], 1e-15);
     }
 
     #[test]
@@ -702,21 +583,9 @@ mod tests {
         // Entries of Rz(0.3) Ry(0.2) Rx(0.1) multiplied out by hand from
         // cos/sin of 0.1, 0.2, 0.3 (e.g. r00 = cos0.3 cos0.2, r20 = -sin0.2).
         let expected = RotMatrix([
-            [
-                0.936_293_363_584_199_2,
-                -0.275_095_847_318_243_7,
-                0.218_350_663_146_334_4,
-            ],
-            [
-                0.289_629_477_625_515_55,
-                0.956_425_085_849_232_5,
-                -0.036_957_013_524_625_08,
-            ],
-            [
-                -0.198_669_330_795_061_22,
-                0.097_843_395_007_255_71,
-                0.975_170_327_201_816,
-            ],
+            [0.936_293_363_584_199_2, -0.275_095_847_318_243_7, 0.218_350_663_146_334_4],
+            [0.289_629_477_625_515_55, 0.956_425_085_849_232_5, -0.036_957_013_524_625_08],
+            [-0.198_669_330_795_061_22, 0.097_843_395_007_255_71, 0.975_170_327_201_816],
         ]);
         let matrix = RotMatrix::from_rpy([0.1, 0.2, 0.3]).unwrap();
         assert_same_matrix(&matrix, &expected, 1e-15);
@@ -724,12 +593,8 @@ mod tests {
 
         // The same rotation as scipy's Rotation.from_euler('xyz', [.1, .2, .3]).as_quat().
         let quat = Quat::from_rpy([0.1, 0.2, 0.3]).unwrap();
-        let expected_xyzw = [
-            0.034_270_798_550_482_1,
-            0.106_020_511_061_795_62,
-            0.143_572_175_027_391_9,
-            0.983_347_443_256_355_8,
-        ];
+        let expected_xyzw =
+            [0.034_270_798_550_482_1, 0.106_020_511_061_795_62, 0.143_572_175_027_391_9, 0.983_347_443_256_355_8];
         assert_close(&quat.to_xyzw(), &expected_xyzw, 1e-15);
         assert_same_matrix(&quat.to_matrix(), &expected, 1e-15);
         assert_close(&quat.to_rpy(), &[0.1, 0.2, 0.3], 1e-15);
@@ -743,10 +608,7 @@ mod tests {
         assert_eq!(RotMatrix::IDENTITY.to_rpy(), [0.0; 3]);
         assert_eq!(RotMatrix::IDENTITY.to_rotvec(), [0.0; 3]);
         assert_eq!(Quat::from_rotvec([0.0; 3]).unwrap(), Quat::IDENTITY);
-        assert_eq!(
-            RotMatrix::from_rotvec([0.0; 3]).unwrap(),
-            RotMatrix::IDENTITY
-        );
+        assert_eq!(RotMatrix::from_rotvec([0.0; 3]).unwrap(), RotMatrix::IDENTITY);
         assert_eq!(Quat::from_rpy([0.0; 3]).unwrap(), Quat::IDENTITY);
         assert_eq!(RotMatrix::from_rpy([0.0; 3]).unwrap(), RotMatrix::IDENTITY);
     }
@@ -757,50 +619,27 @@ mod tests {
         let half = FRAC_PI_4.sin();
         assert_close(&quat.to_xyzw(), &[0.0, 0.0, half, half], 1e-15);
         assert_close(&quat.to_wxyz(), &[half, 0.0, 0.0, half], 1e-15);
-        assert_eq!(
-            Quat::from_wxyz([half, 0.0, 0.0, half]).unwrap(),
-            Quat::from_xyzw([0.0, 0.0, half, half]).unwrap()
-        );
-        assert_eq!(
-            Quat::from_xyzw_slice(&[0.0, 0.0, 0.0, 3.0]).unwrap(),
-            Quat::IDENTITY
-        );
+        assert_eq!(Quat::from_wxyz([half, 0.0, 0.0, half]).unwrap(), Quat::from_xyzw([0.0, 0.0, half, half]).unwrap());
+        assert_eq!(Quat::from_xyzw_slice(&[0.0, 0.0, 0.0, 3.0]).unwrap(), Quat::IDENTITY);
         // Huge components must not overflow while squaring.
-        assert_eq!(
-            Quat::from_xyzw([0.0, 0.0, 0.0, 1e300]).unwrap(),
-            Quat::IDENTITY
-        );
+        assert_eq!(Quat::from_xyzw([0.0, 0.0, 0.0, 1e300]).unwrap(), Quat::IDENTITY);
     }
 
     #[test]
     fn bad_quaternions_are_errors() {
-        assert_eq!(
-            Quat::from_xyzw([0.0; 4]),
-            Err(NormalizeError::DegenerateQuaternion { norm: 0.0 })
-        );
-        assert!(matches!(
-            Quat::from_xyzw([1e-12, 0.0, 0.0, 0.0]),
-            Err(NormalizeError::DegenerateQuaternion { .. })
-        ));
+        assert_eq!(Quat::from_xyzw([0.0; 4]), Err(NormalizeError::DegenerateQuaternion { norm: 0.0 }));
+        assert!(matches!(Quat::from_xyzw([1e-12, 0.0, 0.0, 0.0]), Err(NormalizeError::DegenerateQuaternion { .. })));
         assert_eq!(
             Quat::from_xyzw([f64::NAN, 0.0, 0.0, 1.0]),
-            Err(NormalizeError::NonFinite {
-                quantity: "quaternion"
-            })
+            Err(NormalizeError::NonFinite { quantity: "quaternion" })
         );
         assert_eq!(
             Quat::from_wxyz([1.0, f64::INFINITY, 0.0, 0.0]),
-            Err(NormalizeError::NonFinite {
-                quantity: "quaternion"
-            })
+            Err(NormalizeError::NonFinite { quantity: "quaternion" })
         );
         assert_eq!(
             Quat::from_xyzw_slice(&[0.0, 0.0, 1.0]),
-            Err(NormalizeError::WrongLength {
-                quantity: "quaternion (x, y, z, w)",
-                expected: 4,
-                actual: 3
-            })
+            Err(NormalizeError::WrongLength { quantity: "quaternion (x, y, z, w)", expected: 4, actual: 3 })
         );
         assert!(Quat::from_rotvec([f64::NAN, 0.0, 0.0]).is_err());
         assert!(Quat::from_rpy([0.0, f64::INFINITY, 0.0]).is_err());
@@ -822,25 +661,13 @@ mod tests {
         ));
         let mut with_nan = yaw_90();
         with_nan[1][2] = f64::NAN;
-        assert_eq!(
-            RotMatrix::from_rows(with_nan),
-            Err(NormalizeError::NonFinite {
-                quantity: "rotation matrix"
-            })
-        );
+        assert_eq!(RotMatrix::from_rows(with_nan), Err(NormalizeError::NonFinite { quantity: "rotation matrix" }));
         assert!(matches!(
             RotMatrix::from_row_major_slice(&[1.0; 8]),
-            Err(NormalizeError::WrongLength {
-                expected: 9,
-                actual: 8,
-                ..
-            })
+            Err(NormalizeError::WrongLength { expected: 9, actual: 8, .. })
         ));
         let row_major = [0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0];
-        assert_eq!(
-            RotMatrix::from_row_major_slice(&row_major).unwrap().0,
-            yaw_90()
-        );
+        assert_eq!(RotMatrix::from_row_major_slice(&row_major).unwrap().0, yaw_90());
     }
 
     #[test]
@@ -849,27 +676,11 @@ mod tests {
         let quarter_x = Quat::from_rotvec([FRAC_PI_2, 0.0, 0.0]).unwrap();
         // x first, then z: the y axis goes to z (by x), then stays on z.
         let composed = quarter_z * quarter_x;
-        assert_close(
-            &composed.rotate_vector([0.0, 1.0, 0.0]),
-            &[0.0, 0.0, 1.0],
-            1e-15,
-        );
+        assert_close(&composed.rotate_vector([0.0, 1.0, 0.0]), &[0.0, 0.0, 1.0], 1e-15);
         // and the x axis stays x, then goes to y.
-        assert_close(
-            &composed.rotate_vector([1.0, 0.0, 0.0]),
-            &[0.0, 1.0, 0.0],
-            1e-15,
-        );
-        assert_same_matrix(
-            &composed.to_matrix(),
-            &(quarter_z.to_matrix() * quarter_x.to_matrix()),
-            1e-15,
-        );
-        assert_close(
-            &(quarter_z * quarter_z.conjugate()).to_xyzw(),
-            &[0.0, 0.0, 0.0, 1.0],
-            1e-15,
-        );
+        assert_close(&composed.rotate_vector([1.0, 0.0, 0.0]), &[0.0, 1.0, 0.0], 1e-15);
+        assert_same_matrix(&composed.to_matrix(), &(quarter_z.to_matrix() * quarter_x.to_matrix()), 1e-15);
+        assert_close(&(quarter_z * quarter_z.conjugate()).to_xyzw(), &[0.0, 0.0, 0.0, 1.0], 1e-15);
 
         // Base-frame and body-frame deltas recover the factor on their side.
         let base_delta = base_frame_delta(quarter_x, composed);
@@ -896,28 +707,14 @@ mod tests {
             let rotvec = quat.to_rotvec();
             let angle = scaled_norm(&rotvec);
             assert!(angle <= PI, "angle {angle} > pi");
-            worst = worst.max(
-                Quat::from_rotvec(rotvec)
-                    .unwrap()
-                    .to_matrix()
-                    .max_abs_diff(&matrix),
-            );
-            worst = worst.max(
-                RotMatrix::from_rotvec(rotvec)
-                    .unwrap()
-                    .max_abs_diff(&matrix),
-            );
+            worst = worst.max(Quat::from_rotvec(rotvec).unwrap().to_matrix().max_abs_diff(&matrix));
+            worst = worst.max(RotMatrix::from_rotvec(rotvec).unwrap().max_abs_diff(&matrix));
             assert_close(&matrix.to_rotvec(), &rotvec, 1e-9);
 
             let rpy = quat.to_rpy();
             assert!(rpy[1].abs() <= FRAC_PI_2 && rpy[0].abs() <= PI && rpy[2].abs() <= PI);
             worst = worst.max(RotMatrix::from_rpy(rpy).unwrap().max_abs_diff(&matrix));
-            worst = worst.max(
-                Quat::from_rpy(rpy)
-                    .unwrap()
-                    .to_matrix()
-                    .max_abs_diff(&matrix),
-            );
+            worst = worst.max(Quat::from_rpy(rpy).unwrap().to_matrix().max_abs_diff(&matrix));
             assert_close(&matrix.to_rpy(), &rpy, 1e-9);
         }
         assert!(worst < 1e-9, "worst matrix error {worst:e}");
@@ -927,11 +724,7 @@ mod tests {
     fn random_rpy_in_principal_range_is_recovered() {
         let mut rng = XorShift(12345);
         for _ in 0..1000 {
-            let rpy = [
-                PI * rng.next_signed(),
-                0.999 * FRAC_PI_2 * rng.next_signed(),
-                PI * rng.next_signed(),
-            ];
+            let rpy = [PI * rng.next_signed(), 0.999 * FRAC_PI_2 * rng.next_signed(), PI * rng.next_signed()];
             let matrix = RotMatrix::from_rpy(rpy).unwrap();
             assert_close(&matrix.to_rpy(), &rpy, 1e-9);
             assert_close(&Quat::from_rpy(rpy).unwrap().to_rpy(), &rpy, 1e-9);
@@ -946,21 +739,9 @@ mod tests {
             let axis = rng.unit_quat();
             let axis_norm = scaled_norm(&[axis.x, axis.y, axis.z]);
             let angle = PI * 0.5 * (rng.next_signed() + 1.0);
-            let rotvec = [
-                axis.x / axis_norm * angle,
-                axis.y / axis_norm * angle,
-                axis.z / axis_norm * angle,
-            ];
-            assert_close(
-                &Quat::from_rotvec(rotvec).unwrap().to_rotvec(),
-                &rotvec,
-                1e-9,
-            );
-            assert_close(
-                &RotMatrix::from_rotvec(rotvec).unwrap().to_rotvec(),
-                &rotvec,
-                1e-9,
-            );
+            let rotvec = [axis.x / axis_norm * angle, axis.y / axis_norm * angle, axis.z / axis_norm * angle];
+            assert_close(&Quat::from_rotvec(rotvec).unwrap().to_rotvec(), &rotvec, 1e-9);
+            assert_close(&RotMatrix::from_rotvec(rotvec).unwrap().to_rotvec(), &rotvec, 1e-9);
             assert_same_matrix(
                 &Quat::from_rotvec(rotvec).unwrap().to_matrix(),
                 &RotMatrix::from_rotvec(rotvec).unwrap(),
@@ -976,21 +757,13 @@ mod tests {
             let quat = Quat::from_rotvec(rotvec).unwrap();
             let back = quat.to_rotvec();
             for i in 0..3 {
-                assert!(
-                    (back[i] - rotvec[i]).abs() <= 1e-15 * angle.max(1e-300),
-                    "{back:?} vs {rotvec:?}"
-                );
+                assert!((back[i] - rotvec[i]).abs() <= 1e-15 * angle.max(1e-300), "{back:?} vs {rotvec:?}");
             }
             let matrix = RotMatrix::from_rotvec(rotvec).unwrap();
             assert_same_matrix(&matrix, &quat.to_matrix(), 1e-15);
         }
         // Non-unit quaternions keep their rotation (homogeneous formulas).
-        let scaled = Quat {
-            x: 3e-7,
-            y: 0.0,
-            z: 0.0,
-            w: 3.0,
-        };
+        let scaled = Quat { x: 3e-7, y: 0.0, z: 0.0, w: 3.0 };
         assert_close(&scaled.to_rotvec(), &[2e-7, 0.0, 0.0], 1e-20);
     }
 
@@ -1017,37 +790,14 @@ mod tests {
                     assert_same_rotvec_up_to_pi_sign(via_matrix, rotvec, 1e-9);
                 }
                 assert_same_matrix(&RotMatrix::from_rotvec(via_matrix).unwrap(), &matrix, 1e-9);
-                assert_same_matrix(
-                    &RotMatrix::from_rpy(matrix.to_rpy()).unwrap(),
-                    &matrix,
-                    1e-9,
-                );
+                assert_same_matrix(&RotMatrix::from_rpy(matrix.to_rpy()).unwrap(), &matrix, 1e-9);
             }
         }
         // Exactly pi about x: the canonical sign is the positive axis.
-        let half_turn_x =
-            RotMatrix::from_rows([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]).unwrap();
+        let half_turn_x = RotMatrix::from_rows([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]).unwrap();
         assert_eq!(half_turn_x.to_rotvec(), [PI, 0.0, 0.0]);
-        assert_eq!(
-            Quat {
-                x: -1.0,
-                y: 0.0,
-                z: 0.0,
-                w: 0.0
-            }
-            .to_rotvec(),
-            [PI, 0.0, 0.0]
-        );
-        assert_eq!(
-            Quat {
-                x: 0.0,
-                y: 0.0,
-                z: -1.0,
-                w: -0.0
-            }
-            .to_rotvec(),
-            [0.0, 0.0, PI]
-        );
+        assert_eq!(Quat { x: -1.0, y: 0.0, z: 0.0, w: 0.0 }.to_rotvec(), [PI, 0.0, 0.0]);
+        assert_eq!(Quat { x: 0.0, y: 0.0, z: -1.0, w: -0.0 }.to_rotvec(), [0.0, 0.0, PI]);
         // A quaternion with w < 0 describes the short rotation the other way.
         let long_way = Quat::from_rotvec([0.0, 0.0, 1.5 * PI]).unwrap();
         assert!(long_way.w < 0.0);
@@ -1083,10 +833,6 @@ mod tests {
         let quat = Quat::from_rpy([1.0, FRAC_PI_2, -1.0]).unwrap();
         let rpy = quat.to_rpy();
         assert_close(&rpy, &[2.0, FRAC_PI_2, 0.0], 1e-7);
-        assert_same_matrix(
-            &Quat::from_rpy(rpy).unwrap().to_matrix(),
-            &quat.to_matrix(),
-            1e-12,
-        );
+        assert_same_matrix(&Quat::from_rpy(rpy).unwrap().to_matrix(), &quat.to_matrix(), 1e-12);
     }
 }

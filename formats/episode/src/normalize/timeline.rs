@@ -65,10 +65,7 @@ pub fn dedup_chunks(len: usize, chunk_steps: usize) -> NormalizeResult<Vec<Range
     if chunk_steps == 0 {
         return Err(NormalizeError::ZeroChunkSteps);
     }
-    Ok((0..len)
-        .step_by(chunk_steps)
-        .map(|start| start..start.saturating_add(chunk_steps).min(len))
-        .collect())
+    Ok((0..len).step_by(chunk_steps).map(|start| start..start.saturating_add(chunk_steps).min(len)).collect())
 }
 
 /// The 8 frame offsets within a chunk of `chunk_len` steps, exactly as
@@ -125,10 +122,7 @@ pub struct Alignment {
 
 /// Index of the first element smaller than its predecessor.
 fn first_descent(values: &[i64]) -> Option<usize> {
-    values
-        .windows(2)
-        .position(|pair| pair[1] < pair[0])
-        .map(|index| index + 1)
+    values.windows(2).position(|pair| pair[1] < pair[0]).map(|index| index + 1)
 }
 
 /// Sample-and-hold alignment of a sorted sample stream onto ticks.
@@ -139,25 +133,15 @@ fn first_descent(values: &[i64]) -> Option<usize> {
 /// a frozen value. Of duplicate timestamps the last one wins, as it is the
 /// latest written. Both inputs must be ascending (duplicates allowed); the
 /// scan is a single linear two-pointer pass.
-pub fn align_latest(
-    sample_times_ns: &[i64],
-    ticks: &[i64],
-    max_age_ns: i64,
-) -> NormalizeResult<Alignment> {
+pub fn align_latest(sample_times_ns: &[i64], ticks: &[i64], max_age_ns: i64) -> NormalizeResult<Alignment> {
     if max_age_ns < 0 {
         return Err(NormalizeError::NegativeMaxAge { max_age_ns });
     }
     if let Some(index) = first_descent(sample_times_ns) {
-        return Err(NormalizeError::UnsortedTimestamps {
-            quantity: "sample times",
-            index,
-        });
+        return Err(NormalizeError::UnsortedTimestamps { quantity: "sample times", index });
     }
     if let Some(index) = first_descent(ticks) {
-        return Err(NormalizeError::UnsortedTimestamps {
-            quantity: "grid ticks",
-            index,
-        });
+        return Err(NormalizeError::UnsortedTimestamps { quantity: "grid ticks", index });
     }
 
     let mut indices = Vec::with_capacity(ticks.len());
@@ -208,36 +192,15 @@ mod tests {
 
     #[test]
     fn steps_reject_invalid_inputs() {
-        assert_eq!(
-            steps_for_seconds(2.0, 0.0),
-            Err(NormalizeError::InvalidFrequency { fps: 0.0 })
-        );
-        assert_eq!(
-            steps_for_seconds(2.0, -5.0),
-            Err(NormalizeError::InvalidFrequency { fps: -5.0 })
-        );
-        assert!(matches!(
-            steps_for_seconds(2.0, f64::NAN),
-            Err(NormalizeError::InvalidFrequency { .. })
-        ));
-        assert_eq!(
-            steps_for_seconds(2.0, f64::INFINITY),
-            Err(NormalizeError::InvalidFrequency { fps: f64::INFINITY })
-        );
-        assert_eq!(
-            steps_for_seconds(0.0, 20.0),
-            Err(NormalizeError::InvalidDuration { seconds: 0.0 })
-        );
-        assert!(matches!(
-            steps_for_seconds(f64::NAN, 20.0),
-            Err(NormalizeError::InvalidDuration { .. })
-        ));
+        assert_eq!(steps_for_seconds(2.0, 0.0), Err(NormalizeError::InvalidFrequency { fps: 0.0 }));
+        assert_eq!(steps_for_seconds(2.0, -5.0), Err(NormalizeError::InvalidFrequency { fps: -5.0 }));
+        assert!(matches!(steps_for_seconds(2.0, f64::NAN), Err(NormalizeError::InvalidFrequency { .. })));
+        assert_eq!(steps_for_seconds(2.0, f64::INFINITY), Err(NormalizeError::InvalidFrequency { fps: f64::INFINITY }));
+        assert_eq!(steps_for_seconds(0.0, 20.0), Err(NormalizeError::InvalidDuration { seconds: 0.0 }));
+        assert!(matches!(steps_for_seconds(f64::NAN, 20.0), Err(NormalizeError::InvalidDuration { .. })));
         assert_eq!(
             steps_for_seconds(1e200, 1e200),
-            Err(NormalizeError::StepCountOverflow {
-                seconds: 1e200,
-                fps: 1e200
-            })
+            Err(NormalizeError::StepCountOverflow { seconds: 1e200, fps: 1e200 })
         );
     }
 
@@ -249,17 +212,8 @@ mod tests {
         let error = window_steps(0.9).unwrap_err();
         assert_eq!(error, NormalizeError::WindowTooShort { fps: 0.9, steps: 1 });
         assert!(error.to_string().contains("0.9 Hz"), "{error}");
-        assert_eq!(
-            window_steps(0.25),
-            Err(NormalizeError::WindowTooShort {
-                fps: 0.25,
-                steps: 0
-            })
-        );
-        assert_eq!(
-            window_steps(-1.0),
-            Err(NormalizeError::InvalidFrequency { fps: -1.0 })
-        );
+        assert_eq!(window_steps(0.25), Err(NormalizeError::WindowTooShort { fps: 0.25, steps: 0 }));
+        assert_eq!(window_steps(-1.0), Err(NormalizeError::InvalidFrequency { fps: -1.0 }));
     }
 
     #[test]
@@ -270,10 +224,7 @@ mod tests {
         assert_eq!(dedup_chunks(3, 40), Ok(vec![Range { start: 0, end: 3 }]));
         assert_eq!(dedup_chunks(3, 1), Ok(vec![0..1, 1..2, 2..3]));
         assert_eq!(dedup_chunks(0, 40), Ok(vec![]));
-        assert_eq!(
-            dedup_chunks(5, usize::MAX),
-            Ok(vec![Range { start: 0, end: 5 }])
-        );
+        assert_eq!(dedup_chunks(5, usize::MAX), Ok(vec![Range { start: 0, end: 5 }]));
         assert_eq!(dedup_chunks(5, 0), Err(NormalizeError::ZeroChunkSteps));
     }
 
@@ -302,20 +253,11 @@ mod tests {
 
     #[test]
     fn grid_ticks_are_exact_and_end_exclusive() {
-        assert_eq!(
-            grid_ticks(1_000, 1_000 + 1_000_000_000, 3.0),
-            Ok(vec![1_000, 333_334_333, 666_667_667])
-        );
-        assert_eq!(
-            grid_ticks(0, 100_000_000, 30.0),
-            Ok(vec![0, 33_333_333, 66_666_667])
-        );
+        assert_eq!(grid_ticks(1_000, 1_000 + 1_000_000_000, 3.0), Ok(vec![1_000, 333_334_333, 666_667_667]));
+        assert_eq!(grid_ticks(0, 100_000_000, 30.0), Ok(vec![0, 33_333_333, 66_666_667]));
         // An end exactly on a tick excludes it.
         assert_eq!(grid_ticks(0, 160_000_000, 12.5), Ok(vec![0, 80_000_000]));
-        assert_eq!(
-            grid_ticks(0, 160_000_001, 12.5),
-            Ok(vec![0, 80_000_000, 160_000_000])
-        );
+        assert_eq!(grid_ticks(0, 160_000_001, 12.5), Ok(vec![0, 80_000_000, 160_000_000]));
         assert_eq!(grid_ticks(-100, 100, 1e9).unwrap().len(), 200);
         let twenty_hz = grid_ticks(5, 5 + 1_000_000_000, 20.0).unwrap();
         assert_eq!(twenty_hz.len(), 20);
@@ -338,22 +280,10 @@ mod tests {
     fn grid_ticks_edge_cases() {
         assert_eq!(grid_ticks(10, 10, 20.0), Ok(vec![]));
         assert_eq!(grid_ticks(10, 5, 20.0), Ok(vec![]));
-        assert_eq!(
-            grid_ticks(i64::MAX - 10, i64::MAX, 1.0),
-            Ok(vec![i64::MAX - 10])
-        );
-        assert_eq!(
-            grid_ticks(0, 10, 0.0),
-            Err(NormalizeError::InvalidFrequency { fps: 0.0 })
-        );
-        assert!(matches!(
-            grid_ticks(0, 10, f64::NAN),
-            Err(NormalizeError::InvalidFrequency { .. })
-        ));
-        assert_eq!(
-            grid_ticks(0, 10, 2e9),
-            Err(NormalizeError::FrequencyTooHighForNanoseconds { fps: 2e9 })
-        );
+        assert_eq!(grid_ticks(i64::MAX - 10, i64::MAX, 1.0), Ok(vec![i64::MAX - 10]));
+        assert_eq!(grid_ticks(0, 10, 0.0), Err(NormalizeError::InvalidFrequency { fps: 0.0 }));
+        assert!(matches!(grid_ticks(0, 10, f64::NAN), Err(NormalizeError::InvalidFrequency { .. })));
+        assert_eq!(grid_ticks(0, 10, 2e9), Err(NormalizeError::FrequencyTooHighForNanoseconds { fps: 2e9 }));
     }
 
     #[test]
@@ -361,49 +291,19 @@ mod tests {
         let samples = [0, 100, 100, 250, 600];
         let ticks = [0, 50, 100, 200, 300, 400, 500, 600, 700];
         let alignment = align_latest(&samples, &ticks, 100).unwrap();
-        assert_eq!(
-            alignment.indices,
-            vec![
-                Some(0),
-                Some(0),
-                Some(2),
-                Some(2),
-                Some(3),
-                None,
-                None,
-                Some(4),
-                Some(4)
-            ]
-        );
+        assert_eq!(alignment.indices, vec![Some(0), Some(0), Some(2), Some(2), Some(3), None, None, Some(4), Some(4)]);
         assert_eq!(alignment.gaps, vec![5..7]);
 
         // max_age 0: only samples exactly on a tick count.
         let exact = align_latest(&samples, &ticks, 0).unwrap();
-        assert_eq!(
-            exact.indices,
-            vec![
-                Some(0),
-                None,
-                Some(2),
-                None,
-                None,
-                None,
-                None,
-                Some(4),
-                None
-            ]
-        );
+        assert_eq!(exact.indices, vec![Some(0), None, Some(2), None, None, None, None, Some(4), None]);
         assert_eq!(exact.gaps, vec![1..2, 3..7, 8..9]);
     }
 
     #[test]
     fn align_latest_never_uses_future_samples() {
-        let alignment =
-            align_latest(&[100, 1_000], &[0, 50, 99, 100, 150, 999, 2_000], 60).unwrap();
-        assert_eq!(
-            alignment.indices,
-            vec![None, None, None, Some(0), Some(0), None, None]
-        );
+        let alignment = align_latest(&[100, 1_000], &[0, 50, 99, 100, 150, 999, 2_000], 60).unwrap();
+        assert_eq!(alignment.indices, vec![None, None, None, Some(0), Some(0), None, None]);
         assert_eq!(alignment.gaps, vec![0..3, 5..7]);
     }
 
@@ -420,22 +320,13 @@ mod tests {
     fn align_latest_rejects_bad_inputs_and_survives_extremes() {
         assert_eq!(
             align_latest(&[0, 20, 10], &[0], 5),
-            Err(NormalizeError::UnsortedTimestamps {
-                quantity: "sample times",
-                index: 2
-            })
+            Err(NormalizeError::UnsortedTimestamps { quantity: "sample times", index: 2 })
         );
         assert_eq!(
             align_latest(&[0], &[10, 0], 5),
-            Err(NormalizeError::UnsortedTimestamps {
-                quantity: "grid ticks",
-                index: 1
-            })
+            Err(NormalizeError::UnsortedTimestamps { quantity: "grid ticks", index: 1 })
         );
-        assert_eq!(
-            align_latest(&[0], &[0], -1),
-            Err(NormalizeError::NegativeMaxAge { max_age_ns: -1 })
-        );
+        assert_eq!(align_latest(&[0], &[0], -1), Err(NormalizeError::NegativeMaxAge { max_age_ns: -1 }));
         let extreme = align_latest(&[i64::MIN], &[i64::MIN, i64::MAX], i64::MAX).unwrap();
         assert_eq!(extreme.indices, vec![Some(0), None]);
         assert_eq!(extreme.gaps, vec![1..2]);
