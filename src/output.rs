@@ -1,48 +1,88 @@
 //! Outputs appear atomically: everything is written beside the target under a temporary
 //! name and renamed at the end, so an interrupted or failed run never leaves a
-//! complete-looking output, and an input is never overwritten.
+//! complete-looking output, and an input is never overwritten. A run stopped by a signal
+//! removes its temporary output and exits 128 + signal; one killed outright leaves it, and the
+//! next run writing the same target removes it once its process is gone.
 
-use std::ffi::CString;
-use std::os::unix::ffi::OsStrExt;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicPtr, Ordering};
-use std::sync::Once;
+use std::sync::{Mutex, Once};
 
-/// The temporary output of the running command, for the signal handler: an interrupted run
-/// (Ctrl-C, SIGTERM) removes it before exiting, so nothing is left behind.
-static PENDING_TEMP: AtomicPtr<libc::c_char> = AtomicPtr::new(std::ptr::null_mut());
-static HANDLERS: Once = Once::new();
+use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
 
-extern "C" fn remove_pending_and_exit(signal: libc::c_int) {
-    let path = PENDING_TEMP.swap(std::ptr::null_mut(), Ordering::SeqCst);
-    // unlink and _exit are async-signal-safe; the path stays allocated for the process's life.
-    unsafe {
-        if !path.is_null() {
-            libc::unlink(path);
-        }
-        libc::_exit(128 + signal);
-    }
+/// The marker between a target's name and the writing process's id in a temporary output's
+/// name: `.OUT.scizor-tmp-PID`.
+const TEMP_MARKER: &str = ".scizor-tmp-";
+
+/// The temporary outputs of the running command, innermost last (`oxe` writes each dataset's
+/// temporary folder inside its own), for the signal thread: an interrupted run (Ctrl-C,
+/// SIGTERM, SIGHUP) removes them before it exits, so nothing is left behind.
+static PENDING: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+static SIGNAL_THREAD: Once = Once::new();
+
+/// Starts, once per process, the thread that turns SIGINT / SIGTERM / SIGHUP into "remove the
+/// temporary outputs, exit 128 + signal" (130, 143, 129, as shells report a signal).
+///
+/// signal-hook's handler only writes to a pipe; the removal runs on an ordinary thread, where
+/// removing a whole folder is allowed (a signal handler may only make async-signal-safe calls,
+/// and `unlink` alone left a folder output behind).
+fn start_signal_thread() {
+    SIGNAL_THREAD.call_once(|| {
+        let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]) else {
+            return; // Without the thread a signal ends the process as before; drop still cleans up on errors.
+        };
+        std::thread::spawn(move || {
+            if let Some(signal) = signals.forever().next() {
+                let pending = std::mem::take(&mut *PENDING.lock().unwrap_or_else(|e| e.into_inner()));
+                for temp in pending.iter().rev() {
+                    discard(temp);
+                }
+                std::process::exit(128 + signal);
+            }
+        });
+    });
 }
 
 fn watch(temp: &Path) {
-    HANDLERS.call_once(|| {
-        let handler = remove_pending_and_exit as extern "C" fn(libc::c_int) as *const () as libc::sighandler_t;
-        for signal in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP] {
-            unsafe { libc::signal(signal, handler) };
-        }
-    });
-    if let Ok(c) = CString::new(temp.as_os_str().as_bytes()) {
-        let old = PENDING_TEMP.swap(c.into_raw(), Ordering::SeqCst);
-        if !old.is_null() {
-            drop(unsafe { CString::from_raw(old) });
-        }
-    }
+    start_signal_thread();
+    PENDING.lock().unwrap_or_else(|e| e.into_inner()).push(temp.to_path_buf());
 }
 
-fn unwatch() {
-    let old = PENDING_TEMP.swap(std::ptr::null_mut(), Ordering::SeqCst);
-    if !old.is_null() {
-        drop(unsafe { CString::from_raw(old) });
+fn unwatch(temp: &Path) {
+    PENDING.lock().unwrap_or_else(|e| e.into_inner()).retain(|p| p != temp);
+}
+
+/// Removes a temporary output that other threads may still be writing into: it is first
+/// renamed away, so files those threads create by path afterwards fail instead of
+/// repopulating the folder being removed.
+fn discard(temp: &Path) {
+    let mut doomed = temp.as_os_str().to_owned();
+    doomed.push(".removing");
+    let doomed = PathBuf::from(doomed);
+    let target = if std::fs::rename(temp, &doomed).is_ok() { doomed.as_path() } else { temp };
+    remove_path(target);
+}
+
+/// Whether process `pid` still exists (`kill(pid, 0)`: sends nothing, only checks).
+fn process_alive(pid: libc::pid_t) -> bool {
+    // SAFETY: signal 0 performs only the existence and permission checks; no signal is sent.
+    let result = unsafe { libc::kill(pid, 0) };
+    result == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+}
+
+/// Removes what an earlier run writing `name` in `dir` left behind when it was killed outright
+/// (SIGKILL, a power cut): `.NAME.scizor-tmp-PID...` of a process that no longer exists. A live
+/// process's temporary output is never touched, whoever it belongs to.
+fn remove_stale_temps(dir: &Path, name: &str) {
+    let prefix = format!(".{name}{TEMP_MARKER}");
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for entry in entries.flatten() {
+        let file_name = entry.file_name();
+        let Some(rest) = file_name.to_str().and_then(|n| n.strip_prefix(&prefix)) else { continue };
+        let digits: String = rest.chars().take_while(char::is_ascii_digit).collect();
+        let Ok(pid) = digits.parse::<libc::pid_t>() else { continue };
+        if pid > 0 && pid as u32 != std::process::id() && !process_alive(pid) {
+            remove_path(&entry.path());
+        }
     }
 }
 
@@ -92,7 +132,8 @@ impl PendingOutput {
             return Err(OutputError::NoParent(shown));
         }
         let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "output".into());
-        let temp = parent.join(format!(".{name}.scizor-tmp-{}", std::process::id()));
+        remove_stale_temps(parent, &name);
+        let temp = parent.join(format!(".{name}{TEMP_MARKER}{}", std::process::id()));
         remove_path(&temp);
         watch(&temp);
         Ok(Self { target: target.to_path_buf(), temp, committed: false })
@@ -113,7 +154,7 @@ impl PendingOutput {
             std::fs::remove_dir_all(&self.target).map_err(|e| self.io_error(e))?;
         }
         std::fs::rename(&self.temp, &self.target).map_err(|e| self.io_error(e))?;
-        unwatch();
+        unwatch(&self.temp);
         self.committed = true;
         Ok(self.target.clone())
     }
@@ -137,7 +178,7 @@ fn remove_path(path: &Path) {
 impl Drop for PendingOutput {
     fn drop(&mut self) {
         if !self.committed {
-            unwatch();
+            unwatch(&self.temp);
             remove_path(&self.temp);
         }
     }
@@ -183,5 +224,30 @@ mod tests {
         std::fs::write(pending.temp_path(), b"done").unwrap();
         pending.commit().unwrap();
         assert_eq!(std::fs::read(&target).unwrap(), b"done");
+    }
+
+    #[test]
+    fn stale_temps_of_dead_processes_go_live_ones_stay() {
+        let dir = tempfile::tempdir().unwrap();
+        // A process that has exited: its id is free (reuse within the test is not a concern
+        // for the live check below, which uses this process's parent).
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let dead = child.id();
+        child.wait().unwrap();
+        let live = std::os::unix::process::parent_id();
+        let stale = dir.path().join(format!(".out{TEMP_MARKER}{dead}"));
+        let stale_removing = dir.path().join(format!(".out{TEMP_MARKER}{dead}.removing"));
+        let running = dir.path().join(format!(".out{TEMP_MARKER}{live}"));
+        let other_target = dir.path().join(format!(".other{TEMP_MARKER}{dead}"));
+        for path in [&stale, &stale_removing, &running, &other_target] {
+            std::fs::create_dir(path).unwrap();
+            std::fs::write(path.join("part"), b"x").unwrap();
+        }
+        let target = dir.path().join("out");
+        let pending = PendingOutput::prepare(&target, &[], false).unwrap();
+        assert!(!stale.exists() && !stale_removing.exists());
+        assert!(running.join("part").exists(), "a live process's temporary output was removed");
+        assert!(other_target.exists(), "another target's temporary output was removed");
+        drop(pending);
     }
 }

@@ -1,22 +1,73 @@
-//! The driver registry: the only place that lists formats. The CLI asks it to probe or
-//! name a driver and never branches on a format itself; a new format is one line here.
+//! The driver registry: the only place that lists formats, each with the options it declares
+//! for itself. The CLI asks it to probe or name a driver and composes the drivers' options
+//! from it; it never branches on a format itself. A new format is one line here.
 
+use std::any::Any;
 use std::path::Path;
 
-use scizor_episode::{Driver, Probe};
-use scizor_lerobot::LeRobotDriver;
-use scizor_mcap::McapDriver;
-use scizor_rlds::RldsDriver;
+use scizor_episode::{Driver, FormatOptions, Probe};
+use scizor_lerobot::{LeRobotDriver, LeRobotWriteOptions};
+use scizor_mcap::{McapDriver, McapOpenOptions};
+use scizor_rlds::{RldsDriver, RldsWriteOptions};
 use scizor_robomimic::RobomimicDriver;
 
-static DRIVERS: &[&dyn Driver] = &[&RobomimicDriver, &RldsDriver, &LeRobotDriver, &McapDriver];
+/// A format: its driver and the options it declares for reading and for writing.
+pub struct Registered {
+    pub driver: &'static dyn Driver,
+    pub open_options: Option<OptionSet>,
+    pub write_options: Option<OptionSet>,
+}
 
-pub fn drivers() -> &'static [&'static dyn Driver] {
-    DRIVERS
+static REGISTRY: &[Registered] = &[
+    Registered { driver: &RobomimicDriver, open_options: None, write_options: None },
+    Registered { driver: &RldsDriver, open_options: None, write_options: Some(OptionSet::of::<RldsWriteOptions>()) },
+    Registered { driver: &LeRobotDriver, open_options: None, write_options: Some(OptionSet::of::<LeRobotWriteOptions>()) },
+    Registered { driver: &McapDriver, open_options: Some(OptionSet::of::<McapOpenOptions>()), write_options: None },
+];
+
+/// A driver's typed options as the CLI sees them: how to add their flags to a command and
+/// how to read them back, without knowing their type.
+#[derive(Clone, Copy)]
+pub struct OptionSet {
+    /// Adds the flags (under the driver's help heading).
+    pub augment: fn(clap::Command) -> clap::Command,
+    /// Reads the typed struct back from what was parsed.
+    pub parse: fn(&clap::ArgMatches) -> Result<FormatOptions, clap::Error>,
+}
+
+impl OptionSet {
+    pub const fn of<T: clap::Args + clap::FromArgMatches + Any + Send + Sync>() -> Self {
+        OptionSet { augment: T::augment_args, parse: parse_typed::<T> }
+    }
+
+    /// Its flags: each argument's id and how a user types it (`--vcodec`).
+    pub fn flags(&self) -> Vec<(String, String)> {
+        (self.augment)(clap::Command::new("options"))
+            .get_arguments()
+            .map(|a| {
+                let shown = a.get_long().map(|l| format!("--{l}")).unwrap_or_else(|| a.get_id().to_string());
+                (a.get_id().to_string(), shown)
+            })
+            .collect()
+    }
+}
+
+fn parse_typed<T: clap::FromArgMatches + Any + Send + Sync>(
+    matches: &clap::ArgMatches,
+) -> Result<FormatOptions, clap::Error> {
+    Ok(FormatOptions::new(T::from_arg_matches(matches)?))
+}
+
+pub fn registered() -> &'static [Registered] {
+    REGISTRY
+}
+
+pub fn drivers() -> impl Iterator<Item = &'static dyn Driver> {
+    REGISTRY.iter().map(|r| r.driver)
 }
 
 pub fn names() -> Vec<&'static str> {
-    DRIVERS.iter().map(|d| d.name()).collect()
+    drivers().map(|d| d.name()).collect()
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -32,11 +83,7 @@ pub enum RegistryError {
 }
 
 pub fn by_name(name: &str) -> Result<&'static dyn Driver, RegistryError> {
-    DRIVERS
-        .iter()
-        .copied()
-        .find(|d| d.name() == name)
-        .ok_or_else(|| RegistryError::UnknownFormat(name.to_string(), names().join(", ")))
+    drivers().find(|d| d.name() == name).ok_or_else(|| RegistryError::UnknownFormat(name.to_string(), names().join(", ")))
 }
 
 /// The driver for an existing input: `--from` if given, else the best probe.
@@ -64,11 +111,5 @@ pub fn for_output(
 }
 
 fn best(path: &Path, at_least: Probe) -> Option<&'static dyn Driver> {
-    DRIVERS
-        .iter()
-        .copied()
-        .map(|d| (d.probe(path), d))
-        .filter(|(p, _)| *p >= at_least)
-        .max_by_key(|(p, _)| *p)
-        .map(|(_, d)| d)
+    drivers().map(|d| (d.probe(path), d)).filter(|(p, _)| *p >= at_least).max_by_key(|(p, _)| *p).map(|(_, d)| d)
 }

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use clap::{Args, ValueEnum};
 use scizor_episode::{Driver, OpenOptions, SinkOptions, Source};
 
+use super::driver_options::{OpenDriverArgs, WriteDriverArgs};
 use super::CliError;
 use crate::curation::plan::Chunking;
 use crate::curation::progress::state::StateChoice;
@@ -18,14 +19,17 @@ use crate::curation::thresholds::{Preset, Rule, Thresholds};
 use crate::progress;
 use crate::registry;
 
-/// Opens an input with reading options; episodes a driver skipped are reported on stderr.
-pub fn open_input_with(
+/// Opens an input: the driver from `--from` or a probe, its own options checked against it
+/// (another format's are a usage error), corrupt episodes skipped if asked (reported on stderr).
+pub fn open_input(
     path: &Path,
     from: Option<&str>,
-    options: &OpenOptions,
+    skip_corrupt: bool,
+    formats: &OpenDriverArgs,
 ) -> Result<(&'static dyn Driver, Box<dyn Source>), CliError> {
     let driver = registry::for_input(path, from)?;
-    let source = driver.open_with(path, options)?;
+    let options = OpenOptions { skip_corrupt, format: formats.for_driver(driver)? };
+    let source = driver.open_with(path, &options)?;
     for skipped in source.skipped() {
         eprintln!("warning: skipped corrupt episode {}: {}", skipped.key, skipped.reason);
     }
@@ -62,76 +66,33 @@ pub struct WriteArgs {
     pub layout: OutputLayoutArgs,
 }
 
-/// How the output dataset is named, split into files and filled where the source has gaps.
+/// What the output holds beyond the source: options every format shares, and each output
+/// driver's own (composed from the registry, under the format's heading in `--help`).
 #[derive(Args, Clone, Debug, Default)]
 pub struct OutputLayoutArgs {
-    /// Output dataset name (RLDS: the TFDS name the folder and shards are named after;
-    /// default: the source's, so Octo and OpenVLA configs find it unchanged)
-    #[arg(long)]
-    pub name: Option<String>,
-    /// Target size of one output file, e.g. 256MiB, 1GB (RLDS shards)
-    #[arg(long, value_parser = parse_size)]
-    pub shard_size: Option<u64>,
     /// Language instruction to store with every episode (for sources without one)
     #[arg(long)]
     pub language: Option<String>,
-    /// How raw camera images are encoded where the output stores encoded images
-    #[arg(long, value_parser = ["png", "jpeg"])]
-    pub image_format: Option<String>,
-    /// Write `action` as the 7-DoF delta end-effector vector [dx, dy, dz, droll, dpitch,
-    /// dyaw, gripper (1 = open)] formed by the dataset's OXE profile; the native action is
-    /// kept as `action_native`
-    #[arg(long)]
-    pub unify_actions: bool,
-    /// LeRobot version to write: v3.0 (lerobot >= 0.4) or v2.1 (lerobot <= 0.3.3)
-    #[arg(long, value_parser = ["v3.0", "v2.1"])]
-    pub lerobot_version: Option<String>,
-    /// Codec for video the output encodes (default lerobot's: libsvtav1 AV1, g=2, crf 30)
-    #[arg(long, value_parser = ["libsvtav1", "av1", "libx264", "h264", "libaom-av1"])]
-    pub vcodec: Option<String>,
-    /// Camera frames as MP4 video or as per-frame PNG image columns (LeRobot)
-    #[arg(long, value_parser = ["video", "image"])]
-    pub images: Option<String>,
+    #[command(flatten)]
+    pub formats: WriteDriverArgs,
 }
 
 impl OutputLayoutArgs {
-    /// These settings over `base`.
-    pub fn apply(&self, base: SinkOptions) -> SinkOptions {
-        SinkOptions {
-            dataset_name: self.name.clone(),
-            shard_bytes: self.shard_size,
-            language_instruction: self.language.clone(),
-            image_encoding: self.image_format.clone(),
-            unify_actions: self.unify_actions,
-            format_version: self.lerobot_version.clone(),
-            video_codec: self.vcodec.clone(),
-            images_as: self.images.clone(),
-            ..base
+    /// These settings over `base`, for `driver`; an option `driver` has no place for is a
+    /// usage error.
+    pub fn sink_options(&self, driver: &dyn Driver, base: SinkOptions) -> Result<SinkOptions, CliError> {
+        if self.language.is_some() && !driver.writes_language() {
+            return Err(CliError::usage(format!(
+                "--language: the {} output has no place for a language instruction",
+                driver.name()
+            )));
         }
+        Ok(SinkOptions {
+            language_instruction: self.language.clone(),
+            format: self.formats.for_driver(driver)?,
+            ..base
+        })
     }
-}
-
-/// `256MiB`, `1GB`, `500k`, `1048576`: binary and decimal units.
-pub fn parse_size(text: &str) -> Result<u64, String> {
-    let text = text.trim();
-    let split = text.find(|c: char| !c.is_ascii_digit() && c != '.').unwrap_or(text.len());
-    let (number, unit) = text.split_at(split);
-    let value: f64 = number.parse().map_err(|_| format!("{text:?} is not a size like 256MiB"))?;
-    let scale = match unit.trim().to_ascii_lowercase().as_str() {
-        "" | "b" => 1.0,
-        "k" | "kb" => 1e3,
-        "m" | "mb" => 1e6,
-        "g" | "gb" => 1e9,
-        "kib" => 1024.0,
-        "mib" => 1024.0 * 1024.0,
-        "gib" => 1024.0 * 1024.0 * 1024.0,
-        other => return Err(format!("unknown size unit {other:?} (use B, kB, MB, GB, KiB, MiB, GiB)")),
-    };
-    let bytes = value * scale;
-    if bytes < 1.0 {
-        return Err(format!("{text:?}: a size must be at least one byte"));
-    }
-    Ok(bytes as u64)
 }
 
 /// A dataset to look at (`info`, `validate`).
@@ -145,16 +106,16 @@ pub struct ReadArgs {
     /// Print one JSON object
     #[arg(long)]
     pub json: bool,
-    #[command(flatten)]
-    pub mapping: MappingArgs,
     /// Leave out and count what is corrupt (MCAP: messages that do not match their schema)
     #[arg(long, alias = "skip-bad-messages")]
     pub skip_corrupt: bool,
+    #[command(flatten)]
+    pub formats: OpenDriverArgs,
 }
 
 impl ReadArgs {
-    pub fn open_options(&self) -> OpenOptions {
-        OpenOptions { skip_corrupt: self.skip_corrupt, ..self.mapping.open_options() }
+    pub fn open(&self) -> Result<(&'static dyn Driver, Box<dyn Source>), CliError> {
+        open_input(&self.path, self.from.as_deref(), self.skip_corrupt, &self.formats)
     }
 }
 
@@ -446,18 +407,6 @@ impl ScoringArgs {
     }
 }
 
-/// A table written by `score` carries the decision made at score time; with scores in hand,
-/// the thresholds of this run decide instead, unless `use_keep`. A table with only `keep` is
-/// always applied. Returns whether a keep column was set aside.
-pub fn reconcile_keep(scores: &mut DatasetScores, use_keep: bool) -> bool {
-    let has_scores = scores.episodes.iter().any(|e| e.subop.is_some() || !e.dedup_chunks.is_empty());
-    let ignored = has_scores && !use_keep && scores.episodes.iter().any(|e| e.keep.is_some());
-    if ignored {
-        scores.episodes.iter_mut().for_each(|e| e.keep = None);
-    }
-    ignored
-}
-
 /// How a command that writes one file reads its input format and reports.
 #[derive(Args, Clone, Debug)]
 pub struct FileOutputArgs {
@@ -478,70 +427,7 @@ pub struct FileOutputArgs {
     #[arg(long, alias = "skip-bad-messages")]
     pub skip_corrupt: bool,
     #[command(flatten)]
-    pub mapping: MappingArgs,
-}
-
-/// How a recording becomes episodes: a mapping file, flags over it, or flags alone.
-#[derive(Args, Clone, Debug, Default)]
-pub struct MappingArgs {
-    /// How a recording becomes episodes (MCAP: a TOML file mapping topics to features, the
-    /// episode rule and the time base; docs/formats/mcap.md)
-    #[arg(long, value_name = "FILE")]
-    pub mapping: Option<PathBuf>,
-    /// Feed a feature from a topic (and a field path), over the mapping file; repeatable:
-    /// `--map observation/state=/joint_state:position`
-    #[arg(long = "map", value_name = "FEATURE=TOPIC[:FIELD]", value_parser = parse_feature_map)]
-    pub features: Vec<(String, String, Option<String>)>,
-    /// Ticks at a fixed rate (instead of the mapping's time base)
-    #[arg(long = "map-fps", value_name = "HZ")]
-    pub fps: Option<f64>,
-    /// Ticks at the log times of this topic's messages (instead of the mapping's time base)
-    #[arg(long = "map-reference-topic", value_name = "TOPIC")]
-    pub reference_topic: Option<String>,
-    /// How old a feature's latest message may be at a tick (default 100)
-    #[arg(long = "map-max-age-ms", value_name = "MS")]
-    pub max_age_ms: Option<f64>,
-    /// What an episode is (instead of the mapping's rule): file, marker:TOPIC (every message
-    /// starts one), or ranges:START-END[,START-END...] in log-time ns
-    #[arg(long = "map-episodes", value_name = "RULE")]
-    pub episodes: Option<String>,
-    /// Form the 7-DoF action from this mapped feature's end-effector poses (x y z qx qy qz qw)
-    #[arg(long = "map-action-from-pose", value_name = "FEATURE")]
-    pub action_from_pose: Option<String>,
-    /// The mapped feature that gives that action's gripper
-    #[arg(long = "map-action-gripper", value_name = "FEATURE")]
-    pub action_gripper: Option<String>,
-}
-
-impl MappingArgs {
-    pub fn open_options(&self) -> OpenOptions {
-        OpenOptions {
-            mapping: self.mapping.clone(),
-            mapping_flags: scizor_episode::MappingFlags {
-                features: self.features.clone(),
-                fps: self.fps,
-                reference_topic: self.reference_topic.clone(),
-                max_age_ms: self.max_age_ms,
-                episodes: self.episodes.clone(),
-                action_from_pose: self.action_from_pose.clone(),
-                action_gripper: self.action_gripper.clone(),
-            },
-            ..Default::default()
-        }
-    }
-}
-
-/// `feature=topic` or `feature=topic:field`.
-fn parse_feature_map(text: &str) -> Result<(String, String, Option<String>), String> {
-    let (feature, source) = text.split_once('=').ok_or_else(|| format!("{text:?}: expected FEATURE=TOPIC[:FIELD]"))?;
-    let (topic, field) = match source.split_once(':') {
-        Some((topic, field)) => (topic, Some(field.to_string())),
-        None => (source, None),
-    };
-    if feature.is_empty() || !topic.starts_with('/') {
-        return Err(format!("{text:?}: expected FEATURE=TOPIC[:FIELD] with a topic starting with /"));
-    }
-    Ok((feature.to_string(), topic.to_string(), field))
+    pub formats: OpenDriverArgs,
 }
 
 impl FileOutputArgs {
@@ -550,8 +436,9 @@ impl FileOutputArgs {
         crate::pipeline::Destination { target, force: self.force, quiet: self.quiet || self.json, verb }
     }
 
-    pub fn open_options(&self) -> OpenOptions {
-        OpenOptions { skip_corrupt: self.skip_corrupt, ..self.mapping.open_options() }
+    /// Opens `path` with these reading flags.
+    pub fn open(&self, path: &Path) -> Result<(&'static dyn Driver, Box<dyn Source>), CliError> {
+        open_input(path, self.from.as_deref(), self.skip_corrupt, &self.formats)
     }
 }
 
@@ -564,7 +451,7 @@ pub fn gather_scores(source: &dyn Source, sidecar: Option<&PathBuf>) -> Result<D
     };
     if !found.has_any() {
         let input = source.info().path.display();
-        return Err(CliError(match sidecar {
+        return Err(CliError::new(match sidecar {
             Some(path) => format!("{}: the score table has no scores for any episode of {input}", path.display()),
             None => format!(
                 "{input}: no scores found. Give a sidecar table with --scores FILE.parquet \

@@ -8,7 +8,7 @@ use std::time::Instant;
 use scizor_episode::{Segment, SinkOptions};
 use serde_json::json;
 
-use super::common::{human_bytes, open_input_with, Summary, WriteArgs};
+use super::common::{human_bytes, Summary, WriteArgs};
 use super::{CliError, CliResult};
 use crate::{pipeline, registry};
 
@@ -34,17 +34,12 @@ pub fn run(args: Args) -> CliResult {
 pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let started = Instant::now();
     let (in_driver, source) =
-        open_input_with(&args.input, args.write.file.from.as_deref(), &args.write.file.open_options())?;
+        args.write.file.open(&args.input)?;
     let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
     let plan: Vec<Vec<Segment>> =
         source.episodes().iter().enumerate().map(|(i, e)| vec![Segment::whole(i, &e.key, e.len)]).collect();
-    let options = args.write.layout.apply(SinkOptions {
-        keep_episode_keys: in_driver.name() == out_driver.name(),
-        record_provenance: false,
-        run_settings: None,
-        reference_scores: false,
-        ..Default::default()
-    });
+    let base = SinkOptions { keep_episode_keys: in_driver.name() == out_driver.name(), ..Default::default() };
+    let options = args.write.layout.sink_options(out_driver, base)?;
     let dest = args.write.file.destination(&args.output, "converting");
     let written = pipeline::write_plan(source.as_ref(), out_driver, &options, &plan, &dest)?;
     let elapsed = started.elapsed().as_secs_f64();

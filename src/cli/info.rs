@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use scizor_episode::AttrValue;
 use serde_json::json;
 
-use super::common::{human_bytes, open_input_with, print_json, ReadArgs};
+use super::common::{human_bytes, print_json, ReadArgs};
 use super::CliResult;
 
 #[derive(clap::Args)]
@@ -30,7 +30,7 @@ fn shorten(value: &AttrValue) -> String {
 }
 
 pub fn run(args: Args) -> CliResult {
-    let (_, source) = open_input_with(&args.input.path, args.input.from.as_deref(), &args.input.open_options())?;
+    let (_, source) = args.input.open()?;
     let info = source.info();
     let lengths: Vec<usize> = source.episodes().iter().map(|e| e.len).collect();
     let steps: usize = lengths.iter().sum();
@@ -50,6 +50,7 @@ pub fn run(args: Args) -> CliResult {
             "episode_keys": source.episodes().iter().map(|e| &e.key).collect::<Vec<_>>(),
             "episode_lengths": lengths,
             "topics": info.topics,
+            "roles": info.roles,
         }));
         return Ok(ExitCode::SUCCESS);
     }

@@ -3,6 +3,7 @@
 
 mod common;
 mod convert;
+mod driver_options;
 mod info;
 mod oxe;
 mod prune;
@@ -61,13 +62,27 @@ enum Command {
     Oxe(oxe::Args),
 }
 
-/// An error for the user: one message, a non-zero exit.
+/// An error for the user: one message and a non-zero exit, 2 for a usage error (a flag the
+/// command cannot use here, as clap's own usage errors), 1 for the rest.
 #[derive(Debug)]
-pub struct CliError(pub String);
+pub struct CliError {
+    pub message: String,
+    pub usage: bool,
+}
+
+impl CliError {
+    pub fn new(message: impl Into<String>) -> Self {
+        CliError { message: message.into(), usage: false }
+    }
+
+    pub fn usage(message: impl Into<String>) -> Self {
+        CliError { message: message.into(), usage: true }
+    }
+}
 
 impl<E: std::error::Error> From<E> for CliError {
     fn from(e: E) -> Self {
-        CliError(e.to_string())
+        CliError::new(e.to_string())
     }
 }
 
@@ -86,9 +101,9 @@ pub fn main() -> ExitCode {
     };
     match result {
         Ok(code) => code,
-        Err(CliError(message)) => {
+        Err(CliError { message, usage }) => {
             eprintln!("error: {message}");
-            ExitCode::FAILURE
+            ExitCode::from(if usage { 2 } else { 1 })
         }
     }
 }

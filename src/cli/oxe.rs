@@ -78,30 +78,33 @@ pub fn run(args: Args) -> CliResult {
     let (mixture_name, members) = match &args.mixture {
         Some(name) => {
             let mixture = oxe::mixture(name).ok_or_else(|| {
-                CliError(format!("unknown mixture {name:?}; known: {}", oxe::mixture_names().join(", ")))
+                CliError::new(format!("unknown mixture {name:?}; known: {}", oxe::mixture_names().join(", ")))
             })?;
             (mixture.name.clone(), mixture.weights)
         }
         None => ("custom".to_string(), args.datasets.iter().map(|d| (d.clone(), 1.0)).collect()),
     };
     if !args.root.is_dir() {
-        return Err(CliError(format!(
+        return Err(CliError::new(format!(
             "{}: not a folder (the local OXE root holding <dataset>/<version>/)",
             args.root.display()
         )));
     }
-    if args.layout.name.is_some() {
-        return Err(CliError("--name renames one dataset; an OXE subset keeps every dataset's name".into()));
+    // The RLDS output options are checked once, before any dataset is read.
+    let rlds = crate::registry::by_name("rlds")?;
+    let layout = args.layout.sink_options(rlds, scizor_episode::SinkOptions::default())?;
+    if layout.format.get::<scizor_rlds::RldsWriteOptions>().name.is_some() {
+        return Err(CliError::usage("--name renames one dataset; an OXE subset keeps every dataset's name"));
     }
     let pending = PendingOutput::prepare(&args.output, &[args.root.as_path()], args.file.force)?;
     std::fs::create_dir_all(pending.temp_path())
-        .map_err(|e| CliError(format!("{}: cannot create: {e}", pending.temp_path().display())))?;
+        .map_err(|e| CliError::new(format!("{}: cannot create: {e}", pending.temp_path().display())))?;
     let stage_root = pending.temp_path().to_path_buf();
     let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()
-        .map_err(|e| CliError(format!("cannot start {jobs} workers: {e}")))?;
+        .map_err(|e| CliError::new(format!("cannot start {jobs} workers: {e}")))?;
     let bar = crate::progress::episodes_bar(members.len(), args.file.quiet || args.file.json, "datasets");
     let outcomes: Vec<Outcome> = pool.install(|| {
         members
@@ -120,14 +123,14 @@ pub fn run(args: Args) -> CliResult {
     let failed: Vec<(&str, String)> = outcomes
         .iter()
         .filter(|o| !o.missing)
-        .filter_map(|o| o.result.as_ref().err().map(|e| (o.name.as_str(), e.0.clone())))
+        .filter_map(|o| o.result.as_ref().err().map(|e| (o.name.as_str(), e.message.clone())))
         .collect();
     if written.is_empty() {
         let why = outcomes
             .iter()
-            .map(|o| format!("  {}: {}", o.name, o.result.as_ref().err().map(|e| e.0.as_str()).unwrap_or("")))
+            .map(|o| format!("  {}: {}", o.name, o.result.as_ref().err().map(|e| e.message.as_str()).unwrap_or("")))
             .collect::<Vec<_>>();
-        return Err(CliError(format!(
+        return Err(CliError::new(format!(
             "{}: no dataset of the subset could be written:\n{}",
             args.root.display(),
             why.join("\n")
@@ -147,7 +150,7 @@ pub fn run(args: Args) -> CliResult {
     });
     let mixture_path = stage_root.join(MIXTURE_FILE);
     std::fs::write(&mixture_path, serde_json::to_string_pretty(&mixture).expect("JSON serialises") + "\n")
-        .map_err(|e| CliError(format!("{}: cannot write: {e}", mixture_path.display())))?;
+        .map_err(|e| CliError::new(format!("{}: cannot write: {e}", mixture_path.display())))?;
     let output = pending.commit()?;
 
     let elapsed = started.elapsed().as_secs_f64();
@@ -186,9 +189,9 @@ fn process(args: &Args, stage_root: &Path, name: &str, weight: f64) -> Outcome {
     let input = match scizor_rlds::resolve_version_dir(&folder) {
         Ok(dir) => dir,
         Err(e) if !folder.exists() => {
-            return outcome(Err(CliError(format!("{}: not in the OXE root ({e})", folder.display()))), true)
+            return outcome(Err(CliError::new(format!("{}: not in the OXE root ({e})", folder.display()))), true)
         }
-        Err(e) => return outcome(Err(CliError(e.to_string())), false),
+        Err(e) => return outcome(Err(CliError::new(e.to_string())), false),
     };
     // Each dataset lands under its own staging root, then moves beside the others.
     let stage = stage_root.join(format!(".{name}.staging"));
@@ -215,7 +218,7 @@ fn process(args: &Args, stage_root: &Path, name: &str, weight: f64) -> Outcome {
     let result = result.and_then(|summary| {
         std::fs::rename(stage.join(name), stage_root.join(name))
             .and_then(|_| std::fs::remove_dir_all(&stage))
-            .map_err(|e| CliError(format!("{}: cannot move into place: {e}", stage.display())))?;
+            .map_err(|e| CliError::new(format!("{}: cannot move into place: {e}", stage.display())))?;
         Ok(summary)
     });
     if result.is_err() {

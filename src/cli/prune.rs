@@ -6,15 +6,14 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::ValueEnum;
-use scizor_episode::{FrameRole, Segment, SinkOptions};
+use scizor_episode::SinkOptions;
 use serde_json::json;
 
 use super::common::{
-    gather_scores, human_bytes, open_input_with, reconcile_keep, ChunkingArgs, ScoringArgs, Summary, ThresholdArgs,
-    WriteArgs,
+    gather_scores, human_bytes, ChunkingArgs, ScoringArgs, Summary, ThresholdArgs, WriteArgs,
 };
 use super::{CliError, CliResult};
-use crate::curation::plan::{self, RemovalTally};
+use crate::curation::decision::{self, DecisionSettings, OutputMode};
 use crate::{pipeline, registry};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, serde::Serialize)]
@@ -70,18 +69,6 @@ pub struct Args {
     pub(super) write: WriteArgs,
 }
 
-#[derive(Default, serde::Serialize)]
-struct Counts {
-    transitions_in: usize,
-    transitions_kept: usize,
-    removed_suboptimal: usize,
-    removed_duplicate: usize,
-    removed_both: usize,
-    removed_by_keep_mask: usize,
-    context_frames: usize,
-    frames_written: usize,
-}
-
 pub fn run(args: Args) -> CliResult {
     execute(&args)?.print(&args.write.file);
     Ok(ExitCode::SUCCESS)
@@ -91,50 +78,29 @@ pub fn run(args: Args) -> CliResult {
 pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let started = Instant::now();
     let (in_driver, source) =
-        open_input_with(&args.input, args.write.file.from.as_deref(), &args.write.file.open_options())?;
+        args.write.file.open(&args.input)?;
     let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
+    // The output's options are checked before any scoring work.
+    let layout = args.write.layout.sink_options(out_driver, SinkOptions::default())?;
     // A sidecar if given; else the dataset's own scores, with what it lacks computed (the
     // built-in progress model and embedding, unless tables or a saved model are named).
-    let mut scores = match &args.scores {
+    let scores = match &args.scores {
         Some(table) => gather_scores(source.as_ref(), Some(table))?,
         None => args.scoring.scores(source.as_ref(), args.write.file.quiet || args.write.file.json)?.0,
     };
-    let keep_ignored = reconcile_keep(&mut scores, args.use_keep);
     let thresholds = args.thresholds.resolve();
     let chunking = args.chunking.resolve();
-    let lens: Vec<usize> = source.episodes().iter().map(|e| e.len).collect();
-    let decisions = plan::decide(&scores, &lens, &thresholds);
-
-    let plan: Vec<Vec<Segment>> = source
-        .episodes()
-        .iter()
-        .enumerate()
-        .map(|(i, e)| match args.mode {
-            Mode::Cut => plan::plan_episode(i, &e.key, &decisions.removed[i], chunking),
-            Mode::Mask => vec![plan::mask_episode(
-                i,
-                &e.key,
-                &decisions.removed[i],
-                scores.episodes[i].subop.as_ref(),
-                &scores.episodes[i].dedup_chunks,
-            )],
-        })
-        .collect();
-
-    let tally = RemovalTally::of(&decisions.removed);
-    let mut counts = Counts {
-        transitions_in: lens.iter().sum(),
-        transitions_kept: tally.kept,
-        removed_suboptimal: tally.suboptimal,
-        removed_duplicate: tally.duplicate,
-        removed_both: tally.both,
-        removed_by_keep_mask: tally.keep_mask,
-        ..Default::default()
+    let mode = match args.mode {
+        Mode::Cut => OutputMode::Cut,
+        Mode::Mask => OutputMode::Mask,
     };
-    for seg in plan.iter().flatten() {
-        counts.frames_written += seg.len();
-        counts.context_frames += seg.roles.iter().filter(|r| **r == FrameRole::Context).count();
-    }
+    let decided = decision::decide(
+        &scores,
+        source.episodes(),
+        &DecisionSettings { thresholds: thresholds.clone(), chunking, mode, use_keep: args.use_keep },
+    );
+    let (plan, counts, removal, keep_ignored) =
+        (&decided.plan, &decided.counts, &decided.removal, decided.keep_column_ignored);
 
     let settings = json!({
         "tool": format!("scizor-convert {}", env!("CARGO_PKG_VERSION")),
@@ -142,25 +108,25 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         "mode": args.mode,
         "scores": scores.origin,
         "thresholds": thresholds,
-        "subop_threshold": decisions.subop_threshold,
-        "dedup_threshold": decisions.dedup_threshold,
+        "subop_threshold": removal.subop_threshold,
+        "dedup_threshold": removal.dedup_threshold,
         "chunking": chunking,
     });
-    let options = args.write.layout.apply(SinkOptions {
+    let options = SinkOptions {
         keep_episode_keys: args.mode == Mode::Mask,
         record_provenance: args.mode == Mode::Cut,
         run_settings: Some(settings.to_string()),
         reference_scores: false,
-        ..Default::default()
-    });
-    if plan.iter().all(Vec::is_empty) {
-        return Err(CliError(format!(
+        ..layout
+    };
+    if decided.writes_nothing() {
+        return Err(CliError::new(format!(
             "{}: these thresholds remove every transition; nothing to write",
             args.input.display()
         )));
     }
     let dest = args.write.file.destination(&args.output, "pruning");
-    let written = pipeline::write_plan(source.as_ref(), out_driver, &options, &plan, &dest)?;
+    let written = pipeline::write_plan(source.as_ref(), out_driver, &options, plan, &dest)?;
     if let Some(path) = &args.plan_out {
         let segments: Vec<_> = plan
             .iter()
@@ -171,7 +137,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
             }))
             .collect();
         std::fs::write(path, serde_json::to_string(&json!({ "segments": segments, "settings": settings }))?)
-            .map_err(|e| CliError(format!("{}: cannot write the plan: {e}", path.display())))?;
+            .map_err(|e| CliError::new(format!("{}: cannot write the plan: {e}", path.display())))?;
     }
 
     let elapsed = started.elapsed().as_secs_f64();
@@ -187,7 +153,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         "episodes_scored": scores.scored_episodes(),
         "episodes_copied_whole": written.report.episodes_copied_whole,
         "bytes_in": bytes_in, "bytes_out": written.bytes, "elapsed_s": elapsed,
-        "subop_threshold": decisions.subop_threshold, "dedup_threshold": decisions.dedup_threshold,
+        "subop_threshold": removal.subop_threshold, "dedup_threshold": removal.dedup_threshold,
         "scores": scores.origin, "keep_column_ignored": keep_ignored, "settings": settings,
     });
     let removed = counts.transitions_in - counts.transitions_kept;
@@ -205,8 +171,8 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         ),
         format!(
             "  thresholds   mixed subop score > {}, dedup similarity > {} (alpha {})",
-            thr(decisions.subop_threshold),
-            thr(decisions.dedup_threshold),
+            thr(removal.subop_threshold),
+            thr(removal.dedup_threshold),
             thresholds.alpha
         ),
         format!(

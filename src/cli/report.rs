@@ -8,10 +8,10 @@ use std::process::ExitCode;
 use serde_json::json;
 
 use super::common::{
-    gather_scores, human_bytes, open_input_with, print_json, reconcile_keep, ChunkingArgs, FileOutputArgs,
-    ThresholdArgs,
+    gather_scores, human_bytes, print_json, ChunkingArgs, FileOutputArgs, ThresholdArgs,
 };
 use super::{CliError, CliResult};
+use crate::curation::decision::{self, DecisionSettings, OutputMode};
 use crate::output::PendingOutput;
 use crate::report::{self, page, thumbs};
 
@@ -53,17 +53,19 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> CliResult {
-    let (_, source) = open_input_with(&args.input, args.output.from.as_deref(), &args.output.open_options())?;
+    let (_, source) = args.output.open(&args.input)?;
     // Check the target before any work, as the other writing commands do.
     let pending = PendingOutput::prepare(&args.out, &[args.input.as_path()], args.output.force)?;
-    let mut scores = gather_scores(source.as_ref(), args.scores.as_ref())?;
-    // The same keep-column rule as prune, so the report shows prune's decision.
-    let keep_ignored = reconcile_keep(&mut scores, args.use_keep);
+    let scores = gather_scores(source.as_ref(), args.scores.as_ref())?;
     let thresholds = args.thresholds.resolve();
     let chunking = args.chunking.resolve();
-    let curation = report::curate(&scores, source.episodes(), &thresholds, chunking);
+    // prune's decision, from the same entry point (cut mode).
+    let settings =
+        DecisionSettings { thresholds: thresholds.clone(), chunking, mode: OutputMode::Cut, use_keep: args.use_keep };
+    let curation = decision::decide(&scores, source.episodes(), &settings);
+    let keep_ignored = curation.keep_column_ignored;
 
-    let camera = thumbs::pick_camera(source.as_ref(), args.camera.as_deref()).map_err(CliError)?;
+    let camera = thumbs::pick_camera(source.as_ref(), args.camera.as_deref()).map_err(CliError::new)?;
     let runs = curation.removed_runs();
     let shown: Vec<_> = runs.iter().take(args.thumbnails).cloned().collect();
     let strips = match &camera {
@@ -92,7 +94,7 @@ pub fn run(args: Args) -> CliResult {
     };
     let html = page::render(&ctx, &curation);
     std::fs::write(pending.temp_path(), &html)
-        .map_err(|e| CliError(format!("{}: cannot write the report: {e}", args.out.display())))?;
+        .map_err(|e| CliError::new(format!("{}: cannot write the report: {e}", args.out.display())))?;
     let path = pending.commit()?;
 
     let k = &curation.counts;
@@ -106,8 +108,8 @@ pub fn run(args: Args) -> CliResult {
             "removed_both": k.removed_both, "removed_by_keep_mask": k.removed_by_keep_mask,
             "context_frames": k.context_frames, "frames_written": k.frames_written,
             "episodes_in": k.episodes_in, "episodes_out": k.episodes_out, "episodes_scored": k.episodes_scored,
-            "subop_threshold": curation.decisions.subop_threshold,
-            "dedup_threshold": curation.decisions.dedup_threshold,
+            "subop_threshold": curation.removal.subop_threshold,
+            "dedup_threshold": curation.removal.dedup_threshold,
             "timelines": timelines, "removed_segments": runs.len(), "segments_shown": strips.len(),
             "thumbnails": thumbnails, "camera": camera,
             "scores": scores.origin, "keep_column_ignored": keep_ignored,
@@ -127,8 +129,8 @@ pub fn run(args: Args) -> CliResult {
             k.context_frames,
             k.episodes_in,
             k.episodes_out,
-            thr("subop", curation.decisions.subop_threshold),
-            thr("dedup", curation.decisions.dedup_threshold),
+            thr("subop", curation.removal.subop_threshold),
+            thr("dedup", curation.removal.dedup_threshold),
             strips.len(),
             runs.len()
         );

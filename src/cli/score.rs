@@ -12,9 +12,11 @@ use std::process::ExitCode;
 
 use serde_json::json;
 
-use super::common::{open_input_with, print_json, FileOutputArgs, ScoringArgs, ThresholdArgs};
+use super::common::{print_json, FileOutputArgs, ScoringArgs, ThresholdArgs};
 use super::{CliError, CliResult};
-use crate::curation::{plan, scores};
+use crate::curation::decision::{self, DecisionSettings, OutputMode};
+use crate::curation::plan::Chunking;
+use crate::curation::scores;
 use crate::output::PendingOutput;
 
 #[derive(clap::Args)]
@@ -63,19 +65,25 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> CliResult {
-    let (driver, source) = open_input_with(&args.input, args.output.from.as_deref(), &args.output.open_options())?;
+    let (driver, source) = args.output.open(&args.input)?;
     let (found, settings) = args.scoring.scores(source.as_ref(), args.output.quiet || args.output.json)?;
     let thresholds = args.thresholds.resolve();
-    let lens: Vec<usize> = source.episodes().iter().map(|e| e.len).collect();
-    let decisions = plan::decide(&found, &lens, &thresholds);
-    let keep: Vec<Vec<bool>> = decisions.removed.iter().map(|r| r.iter().map(|v| *v == 0).collect()).collect();
+    // The keep column is the decision prune makes from these scores at these thresholds.
+    let decision_settings = DecisionSettings {
+        thresholds: thresholds.clone(),
+        chunking: Chunking::default(),
+        mode: OutputMode::Cut,
+        use_keep: true,
+    };
+    let decided = decision::decide(&found, source.episodes(), &decision_settings);
+    let keep = decided.keep_mask();
     let meta = json!({
         "tool": format!("scizor-convert {}", env!("CARGO_PKG_VERSION")),
         "scores": found.origin,
         "scoring": settings,
         "thresholds": thresholds,
-        "subop_threshold": decisions.subop_threshold,
-        "dedup_threshold": decisions.dedup_threshold,
+        "subop_threshold": decided.removal.subop_threshold,
+        "dedup_threshold": decided.removal.dedup_threshold,
     });
     let pending = PendingOutput::prepare(&args.out, &[args.input.as_path()], args.output.force)?;
     scores::write_sidecar(
@@ -91,7 +99,7 @@ pub fn run(args: Args) -> CliResult {
         None => None,
     };
     let kept: usize = keep.iter().flatten().filter(|k| **k).count();
-    let rows: usize = lens.iter().sum();
+    let rows = decided.counts.transitions_in;
     if args.output.json {
         print_json(&json!({
             "output": path, "native_output": native, "rows": rows, "kept": kept,

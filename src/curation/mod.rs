@@ -3,8 +3,11 @@
 //! `scores` gathers per-transition suboptimality and per-chunk dedup similarity (from the
 //! dataset itself or a sidecar table), `thresholds` turns them into a removal mask the way
 //! the SCIZOR reference does, and `plan` applies chunking before removal to cut episodes
-//! into segments whose samples keep their full history and action chunk.
+//! into segments whose samples keep their full history and action chunk. `decision` is the
+//! one entry point that puts thresholds and plan together: every command that needs to know
+//! what is removed asks it.
 
+pub mod decision;
 pub mod dedup;
 pub mod external;
 pub mod plan;

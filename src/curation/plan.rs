@@ -1,5 +1,5 @@
-//! From scores to segments: thresholds decide which transitions are removed, then chunking
-//! before removal decides what is written.
+//! From a removal mask to segments: chunking before removal decides what is written (the
+//! mask itself is [`super::decision`]'s).
 //!
 //! For a consumer with observation history H and action chunk K, a kept frame t needs frames
 //! [t-H+1, t+K-1] of its source trajectory. Those frames are written even when removed, as
@@ -11,39 +11,6 @@ use scizor_episode::driver::ChunkSimilarity;
 use scizor_episode::segment::SegmentScores;
 use scizor_episode::{FrameRole, Segment};
 
-use super::scores::DatasetScores;
-use super::thresholds::{self, Thresholds};
-
-pub const REMOVED_SUBOPTIMAL: u8 = 1;
-pub const REMOVED_DUPLICATE: u8 = 2;
-pub const REMOVED_BY_KEEP_MASK: u8 = 4;
-
-/// Removed transitions by reason: each counted once, under suboptimal only, duplicate only,
-/// both, or the imported keep mask alone.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
-pub struct RemovalTally {
-    pub kept: usize,
-    pub suboptimal: usize,
-    pub duplicate: usize,
-    pub both: usize,
-    pub keep_mask: usize,
-}
-
-impl RemovalTally {
-    pub fn of(removed: &[Vec<u8>]) -> Self {
-        let mut t = Self::default();
-        for r in removed.iter().flatten() {
-            match (r & REMOVED_SUBOPTIMAL != 0, r & REMOVED_DUPLICATE != 0, r & REMOVED_BY_KEEP_MASK != 0) {
-                (false, false, false) => t.kept += 1,
-                (true, true, _) => t.both += 1,
-                (true, false, _) => t.suboptimal += 1,
-                (false, true, _) => t.duplicate += 1,
-                (false, false, true) => t.keep_mask += 1,
-            }
-        }
-        t
-    }
-}
 
 /// The consumer's window: history H, action chunk K (both >= 1), and the longest run of
 /// dropped frames that is written as context anyway to avoid splitting an episode.
@@ -58,57 +25,6 @@ impl Default for Chunking {
     fn default() -> Self {
         Self { history: 1, horizon: 1, merge_gap: 0 }
     }
-}
-
-/// Removal decisions for every frame of every episode.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Decisions {
-    /// Per episode, per frame: 0 = kept, else the REMOVED_* bits.
-    pub removed: Vec<Vec<u8>>,
-    /// The numeric thresholds the rules resolved to (for the summary and the output).
-    pub subop_threshold: Option<f64>,
-    pub dedup_threshold: Option<f64>,
-}
-
-/// Applies thresholds to every episode's scores. Episodes without scores keep every frame.
-pub fn decide(scores: &DatasetScores, lens: &[usize], th: &Thresholds) -> Decisions {
-    let mut removed: Vec<Vec<u8>> = lens.iter().map(|len| vec![0u8; *len]).collect();
-    let mixed: Vec<Option<Vec<f64>>> =
-        scores.episodes.iter().map(|e| e.subop.as_ref().map(|s| thresholds::alpha_mix(s, th.alpha))).collect();
-    let all_mixed: Vec<f64> = mixed.iter().flatten().flatten().copied().collect();
-    let subop_threshold = th.subop.and_then(|rule| thresholds::subop_threshold(rule, &all_mixed));
-    if let Some(thr) = subop_threshold {
-        for (ep, m) in mixed.iter().enumerate() {
-            for (f, v) in m.iter().flatten().enumerate() {
-                if *v > thr {
-                    removed[ep][f] |= REMOVED_SUBOPTIMAL;
-                }
-            }
-        }
-    }
-    let chunks: Vec<(usize, &ChunkSimilarity)> =
-        scores.episodes.iter().enumerate().flat_map(|(ep, e)| e.dedup_chunks.iter().map(move |c| (ep, c))).collect();
-    let mut dedup_threshold = None;
-    if let Some(rule) = th.dedup {
-        let refs: Vec<&ChunkSimilarity> = chunks.iter().map(|(_, c)| *c).collect();
-        let (flags, thr) = thresholds::flag_duplicate_chunks(rule, th.dedup_method, &refs);
-        dedup_threshold = thr;
-        for ((ep, chunk), flagged) in chunks.iter().zip(flags) {
-            if flagged {
-                for f in chunk.start..chunk.end.min(removed[*ep].len()) {
-                    removed[*ep][f] |= REMOVED_DUPLICATE;
-                }
-            }
-        }
-    }
-    for (ep, e) in scores.episodes.iter().enumerate() {
-        for (f, keep) in e.keep.iter().flatten().enumerate() {
-            if !keep {
-                removed[ep][f] |= REMOVED_BY_KEEP_MASK;
-            }
-        }
-    }
-    Decisions { removed, subop_threshold, dedup_threshold }
 }
 
 /// The role of every frame of one episode; None means dropped.
@@ -214,8 +130,7 @@ pub fn mask_episode(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::curation::scores::EpisodeScoreSet;
-    use crate::curation::thresholds::{FractionMethod, Rule};
+    use crate::curation::decision::REMOVED_SUBOPTIMAL;
 
     fn mask(pattern: &str) -> Vec<u8> {
         pattern.bytes().map(|b| if b == b'x' { REMOVED_SUBOPTIMAL } else { 0 }).collect()
@@ -263,47 +178,5 @@ mod tests {
         assert!(plan_episode(0, "d", &mask("xxxx"), Chunking { history: 10, horizon: 10, merge_gap: 0 }).is_empty());
         let whole = plan_episode(0, "d", &mask("...."), Chunking::default());
         assert!(whole.len() == 1 && whole[0].is_whole_episode());
-    }
-
-    #[test]
-    fn decide_mixes_then_thresholds_and_flags_chunks() {
-        let scores = DatasetScores {
-            origin: "test".into(),
-            episodes: vec![
-                EpisodeScoreSet {
-                    subop: Some(vec![0.0, 0.0, 1.0, 1.0]),
-                    dedup_chunks: vec![
-                        ChunkSimilarity { start: 0, end: 2, max_sim: 0.2 },
-                        ChunkSimilarity { start: 2, end: 4, max_sim: 0.995 },
-                    ],
-                    ..Default::default()
-                },
-                EpisodeScoreSet { keep: Some(vec![true, false]), ..Default::default() },
-            ],
-        };
-        let th = Thresholds {
-            subop: Some(Rule::Absolute(0.7)),
-            dedup: Some(Rule::Absolute(0.99)),
-            dedup_method: FractionMethod::Rank,
-            alpha: 0.5,
-            per_dataset: false,
-        };
-        // mean 0.5 -> mixed [0.25, 0.25, 0.75, 0.75]
-        let d = decide(&scores, &[4, 2], &th);
-        assert_eq!(
-            d.removed[0],
-            vec![0, 0, REMOVED_SUBOPTIMAL | REMOVED_DUPLICATE, REMOVED_SUBOPTIMAL | REMOVED_DUPLICATE]
-        );
-        assert_eq!(d.removed[1], vec![0, REMOVED_BY_KEEP_MASK]);
-        let no_alpha = decide(
-            &scores,
-            &[4, 2],
-            &Thresholds { alpha: 0.0, subop: Some(Rule::Absolute(0.9)), dedup: None, ..th.clone() },
-        );
-        assert_eq!(no_alpha.removed[0], vec![0, 0, 1, 1]);
-        let ratio = decide(&scores, &[4, 2], &Thresholds { subop: Some(Rule::RemoveFraction(0.5)), dedup: None, ..th });
-        // percentile 50 of [0.25, 0.25, 0.75, 0.75] = 0.5 -> both 0.75 frames removed
-        assert_eq!(ratio.subop_threshold, Some(0.5));
-        assert_eq!(ratio.removed[0].iter().filter(|r| **r != 0).count(), 2);
     }
 }

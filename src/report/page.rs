@@ -12,8 +12,9 @@ use scizor_episode::{DatasetInfo, EpisodeEntry};
 
 use super::svg::{self, esc, Histogram, Timeline};
 use super::thumbs::Strip;
-use super::{reason_label, Counts, Curation, MAX_TIMELINES};
-use crate::curation::plan::{Chunking, REMOVED_BY_KEEP_MASK, REMOVED_DUPLICATE, REMOVED_SUBOPTIMAL};
+use super::{reason_label, Counts, Decision, MAX_TIMELINES};
+use crate::curation::decision::{REMOVED_BY_KEEP_MASK, REMOVED_DUPLICATE, REMOVED_SUBOPTIMAL};
+use crate::curation::plan::Chunking;
 use crate::curation::thresholds::{FractionMethod, Preset, Rule, Thresholds};
 
 /// What the page says about how the decision was made, beside the decision itself.
@@ -255,7 +256,7 @@ fn deletion_table(c: &Counts) -> String {
     s
 }
 
-fn settings_tables(ctx: &Context, c: &Curation) -> String {
+fn settings_tables(ctx: &Context, c: &Decision) -> String {
     let th = ctx.thresholds;
     let info = ctx.info;
     let row = |s: &mut String, label: &str, value: String| {
@@ -300,12 +301,12 @@ fn settings_tables(ctx: &Context, c: &Curation) -> String {
     let _ = write!(
         right,
         r#"<tr class="resolved"><td>suboptimality threshold</td><td data-key="subop_threshold" data-value="{}">{}</td></tr>"#,
-        c.decisions.subop_threshold.map(|v| v.to_string()).unwrap_or_default(),
-        threshold_value(c.decisions.subop_threshold)
+        c.removal.subop_threshold.map(|v| v.to_string()).unwrap_or_default(),
+        threshold_value(c.removal.subop_threshold)
     );
     row(&mut right, "dedup rule", esc(&dedup_rule(th.dedup, th.dedup_method)));
     let dedup_note = match (th.dedup, th.dedup_method) {
-        (Some(Rule::RemoveFraction(_)), FractionMethod::Rank) if c.decisions.dedup_threshold.is_some() => {
+        (Some(Rule::RemoveFraction(_)), FractionMethod::Rank) if c.removal.dedup_threshold.is_some() => {
             " <span class=\"empty\">(the lowest removed similarity)</span>"
         }
         _ => "",
@@ -313,8 +314,8 @@ fn settings_tables(ctx: &Context, c: &Curation) -> String {
     let _ = write!(
         right,
         r#"<tr class="resolved"><td>dedup threshold</td><td data-key="dedup_threshold" data-value="{}">{}{dedup_note}</td></tr>"#,
-        c.decisions.dedup_threshold.map(|v| v.to_string()).unwrap_or_default(),
-        threshold_value(c.decisions.dedup_threshold)
+        c.removal.dedup_threshold.map(|v| v.to_string()).unwrap_or_default(),
+        threshold_value(c.removal.dedup_threshold)
     );
     row(&mut right, "percentiles", if th.per_dataset { "per dataset".into() } else { "over every input".into() });
     row(
@@ -343,7 +344,7 @@ fn legend(items: &[(&str, &str, &str)]) -> String {
     s
 }
 
-fn histograms(c: &Curation) -> String {
+fn histograms(c: &Decision) -> String {
     let mixed = c.mixed_values();
     let mut s = String::from(r#"<div class="two">"#);
     if mixed.is_empty() {
@@ -358,7 +359,7 @@ fn histograms(c: &Curation) -> String {
             svg::histogram(&Histogram {
                 kind: "subop",
                 values: &mixed,
-                threshold: c.decisions.subop_threshold,
+                threshold: c.removal.subop_threshold,
                 x_label: "mixed suboptimality score m",
                 unit: "transitions",
                 removed_color: svg::SUBOPTIMAL,
@@ -366,7 +367,7 @@ fn histograms(c: &Curation) -> String {
             group(mixed.len()),
             group(removed),
             if removed == 1 { "transition" } else { "transitions" },
-            if c.decisions.subop_threshold.is_none() { " (no threshold: the rule removes nothing)" } else { "" }
+            if c.removal.subop_threshold.is_none() { " (no threshold: the rule removes nothing)" } else { "" }
         );
     }
     let finite: Vec<(f64, bool)> = c.dedup.iter().copied().filter(|(v, _)| !v.is_nan()).collect();
@@ -381,7 +382,7 @@ fn histograms(c: &Curation) -> String {
             svg::histogram(&Histogram {
                 kind: "dedup",
                 values: &finite,
-                threshold: c.decisions.dedup_threshold,
+                threshold: c.removal.dedup_threshold,
                 x_label: "dedup similarity (max cosine to an earlier chunk)",
                 unit: "chunks",
                 removed_color: svg::DUPLICATE,
@@ -401,12 +402,12 @@ fn histograms(c: &Curation) -> String {
     s
 }
 
-fn timelines(ctx: &Context, c: &Curation) -> String {
+fn timelines(ctx: &Context, c: &Decision) -> String {
     let shown = c.timeline_episodes(MAX_TIMELINES);
     // One score axis for every timeline, so episodes compare at a glance.
     let values = shown.iter().filter_map(|&i| c.mixed[i].as_ref()).flatten().copied();
     let (mut lo, mut hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
-    if let Some(t) = c.decisions.subop_threshold {
+    if let Some(t) = c.removal.subop_threshold {
         lo = lo.min(t);
         hi = hi.max(t);
     }
@@ -441,7 +442,7 @@ fn timelines(ctx: &Context, c: &Curation) -> String {
         ("dot", svg::CONTEXT, "written: context"),
     ]));
     for &i in &shown {
-        let removed = &c.decisions.removed[i];
+        let removed = &c.removal.removed[i];
         let count = |bit: u8| removed.iter().filter(|r| **r & bit != 0).count();
         let total = c.removed_in(i);
         let context = c.roles[i].iter().filter(|r| **r == Some(scizor_episode::FrameRole::Context)).count();
@@ -470,7 +471,7 @@ fn timelines(ctx: &Context, c: &Curation) -> String {
                 mixed: c.mixed[i].as_deref(),
                 removed,
                 roles: &c.roles[i],
-                threshold: c.decisions.subop_threshold,
+                threshold: c.removal.subop_threshold,
                 y_range: (lo, hi),
             })
         );
@@ -478,7 +479,7 @@ fn timelines(ctx: &Context, c: &Curation) -> String {
     s
 }
 
-fn thumbnails(ctx: &Context, c: &Curation) -> String {
+fn thumbnails(ctx: &Context, c: &Decision) -> String {
     let mut s = String::new();
     let Some(camera) = ctx.camera else {
         s.push_str(
@@ -546,7 +547,7 @@ fn thumbnails(ctx: &Context, c: &Curation) -> String {
 }
 
 /// The whole page.
-pub fn render(ctx: &Context, c: &Curation) -> String {
+pub fn render(ctx: &Context, c: &Decision) -> String {
     let k = &c.counts;
     let name = if ctx.info.name.is_empty() {
         ctx.info.path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
@@ -556,13 +557,13 @@ pub fn render(ctx: &Context, c: &Curation) -> String {
     let mut s = String::new();
     let _ = write!(
         s,
-        r#"<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><meta name="viewport" content="width=device-width, initial-scale=1"><meta name="generator" content="{}"><title>Curation report: {}</title><style>{STYLE}</style></head><body><main>"#,
+        r#"<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><meta name="viewport" content="width=device-width, initial-scale=1"><meta name="generator" content="{}"><title>Decision report: {}</title><style>{STYLE}</style></head><body><main>"#,
         esc(&ctx.tool),
         esc(&name)
     );
     let _ = write!(
         s,
-        r#"<header><h1>Curation report: {}</h1><p class="sub">{} · {} episodes · {} transitions · scores: {}</p></header>"#,
+        r#"<header><h1>Decision report: {}</h1><p class="sub">{} · {} episodes · {} transitions · scores: {}</p></header>"#,
         esc(&name),
         esc(&ctx.info.path.display().to_string()),
         group(k.episodes_in),

@@ -9,7 +9,7 @@ use std::fmt::Write;
 
 use scizor_episode::FrameRole;
 
-use crate::curation::plan::{REMOVED_BY_KEEP_MASK, REMOVED_DUPLICATE, REMOVED_SUBOPTIMAL};
+use crate::curation::decision::{REMOVED_BY_KEEP_MASK, REMOVED_DUPLICATE, REMOVED_SUBOPTIMAL};
 
 /// Kept transitions / chunks in the histograms.
 pub const KEPT: &str = "#adb5bd";

@@ -1,12 +1,15 @@
 //! Thumbnails of removed runs: a few frames of one camera, downscaled, as PNG.
 //!
-//! Frames come through the Source trait only: the camera is a feature of kind `RawImage`
-//! (uint8 H x W x C), read alone with `read_columns`, one episode at a time.
+//! Frames come through the Source trait only: the camera column is read alone, one run at a
+//! time, and only the shown frames are decoded, through the progress model's frame reader
+//! (raw uint8 H x W x C, JPEG / PNG, or frames of a video).
 
 use image::codecs::png::PngEncoder;
 use image::imageops::FilterType;
 use image::{ExtendedColorType, ImageEncoder, RgbImage};
-use scizor_episode::{Column, DriverError, Source};
+use scizor_episode::{DriverError, Source};
+
+use crate::curation::progress::frames::map_camera_frames;
 
 use super::RemovedRun;
 
@@ -51,44 +54,27 @@ pub fn frames_of(run: &RemovedRun) -> Vec<usize> {
     frames
 }
 
-/// Reads and encodes the thumbnails of `runs`, reading each episode's camera column once.
+/// Reads and encodes the thumbnails of `runs`, decoding only the frames shown (from raw
+/// tensors, encoded images or video alike) and reading each episode's camera once for all of
+/// its runs.
 pub fn strips(source: &dyn Source, camera: &str, runs: &[RemovedRun]) -> Result<Vec<Strip>, DriverError> {
+    let runs: Vec<&RemovedRun> = runs.iter().filter(|r| !r.is_empty()).collect();
     let mut out = Vec::with_capacity(runs.len());
-    let mut cached: Option<(usize, Column)> = None;
-    for run in runs {
-        if run.is_empty() {
-            continue;
+    for same_episode in runs.chunk_by(|a, b| a.episode == b.episode) {
+        let shown: Vec<Vec<usize>> = same_episode.iter().map(|r| frames_of(r)).collect();
+        let all: Vec<usize> = shown.iter().flatten().copied().collect();
+        let mut encoded = map_camera_frames(source, same_episode[0].episode, camera, Some(&all), |pixels, [h, w, c]| {
+            encode(pixels, &[h, w, c])
+        })?
+        .into_iter();
+        for (run, frames) in same_episode.iter().zip(shown) {
+            let frames = frames
+                .into_iter()
+                .zip(encoded.by_ref())
+                .map(|(frame, (width, height, png))| Thumbnail { frame, width, height, png })
+                .collect();
+            out.push(Strip { run: (*run).clone(), frames });
         }
-        if cached.as_ref().map(|(ep, _)| *ep) != Some(run.episode) {
-            let mut episode = source.read_columns(run.episode, &[camera])?;
-            let column = episode.steps.remove(camera).ok_or_else(|| {
-                DriverError::new(&source.info().path, "the camera column was not read")
-                    .episode(source.episodes()[run.episode].key.clone())
-                    .key(camera.to_string())
-            })?;
-            cached = Some((run.episode, column));
-        }
-        let column = &cached.as_ref().expect("read above").1;
-        let at = |message: String| {
-            DriverError::new(&source.info().path, message)
-                .episode(source.episodes()[run.episode].key.clone())
-                .key(camera.to_string())
-        };
-        let Column::Numeric(images) = column else {
-            return Err(at("the camera is not a numeric image column".into()));
-        };
-        if images.dtype != scizor_episode::DType::U8 {
-            return Err(at(format!("camera frames are {:?}, not uint8", images.dtype)));
-        }
-        let frames = frames_of(run)
-            .into_iter()
-            .map(|f| {
-                let pixels = images.step(f).ok_or_else(|| at(format!("frame {f} is missing")))?;
-                let (width, height, png) = encode(pixels, &images.step_shape).map_err(at)?;
-                Ok(Thumbnail { frame: f, width, height, png })
-            })
-            .collect::<Result<Vec<_>, DriverError>>()?;
-        out.push(Strip { run: run.clone(), frames });
     }
     Ok(out)
 }

@@ -31,6 +31,13 @@ pub enum FeatureKind {
     Text,
 }
 
+impl FeatureKind {
+    /// Frames of a camera, however stored.
+    pub fn is_camera(self) -> bool {
+        matches!(self, FeatureKind::RawImage | FeatureKind::EncodedImage | FeatureKind::Video)
+    }
+}
+
 /// One feature of a dataset as `info` shows it.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct FeatureInfo {
@@ -72,6 +79,37 @@ pub struct DatasetInfo {
     pub action: Option<ActionInfo>,
     /// The message streams of a recording (MCAP topics), empty for episode formats.
     pub topics: Vec<TopicInfo>,
+    /// Which features play the parts curation asks for, in the format's own key names.
+    pub roles: FeatureRoles,
+}
+
+impl FeatureRoles {
+    /// The first camera feature (raw, encoded or video frames) whose key starts with `prefix`.
+    pub fn first_camera_under(features: &[FeatureInfo], prefix: &str) -> Option<String> {
+        features.iter().find(|f| f.kind.is_camera() && f.key.starts_with(prefix)).map(|f| f.key.clone())
+    }
+
+    /// `key` when it is a numeric feature of `features`.
+    pub fn numeric(features: &[FeatureInfo], key: &str) -> Option<String> {
+        features.iter().find(|f| f.kind == FeatureKind::Numeric && f.key == key).map(|f| f.key.clone())
+    }
+}
+
+/// The features that play a part in curation, named by the driver that knows its format's
+/// conventions, so that curation asks for a role and never for a key name.
+#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct FeatureRoles {
+    /// The camera curation watches unless told otherwise (the SCIZOR reference's choice where
+    /// it has one: robomimic's `agentview_image`); None leaves the first camera feature.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub camera: Option<String>,
+    /// The robot's proprioceptive state the progress model watches beside the camera (the
+    /// end-effector position where the format names it), empty when the format names none.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub state: Vec<String>,
+    /// The gripper's state, watched with `state`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gripper: Option<String>,
 }
 
 /// One message stream of a recording: what a user needs to write a topic mapping.
@@ -159,36 +197,8 @@ pub struct OpenOptions {
     /// Leave corrupt episodes out (counted in `Source::skipped`) instead of failing. Drivers
     /// whose format can tell one episode's corruption from the file's honour it.
     pub skip_corrupt: bool,
-    /// A mapping file that says how a recording becomes episodes (MCAP: topics to features,
-    /// what an episode is, the time base).
-    pub mapping: Option<PathBuf>,
-    /// Mapping settings given as flags, over (or instead of) the mapping file.
-    pub mapping_flags: MappingFlags,
-}
-
-/// A recording's mapping as command-line flags (`--map`, `--map-fps`, ...): each set field
-/// overrides the mapping file's, and with no file they are the whole mapping.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct MappingFlags {
-    /// `(feature, topic, field)`: the feature is fed by the topic (and field path).
-    pub features: Vec<(String, String, Option<String>)>,
-    /// A fixed tick rate (replaces a reference topic).
-    pub fps: Option<f64>,
-    /// Ticks at this topic's messages (replaces a fixed rate).
-    pub reference_topic: Option<String>,
-    pub max_age_ms: Option<f64>,
-    /// The episode rule as text: `file`, `marker:TOPIC` or `ranges:START-END[,START-END...]`.
-    pub episodes: Option<String>,
-    /// The feature whose poses form the 7-DoF action (replaces the file's `[action]` pose).
-    pub action_from_pose: Option<String>,
-    /// The feature that gives that action's gripper.
-    pub action_gripper: Option<String>,
-}
-
-impl MappingFlags {
-    pub fn is_empty(&self) -> bool {
-        *self == MappingFlags::default()
-    }
+    /// The input driver's own options (MCAP: the topic mapping), typed by that driver.
+    pub format: FormatOptions,
 }
 
 /// An episode a Source left out, and why.
@@ -208,32 +218,40 @@ pub struct SinkOptions {
     pub record_provenance: bool,
     /// Settings of the run, stored at dataset level where the format has room (JSON).
     pub run_settings: Option<String>,
-    /// Output dataset name where the format stores one (RLDS: the TFDS name, which the
-    /// output's folder and shard files are named after); None keeps the source's.
-    pub dataset_name: Option<String>,
-    /// Target size of one output file where a format splits datasets into files (RLDS
-    /// shards); None takes the driver's default.
-    pub shard_bytes: Option<u64>,
-    /// A language instruction for every episode, for sources that carry none.
+    /// A language instruction for every episode, for sources that carry none, where the
+    /// format has a place for one (`Driver::writes_language`).
     pub language_instruction: Option<String>,
-    /// How raw images are encoded where the format stores encoded images (`png`, `jpeg`).
-    pub image_encoding: Option<String>,
-    /// Write the action as the 7-DoF delta end-effector vector where the driver knows how
-    /// to form it (RLDS: the OXE profile), keeping the native one under another name.
-    pub unify_actions: bool,
     /// Write each segment's scores in the format's SCIZOR reference layout (robomimic:
     /// `subop_score`, `max_sim`, `max_sim_idx` per demo), replacing any there, so the
     /// reference trainers read them; nothing else is added.
     pub reference_scores: bool,
-    /// The output format's version where a driver writes several (LeRobot `v3.0`, `v2.1`);
-    /// None takes the driver's default.
-    pub format_version: Option<String>,
-    /// Codec for video a driver encodes (`libsvtav1`, `libx264`); None takes the driver's
-    /// default (lerobot's own).
-    pub video_codec: Option<String>,
-    /// Camera frames as video (`video`) or as per-frame image columns (`image`) where the
-    /// format has both (LeRobot); None takes the driver's default.
-    pub images_as: Option<String>,
+    /// The output driver's own options (RLDS: name, shard size, image format, unified
+    /// actions; LeRobot: version, codec, image storage), typed by that driver.
+    pub format: FormatOptions,
+}
+
+/// A driver's own options, carried through the pipeline without the pipeline knowing their
+/// type: the CLI parses each driver's typed struct (its clap arguments) and hands the chosen
+/// driver its own; the driver takes them back with [`FormatOptions::get`].
+#[derive(Clone, Default)]
+pub struct FormatOptions(Option<std::sync::Arc<dyn Any + Send + Sync>>);
+
+impl FormatOptions {
+    pub fn new<T: Any + Send + Sync>(options: T) -> Self {
+        Self(Some(std::sync::Arc::new(options)))
+    }
+
+    /// The driver's options of type `T`; its defaults when none were given (a caller that is
+    /// not the CLI, or options of another type).
+    pub fn get<T: Any + Clone + Default>(&self) -> T {
+        self.0.as_ref().and_then(|o| o.downcast_ref::<T>()).cloned().unwrap_or_default()
+    }
+}
+
+impl std::fmt::Debug for FormatOptions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.is_some() { "FormatOptions(given)" } else { "FormatOptions(default)" })
+    }
 }
 
 /// What a Sink wrote.
@@ -301,4 +319,9 @@ pub trait Driver: Sync {
     fn create(&self, path: &Path, source: &dyn Source, options: &SinkOptions) -> Result<Box<dyn Sink>, DriverError>;
     /// Checks the format's invariants; an empty list means valid.
     fn validate(&self, path: &Path) -> Result<Vec<Violation>, DriverError>;
+    /// Whether the format stores `SinkOptions::language_instruction` (a `--language` given for
+    /// a format without a place for it is a usage error, not silently dropped).
+    fn writes_language(&self) -> bool {
+        true
+    }
 }

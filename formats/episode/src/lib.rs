@@ -13,11 +13,12 @@ pub mod error;
 pub mod normalize;
 pub mod npy;
 pub mod segment;
+pub mod write_plan;
 
 pub use column::{Column, NumericColumn};
 pub use driver::{
-    ActionConvention, ActionInfo, DatasetInfo, Driver, EpisodeEntry, EpisodeScores, FeatureInfo, FeatureKind,
-    MappingFlags, OpenOptions, Probe, Sink, SinkOptions, SinkReport, SkippedEpisode, Source, TopicInfo, Violation,
+    ActionConvention, ActionInfo, DatasetInfo, Driver, EpisodeEntry, EpisodeScores, FeatureInfo, FeatureRoles, FeatureKind,
+    FormatOptions, OpenOptions, Probe, Sink, SinkOptions, SinkReport, SkippedEpisode, Source, TopicInfo, Violation,
 };
 pub use dtype::DType;
 pub use episode::{AttrValue, Episode, Provenance};

@@ -4,6 +4,7 @@
 
 pub mod data;
 pub mod meta;
+pub mod options;
 mod sink;
 mod source;
 pub mod stats;
@@ -14,6 +15,7 @@ use std::path::Path;
 use scizor_episode::{Driver, DriverError, OpenOptions, Probe, Sink, SinkOptions, Source, Violation};
 
 pub use meta::{Info, Version};
+pub use options::LeRobotWriteOptions;
 pub use sink::{lerobot_name, LeRobotSink, IS_SAMPLE, SOURCE_END, SOURCE_EPISODE, SOURCE_START};
 pub use source::{neutral_key, LeRobotSource, LANGUAGE_COLUMN};
 

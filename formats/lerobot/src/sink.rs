@@ -29,6 +29,7 @@ use scizor_episode::{
 use scizor_video::{Encoder, EncoderSettings};
 use serde_json::{json, Map, Value};
 
+use crate::options::LeRobotWriteOptions;
 use crate::data::{column_from_arrow, images_to_arrow, numeric_to_arrow, text_to_arrow};
 use crate::meta::{self, fill_template, EpisodeMeta, TemplateValue, Version, DEFAULT_FEATURES};
 use crate::source::LeRobotSource;
@@ -161,7 +162,8 @@ fn io_error(path: &Path, what: &str, e: impl std::fmt::Display) -> DriverError {
 
 impl LeRobotSink {
     pub fn create(path: &Path, source: &dyn Source, options: &SinkOptions) -> Result<LeRobotSink, DriverError> {
-        let version = match options.format_version.as_deref() {
+        let own: LeRobotWriteOptions = options.format.get();
+        let version = match own.lerobot_version.as_deref() {
             None | Some("v3.0") | Some("3.0") | Some("v3") => Version::V30,
             Some("v2.1") | Some("2.1") => Version::V21,
             Some(other) => {
@@ -171,12 +173,12 @@ impl LeRobotSink {
                 ))
             }
         };
-        let images_as_video = match options.images_as.as_deref() {
+        let images_as_video = match own.images.as_deref() {
             None | Some("video") => true,
             Some("image") => false,
             Some(other) => return Err(DriverError::new(path, format!("--images {other:?}: choose video or image"))),
         };
-        let encoder = match &options.video_codec {
+        let encoder = match &own.vcodec {
             Some(codec) => EncoderSettings::for_codec(codec),
             None => EncoderSettings::default(),
         };

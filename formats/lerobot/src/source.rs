@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use arrow::array::RecordBatch;
-use scizor_episode::{
+use scizor_episode::{FeatureRoles, 
     ActionConvention, ActionInfo, AttrValue, Column, DatasetInfo, DriverError, Episode, EpisodeEntry, EpisodeScores,
     FeatureInfo, FeatureKind, OpenOptions, Provenance, SkippedEpisode, Source,
 };
@@ -384,6 +384,12 @@ fn dataset_info(root: &Path, info: &Info, episodes: &[EpisodeMeta]) -> DatasetIn
         .iter()
         .find(|f| f.key == "action" && f.kind == FeatureKind::Numeric)
         .map(|f| ActionInfo { key: f.key.clone(), convention: ActionConvention::Raw });
+    // LeRobot's state is `observation.state` (its neutral key); its cameras have no preferred one.
+    let roles = FeatureRoles {
+        camera: None,
+        state: FeatureRoles::numeric(&features, &neutral_key("observation.state")).into_iter().collect(),
+        gripper: None,
+    };
     DatasetInfo {
         format: "lerobot".into(),
         path: root.to_path_buf(),
@@ -396,6 +402,7 @@ fn dataset_info(root: &Path, info: &Info, episodes: &[EpisodeMeta]) -> DatasetIn
         size_bytes: dir_size(root),
         action,
         topics: Vec::new(),
+        roles,
     }
 }
 

@@ -11,6 +11,7 @@ pub mod cdr;
 pub mod episodes;
 pub mod export;
 pub mod mapping;
+pub mod options;
 pub mod records;
 pub mod rewrite;
 pub mod ros2msg;
@@ -18,13 +19,14 @@ pub mod ros2msg;
 use std::any::Any;
 use std::path::{Path, PathBuf};
 
-use scizor_episode::{
+use scizor_episode::{FeatureRoles, 
     ActionConvention, ActionInfo, DatasetInfo, Driver, DriverError, Episode, EpisodeEntry, EpisodeScores, FeatureKind,
     OpenOptions, Probe, Provenance, Segment, Sink, SinkOptions, SinkReport, Source, Violation,
 };
 
 use episodes::MappedRecording;
 use mapping::Mapping;
+pub use options::{MappingFlags, McapOpenOptions};
 use records::{FileSummary, McapFile};
 
 /// The MCAP magic at the start (and end) of every file.
@@ -70,14 +72,15 @@ impl McapSource {
             size_bytes: file.bytes().len() as u64,
             action: None,
             topics,
+            roles: FeatureRoles::default(),
         };
         let mut info = info;
-        let wants_mapping = options.mapping.is_some() || !options.mapping_flags.is_empty();
-        let (mapped, entries) = match wants_mapping {
+        let own: McapOpenOptions = options.format.get();
+        let (mapped, entries) = match own.wants_mapping() {
             true => {
                 // Errors about the mapping name its file, or the recording when flags made it.
-                let mapping_path = options.mapping.as_deref().unwrap_or(path);
-                let mapping = Mapping::resolve(options.mapping.as_deref(), &options.mapping_flags)
+                let mapping_path = own.mapping.as_deref().unwrap_or(path);
+                let mapping = Mapping::resolve(own.mapping.as_deref(), &own.flags)
                     .map_err(|m| DriverError::new(mapping_path, m))?;
                 let recording = episodes::plan(&file, &summary, mapping, &stem, options.skip_corrupt)
                     .map_err(|m| DriverError::new(mapping_path, m))?;
@@ -87,6 +90,17 @@ impl McapSource {
                     _ => "the mapping's fps".into(),
                 };
                 info.features = recording.features.clone();
+                // A mapping names features as the user likes: the RLDS or LeRobot spelling of a
+                // state, and a camera under `observation/`, play their parts.
+                info.roles = FeatureRoles {
+                    camera: FeatureRoles::first_camera_under(&info.features, "observation/"),
+                    state: ["observation/state", "observation.state"]
+                        .iter()
+                        .find_map(|k| FeatureRoles::numeric(&info.features, k))
+                        .into_iter()
+                        .collect(),
+                    gripper: None,
+                };
                 info.action = recording
                     .features
                     .iter()
@@ -301,5 +315,11 @@ impl Driver for McapDriver {
             });
         }
         Ok(found)
+    }
+
+    /// A ROS 2 export has no place for a dataset-wide instruction (its text columns become
+    /// String topics), and a rewrite keeps the recording's messages as they are.
+    fn writes_language(&self) -> bool {
+        false
     }
 }

@@ -20,6 +20,8 @@ use std::path::Path;
 
 use serde::Deserialize;
 
+use crate::options::MappingFlags;
+
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Mapping {
@@ -126,11 +128,11 @@ pub struct FeatureSource {
 
 impl Mapping {
     pub fn read(path: &Path) -> Result<Mapping, String> {
-        Mapping::resolve(Some(path), &scizor_episode::MappingFlags::default())
+        Mapping::resolve(Some(path), &MappingFlags::default())
     }
 
     /// The mapping file (if any) with the command-line flags over it, checked.
-    pub fn resolve(path: Option<&Path>, flags: &scizor_episode::MappingFlags) -> Result<Mapping, String> {
+    pub fn resolve(path: Option<&Path>, flags: &MappingFlags) -> Result<Mapping, String> {
         let mut mapping = match path {
             Some(path) => {
                 let text =
@@ -273,7 +275,7 @@ mod tests {
         for bad in ["marker:start", "ranges:20-10", "ranges:1-x", "ranges:", "files"] {
             assert!(EpisodeRule::parse(bad).is_err(), "{bad}");
         }
-        let flags = scizor_episode::MappingFlags {
+        let flags = MappingFlags {
             features: vec![
                 ("pose".into(), "/eef_pose".into(), Some("pose".into())),
                 ("grip".into(), "/gripper".into(), None),
@@ -290,9 +292,9 @@ mod tests {
         assert_eq!((action.from_pose.as_str(), action.gripper.as_deref()), ("pose", Some("grip")));
         assert_eq!((action.gripper_convention.as_str(), action.rotation_frame.as_str()), ("open_is_one", "base"));
         // The action's features must be mapped; a gripper alone has no action to join.
-        let unmapped = scizor_episode::MappingFlags { action_from_pose: Some("nope".into()), ..flags.clone() };
+        let unmapped = MappingFlags { action_from_pose: Some("nope".into()), ..flags.clone() };
         assert!(Mapping::resolve(None, &unmapped).unwrap_err().contains("\"nope\", which is not a feature"));
-        let alone = scizor_episode::MappingFlags { action_from_pose: None, ..flags };
+        let alone = MappingFlags { action_from_pose: None, ..flags };
         assert!(Mapping::resolve(None, &alone).unwrap_err().contains("--map-action-gripper needs"));
     }
 

@@ -6,6 +6,7 @@
 pub mod dataset_info;
 pub mod example;
 pub mod features;
+pub mod options;
 pub mod oxe;
 pub mod reference_scores;
 mod sink;
@@ -20,6 +21,7 @@ use scizor_episode::{Driver, DriverError, OpenOptions, Probe, Sink, SinkOptions,
 pub use sink::{
     rlds_step_name, RldsSink, DEFAULT_SHARD_BYTES, IS_SAMPLE, RUN_SETTINGS_FILE, SOURCE_END, SOURCE_ID, SOURCE_START,
 };
+pub use options::RldsWriteOptions;
 pub use source::{resolve_version_dir, EpisodeLocation, RldsSource, DATASET_INFO_FILE, FEATURES_FILE, UNIFIED_ACTION};
 
 pub struct RldsDriver;

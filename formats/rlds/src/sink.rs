@@ -14,6 +14,7 @@ use image::ImageEncoder;
 use bytes::Bytes;
 use prost::Message;
 use rayon::prelude::*;
+use scizor_episode::write_plan::{plan_feature, PlannedFeature, Role, WritePlan};
 use scizor_episode::{
     Column, DType, DriverError, FeatureKind, FrameRole, NumericColumn, Segment, Sink, SinkOptions, SinkReport, Source,
 };
@@ -24,6 +25,7 @@ use crate::example::{BytesList, Example, FeatureEntry, FloatList, Int64List, Kin
 use crate::features::{
     features_dict, image_feature, steps_dataset, tensor_feature, text_feature, FeatureTree, EPISODE_METADATA, STEPS,
 };
+use crate::options::RldsWriteOptions;
 use crate::reference_scores::{self, ScoredEpisode};
 use crate::source::{RldsSource, DATASET_INFO_FILE, FEATURES_FILE};
 use crate::tfrecord::RecordWriter;
@@ -84,10 +86,14 @@ pub struct RldsSink {
     /// features.json bytes to write unchanged, when nothing was declared.
     features_verbatim: Option<String>,
     options: SinkOptions,
+    /// The RLDS options of `options.format`.
+    own: RldsWriteOptions,
     curation: bool,
     layout: Layout,
     splits: Vec<SplitOut>,
     foreign: Vec<ForeignFeature>,
+    /// What another format's episodes become (roles, the language): the shared write plan.
+    plan: WritePlan,
     /// Segments of an RLDS source waiting to be encoded together.
     queue: Vec<Segment>,
     /// Keys handed out per (split, shard), ahead of the queued writes.
@@ -104,21 +110,28 @@ fn io_error(path: &Path, what: &str, e: std::io::Error) -> DriverError {
 impl RldsSink {
     pub fn create(path: &Path, source: &dyn Source, options: &SinkOptions) -> Result<Self, DriverError> {
         let rlds = source.as_any().downcast_ref::<RldsSource>();
+        let own: RldsWriteOptions = options.format.get();
         let curation = options.run_settings.is_some() || options.record_provenance;
-        let (mut info, mut features, mut verbatim, foreign) = match rlds {
-            Some(src) => (src.dataset_info.clone(), src.features.clone(), Some(src.features_text.clone()), Vec::new()),
+        let (mut info, mut features, mut verbatim, foreign, plan) = match rlds {
+            Some(src) => (
+                src.dataset_info.clone(),
+                src.features.clone(),
+                Some(src.features_text.clone()),
+                Vec::new(),
+                WritePlan::new(source.info(), options),
+            ),
             None => {
-                let (tree, foreign) = foreign_features(source, options)?;
-                let name = options.dataset_name.clone().unwrap_or_else(|| tfds_name(&source.info().name));
+                let (tree, foreign, plan) = foreign_features(source, options, &own)?;
+                let name = own.name.clone().unwrap_or_else(|| tfds_name(&source.info().name));
                 let description = format!(
                     "Converted by scizor-convert from {} ({}).",
                     source.info().path.display(),
                     source.info().format
                 );
-                (DatasetInfoFile::fresh(&name, "1.0.0", &description), tree, None, foreign)
+                (DatasetInfoFile::fresh(&name, "1.0.0", &description), tree, None, foreign, plan)
             }
         };
-        if let Some(name) = &options.dataset_name {
+        if let Some(name) = &own.name {
             if !valid_name(name) {
                 return Err(DriverError::new(
                     path,
@@ -132,7 +145,7 @@ impl RldsSink {
                 .map_err(|e| DriverError::new(path, e.to_string()))?;
             verbatim = None;
         }
-        if options.unify_actions {
+        if own.unify_actions {
             let src = rlds.filter(|s| s.profile.is_some_and(|p| p.can_unify())).ok_or_else(|| {
                 DriverError::new(
                     &source.info().path,
@@ -153,11 +166,11 @@ impl RldsSink {
             None => vec![(SPLIT_FOR_FOREIGN_SOURCES.into(), DEFAULT_TEMPLATE.into())],
         };
         let unchanged_set =
-            rlds.is_some_and(|s| s.skipped().is_empty()) && options.keep_episode_keys && options.dataset_name.is_none();
+            rlds.is_some_and(|s| s.skipped().is_empty()) && options.keep_episode_keys && own.name.is_none();
         let layout = if unchanged_set {
             Layout::Mirror
         } else {
-            Layout::BySize(options.shard_bytes.unwrap_or(DEFAULT_SHARD_BYTES))
+            Layout::BySize(own.shard_size.unwrap_or(DEFAULT_SHARD_BYTES))
         };
         let mut splits: Vec<SplitOut> =
             templates.into_iter().map(|(name, template)| SplitOut { name, template, shards: Vec::new() }).collect();
@@ -180,10 +193,12 @@ impl RldsSink {
             features,
             features_verbatim: verbatim,
             options: options.clone(),
+            own,
             curation,
             layout,
             splits,
             foreign,
+            plan,
             queue: Vec::new(),
             assigned: Default::default(),
             scored: Vec::new(),
@@ -259,9 +274,9 @@ impl RldsSink {
 
     fn drain(&mut self, source: &RldsSource) -> Result<(), DriverError> {
         let queue = std::mem::take(&mut self.queue);
-        let (options, curation) = (&self.options, self.curation);
+        let (options, curation, unify) = (&self.options, self.curation, self.own.unify_actions);
         let payloads: Vec<Result<(Bytes, bool), DriverError>> =
-            queue.par_iter().map(|segment| encode_rlds_segment(source, segment, options, curation)).collect();
+            queue.par_iter().map(|segment| encode_rlds_segment(source, segment, options, unify, curation)).collect();
         for (segment, payload) in queue.iter().zip(payloads) {
             let (payload, copied) = payload?;
             self.report.episodes_copied_whole += usize::from(copied);
@@ -286,22 +301,27 @@ impl RldsSink {
                 .steps
                 .get(&feature.source_key)
                 .ok_or_else(|| fail(&feature.source_key, "missing from this episode".into()))?;
-            let kind = foreign_kind(column, feature, start, end, self.options.image_encoding.as_deref())
+            let kind = foreign_kind(column, feature, start, end, self.own.image_format.as_deref())
                 .map_err(|m| fail(&feature.source_key, m))?;
             entries.push(FeatureEntry::new(format!("{STEPS}/{}", feature.name), kind));
         }
         let n = end - start;
-        let terminal = episode.steps.get("dones").and_then(|c| match c {
+        // The source's terminal column (robomimic `dones`, a LeRobot `next.done`) at the last
+        // step; a cut is a truncation, not a terminal.
+        let terminal_key = self.plan.features.iter().find(|f| f.role == Role::Terminal).map(|f| &f.source_key);
+        let terminal = terminal_key.and_then(|key| episode.steps.get(key)).and_then(|c| match c {
             Column::Numeric(c) if end == segment.source_len && n > 0 => Some(c.slice(end - 1, end).to_f64()[0] != 0.0),
             _ => None,
         });
         entries.extend(flag_entries(n, terminal.unwrap_or(false)));
-        if let Some(text) = &self.options.language_instruction {
-            let value = Bytes::from(text.clone().into_bytes());
-            entries.push(FeatureEntry::new(
-                format!("{STEPS}/language_instruction"),
-                Kind::BytesList(BytesList { value: vec![value; n] }),
-            ));
+        if self.plan.language_key.is_none() {
+            if let Some(text) = &self.plan.default_language {
+                let value = Bytes::from(text.clone().into_bytes());
+                entries.push(FeatureEntry::new(
+                    format!("{STEPS}/{DEFAULT_LANGUAGE_KEY}"),
+                    Kind::BytesList(BytesList { value: vec![value; n] }),
+                ));
+            }
         }
         entries.sort_by(|a, b| a.key.cmp(&b.key));
         let mut example = Example::from_entries(entries);
@@ -320,14 +340,15 @@ fn encode_rlds_segment(
     source: &RldsSource,
     segment: &Segment,
     options: &SinkOptions,
+    unify: bool,
     curation: bool,
 ) -> Result<(Bytes, bool), DriverError> {
     let index = segment.source_index;
-    if segment.is_whole_episode() && !curation && !options.unify_actions {
+    if segment.is_whole_episode() && !curation && !unify {
         return Ok((source.payload(index)?, true));
     }
     let mut example = source.example(index)?;
-    if options.unify_actions {
+    if unify {
         let unified = source.unified_action_of(index, &example)?;
         unify_action(&mut example, &unified);
     }
@@ -363,44 +384,51 @@ fn tfds_name(stem: &str) -> String {
     name
 }
 
-/// RLDS step names for the common native names of other formats (robomimic `obs/*`,
-/// `actions`, `rewards`; LeRobot `observation.*`), so Octo finds `observation` and `action`.
+/// How RLDS names a planned feature of another format's episode: `observation/<x>`,
+/// `action`, `reward`, the rest under its own path, so Octo finds `observation` and `action`.
+/// Terminal and boundary columns keep their names: `is_first`, `is_last` and `is_terminal`
+/// are written from the segment and its terminal column, a source's own (`dones`) stays too.
+fn rlds_name(feature: &PlannedFeature) -> Option<String> {
+    let joined = feature.path.join("/");
+    Some(match feature.role {
+        Role::Observation if joined.is_empty() => "observation".into(),
+        Role::Observation => format!("observation/{joined}"),
+        Role::NextObservation => format!("next_obs/{joined}"),
+        Role::Action => "action".into(),
+        Role::Reward => "reward".into(),
+        Role::Terminal | Role::Boundary => feature.source_key.clone(),
+        Role::Language | Role::Other => joined,
+    })
+}
+
+/// The RLDS step name of a neutral key (see [`rlds_name`]).
 pub fn rlds_step_name(key: &str) -> String {
-    match key {
-        "actions" => "action".into(),
-        "rewards" => "reward".into(),
-        _ => {
-            if let Some(rest) = key.strip_prefix("obs/") {
-                format!("observation/{rest}")
-            } else if let Some(rest) = key.strip_prefix("observation.images.") {
-                format!("observation/{}", rest.replace('.', "_"))
-            } else if let Some(rest) = key.strip_prefix("observation.") {
-                format!("observation/{}", rest.replace('.', "_"))
-            } else {
-                key.to_string()
-            }
-        }
-    }
+    rlds_name(&plan_feature(key, FeatureKind::Numeric)).unwrap_or_else(|| key.to_string())
 }
 
 const FLAGS: [&str; 3] = ["is_first", "is_last", "is_terminal"];
+/// Where `--language` goes for a source without a language column (Octo reads it there).
+const DEFAULT_LANGUAGE_KEY: &str = "language_instruction";
 
 /// The step features a foreign source's episodes are written with, and features.json.
 fn foreign_features(
     source: &dyn Source,
     options: &SinkOptions,
-) -> Result<(FeatureTree, Vec<ForeignFeature>), DriverError> {
+    own: &RldsWriteOptions,
+) -> Result<(FeatureTree, Vec<ForeignFeature>, WritePlan), DriverError> {
     let info = source.info();
+    let plan = WritePlan::new(info, options);
+    let named = plan.named(&rlds_name).map_err(|e| DriverError::new(&info.path, e.to_string()).key(e.second.clone()))?;
     let mut foreign = Vec::new();
     let mut steps = Map::new();
-    for feature in &info.features {
-        let name = rlds_step_name(&feature.key);
+    for (planned, name) in named {
         if FLAGS.contains(&name.as_str()) {
-            continue; // Written from the segment bounds.
+            continue; // Written from the segment bounds and the terminal column.
         }
+        let feature = info.features.iter().find(|f| f.key == planned.source_key).expect("planned from these features");
         let node = match feature.kind {
             FeatureKind::RawImage => {
-                image_feature(&feature.step_shape, options.image_encoding.as_deref().unwrap_or("png"), None)
+                image_feature(&feature.step_shape, own.image_format.as_deref().unwrap_or("png"), None)
             }
             FeatureKind::EncodedImage => {
                 let format = feature.storage.as_deref().filter(|s| s.contains("png")).map(|_| "png").unwrap_or("jpeg");
@@ -410,7 +438,7 @@ fn foreign_features(
             FeatureKind::Numeric => tensor_feature(feature.dtype.unwrap_or(DType::F32), &feature.step_shape, None),
             // Video frames are decoded and stored as encoded images, the RLDS way.
             FeatureKind::Video => {
-                image_feature(&feature.step_shape, options.image_encoding.as_deref().unwrap_or("png"), None)
+                image_feature(&feature.step_shape, own.image_format.as_deref().unwrap_or("png"), None)
             }
         };
         insert_nested(&mut steps, &name, node);
@@ -420,14 +448,15 @@ fn foreign_features(
     steps.insert("is_first".into(), boolean("True on first step of the episode."));
     steps.insert("is_last".into(), boolean("True on last step of the episode."));
     steps.insert("is_terminal".into(), boolean("True on last step of the episode if it is a terminal step."));
-    if options.language_instruction.is_some() {
-        steps.insert("language_instruction".into(), text_feature(Some("Language instruction.")));
+    // The default instruction, for sources without a language column of their own.
+    if plan.language_key.is_none() && plan.default_language.is_some() {
+        steps.insert(DEFAULT_LANGUAGE_KEY.into(), text_feature(Some("Language instruction.")));
     }
     let mut top = Map::new();
     top.insert(STEPS.into(), steps_dataset(steps));
     let tree =
         FeatureTree::parse(&features_dict(top).to_string()).map_err(|e| DriverError::new(&info.path, e.to_string()))?;
-    Ok((tree, foreign))
+    Ok((tree, foreign, plan))
 }
 
 /// Places a feature at a `/`-separated path, making FeaturesDicts on the way.
@@ -687,14 +716,12 @@ impl Sink for RldsSink {
         };
         if self.options.reference_scores {
             if let Some(subop) = segment.scores.as_ref().and_then(|s| s.subop.clone()) {
-                let language = match source
-                    .read_columns(segment.source_index, &["language_instruction"])?
-                    .steps
-                    .get("language_instruction")
-                {
-                    Some(Column::Text(t)) => t.get(segment.start).cloned().unwrap_or_default(),
-                    _ => self.options.language_instruction.clone().unwrap_or_default(),
+                let columns = match &self.plan.language_key {
+                    Some(key) => source.read_columns(segment.source_index, &[key.as_str()])?,
+                    None => Default::default(),
                 };
+                let language = self.plan.language(&columns, segment.start, segment.end).map(|l| l.text);
+                let language = language.unwrap_or_default();
                 self.scored.push(ScoredEpisode { tfds_id: key.clone(), scores: subop, language_instruction: language });
             }
         }

@@ -8,7 +8,7 @@ use std::sync::Arc;
 
 use bytes::Bytes;
 use prost::Message;
-use scizor_episode::{
+use scizor_episode::{FeatureRoles, 
     ActionConvention, ActionInfo, AttrValue, Column, DType, DatasetInfo, DriverError, Episode, EpisodeEntry,
     EpisodeScores, FeatureInfo, FeatureKind, NumericColumn, OpenOptions, Provenance, SkippedEpisode, Source,
 };
@@ -219,13 +219,20 @@ impl RldsSource {
                 .filter(|l| matches!(&l.kind, LeafKind::Tensor { shape, .. } if shape == &[Some(7)]))
                 .map(|_| ActionInfo { key: "action".into(), convention: ActionConvention::DeltaEef }),
         };
+        let described = describe(&features);
+        // RLDS's parts: the first camera under `observation/`, and `observation/state`.
+        let roles = FeatureRoles {
+            camera: FeatureRoles::first_camera_under(&described, "observation/"),
+            state: FeatureRoles::numeric(&described, "observation/state").into_iter().collect(),
+            gripper: None,
+        };
         let info = DatasetInfo {
             format: "rlds".into(),
             path: root.clone(),
             name: dataset_info.name.clone(),
             fps,
             fps_source,
-            features: describe(&features),
+            features: described,
             attributes: vec![
                 ("version".into(), AttrValue::Text(dataset_info.version.clone())),
                 ("file_format".into(), AttrValue::Text(dataset_info.file_format.clone())),
@@ -238,6 +245,7 @@ impl RldsSource {
             size_bytes: splits.iter().flat_map(|s| &s.shards).map(|s| s.bytes.len() as u64).sum(),
             action,
             topics: Vec::new(),
+            roles,
         };
         let reference = match root.parent() {
             Some(name_dir) => reference_scores::read(name_dir)?,

@@ -502,3 +502,18 @@ fn write_attribute(loc: &Group, name: &str, value: &AttrValue) -> Result<(), Str
     };
     result.map_err(|e| e.to_string())
 }
+
+#[cfg(test)]
+mod tests {
+    /// robomimic writes `env_args` with `json.dumps` of a dict built in this order; a reader
+    /// that compares the text (robomimic's own tests do) sees the same string. Key order must
+    /// not depend on which crates a build includes: built alone, this crate once wrote the
+    /// keys sorted, because only the LeRobot crate turned on serde_json's `preserve_order`.
+    #[test]
+    fn env_args_keep_robomimics_key_order_in_any_build() {
+        assert_eq!(
+            super::env_args("lift", Some(20.0)),
+            r#"{"env_name":"lift","type":2,"env_kwargs":{"control_freq":20.0}}"#
+        );
+    }
+}

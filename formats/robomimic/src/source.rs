@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use hdf5::{File, Group};
 use scizor_episode::driver::ChunkSimilarity;
-use scizor_episode::{
+use scizor_episode::{FeatureRoles, 
     ActionConvention, ActionInfo, AttrValue, Column, DatasetInfo, DriverError, Episode, EpisodeEntry, EpisodeScores,
     FeatureInfo, FeatureKind, NumericColumn, Provenance, Source,
 };
@@ -55,6 +55,7 @@ impl RobomimicSource {
             )?,
             None => vec![],
         };
+        let roles = roles(&features);
         let info = DatasetInfo {
             format: "robomimic".into(),
             path: path.to_path_buf(),
@@ -68,6 +69,7 @@ impl RobomimicSource {
             // robomimic's actions are robosuite OSC_POSE deltas (format-robomimic-hdf5.md §5).
             action: Some(ActionInfo { key: "actions".into(), convention: ActionConvention::OscPoseDelta }),
             topics: Vec::new(),
+            roles,
         };
         Ok(Self { path: path.to_path_buf(), file, demos, data_extras, entries, info })
     }
@@ -299,5 +301,19 @@ impl Source for RobomimicSource {
 
     fn as_any(&self) -> &dyn Any {
         self
+    }
+}
+
+/// robomimic's parts: the reference watches `agentview_image` (else the first camera under
+/// `obs/`); the robosuite end-effector position and gripper joints are the state, where both
+/// are there.
+fn roles(features: &[FeatureInfo]) -> FeatureRoles {
+    let camera = FeatureRoles::first_camera_under(features, "obs/agentview_image")
+        .or_else(|| FeatureRoles::first_camera_under(features, "obs/"));
+    let eef = FeatureRoles::numeric(features, "obs/robot0_eef_pos");
+    let gripper = FeatureRoles::numeric(features, "obs/robot0_gripper_qpos");
+    match (eef, gripper) {
+        (Some(eef), Some(gripper)) => FeatureRoles { camera, state: vec![eef], gripper: Some(gripper) },
+        _ => FeatureRoles { camera, ..Default::default() },
     }
 }

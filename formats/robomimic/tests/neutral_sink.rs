@@ -125,6 +125,7 @@ fn source_with(frame_size: impl Fn(usize, usize) -> (u32, u32)) -> MemorySource 
             size_bytes: 0,
             action: None,
             topics: vec![],
+            roles: Default::default(),
         },
         entries: episodes.iter().map(|e| EpisodeEntry { key: e.key.clone(), len: e.len }).collect(),
         episodes,

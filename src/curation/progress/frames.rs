@@ -54,90 +54,109 @@ pub fn read_episode_frames_sized(
     camera: &str,
     sizes: &[usize],
 ) -> Result<Vec<EpisodeFrames>, DriverError> {
-    let split = |per_frame: Vec<Vec<Vec<u8>>>| -> Vec<EpisodeFrames> {
-        let mut out: Vec<EpisodeFrames> =
-            sizes.iter().map(|s| EpisodeFrames { size: *s, frames: Vec::with_capacity(per_frame.len()) }).collect();
-        for frame in per_frame {
-            for (slot, resized) in out.iter_mut().zip(frame) {
-                slot.frames.push(resized);
-            }
+    let per_frame = map_camera_frames(source, index, camera, None, |image, [h, w, c]| {
+        Ok(sizes.iter().map(|s| resize(image, h, w, c, *s)).collect::<Vec<_>>())
+    })?;
+    let mut out: Vec<EpisodeFrames> =
+        sizes.iter().map(|s| EpisodeFrames { size: *s, frames: Vec::with_capacity(per_frame.len()) }).collect();
+    for frame in per_frame {
+        for (slot, resized) in out.iter_mut().zip(frame) {
+            slot.frames.push(resized);
         }
-        out
-    };
-    let all_sizes = |image: &[u8], h: usize, w: usize, c: usize| -> Vec<Vec<u8>> {
-        sizes.iter().map(|s| resize(image, h, w, c, *s)).collect()
-    };
+    }
+    Ok(out)
+}
+
+/// Decodes frames of one camera of one episode, whatever the column holds (raw uint8 H x W x C
+/// tensors, encoded JPEG / PNG, frames of a video file), and hands each to `each` as pixels
+/// with its `[height, width, channels]`, in parallel. `frames` picks steps (all when None); only
+/// those are decoded. The one place that knows how a camera column becomes pixels: the
+/// progress model's inputs and the report's thumbnails both read through it.
+pub fn map_camera_frames<T: Send>(
+    source: &dyn Source,
+    index: usize,
+    camera: &str,
+    frames: Option<&[usize]>,
+    each: impl Fn(&[u8], [usize; 3]) -> Result<T, String> + Sync,
+) -> Result<Vec<T>, DriverError> {
     let episode = source.read_columns(index, &[camera])?;
     let key = &source.episodes()[index].key;
-    if let Some(Column::EncodedImages { frames, .. }) = episode.steps.get(camera) {
-        let decode = |bytes: &Vec<u8>| -> Result<Vec<Vec<u8>>, DriverError> {
-            let image = image::load_from_memory(bytes)
-                .map_err(|e| {
-                    DriverError::new(&source.info().path, format!("cannot decode image: {e}"))
-                        .episode(key.clone())
-                        .key(camera)
-                })?
-                .to_rgb8();
-            let (w, h) = image.dimensions();
-            Ok(all_sizes(image.as_raw(), h as usize, w as usize, 3))
-        };
-        let frames = frames.par_iter().map(decode).collect::<Result<Vec<_>, _>>()?;
-        return Ok(split(frames));
-    }
-    if let Some(Column::VideoFrames { file, timestamps }) = episode.steps.get(camera) {
-        let (shape, pixels) = scizor_video::decode_rgb(file, timestamps)
-            .map_err(|e| DriverError::new(file, e.to_string()).episode(key.clone()).key(camera))?;
-        let step = shape.iter().product::<usize>();
-        let frames = pixels.par_chunks(step.max(1)).map(|p| all_sizes(p, shape[0], shape[1], 3)).collect();
-        return Ok(split(frames));
-    }
-    let Some(Column::Numeric(col)) = episode.steps.get(camera) else {
-        return Err(DriverError::new(&source.info().path, "not a numeric image column")
-            .episode(key.clone())
-            .key(camera));
+    let fail = |message: String| DriverError::new(&source.info().path, message).episode(key.clone()).key(camera);
+    let Some(column) = episode.steps.get(camera) else {
+        return Err(fail("the camera column was not read".into()));
     };
-    let [h, w, c] = col.step_shape[..] else {
-        return Err(DriverError::new(
-            &source.info().path,
-            format!("image shape {:?} is not H x W x C", col.step_shape),
-        )
-        .episode(key.clone())
-        .key(camera));
+    let len = column.len();
+    let picked: Vec<usize> = match frames {
+        Some(frames) => frames.to_vec(),
+        None => (0..len).collect(),
     };
-    if col.dtype != scizor_episode::DType::U8 || c == 0 {
-        return Err(DriverError::new(
-            &source.info().path,
-            format!("camera frames must be uint8 H x W x C, found {} {:?}", col.dtype, col.step_shape),
-        )
-        .episode(key.clone())
-        .key(camera));
+    if let Some(missing) = picked.iter().find(|f| **f >= len) {
+        return Err(fail(format!("frame {missing} is missing (the camera has {len} frames)")));
     }
-    let frames = (0..col.len()).map(|t| all_sizes(col.step(t).unwrap(), h, w, c)).collect();
-    Ok(split(frames))
+    match column {
+        Column::EncodedImages { frames, .. } => picked
+            .par_iter()
+            .map(|&f| {
+                let image = image::load_from_memory(&frames[f])
+                    .map_err(|e| format!("cannot decode image {f}: {e}"))?
+                    .to_rgb8();
+                let (w, h) = image.dimensions();
+                each(image.as_raw(), [h as usize, w as usize, 3])
+            })
+            .collect::<Result<Vec<_>, String>>()
+            .map_err(fail),
+        Column::VideoFrames { file, timestamps } => {
+            let wanted: Vec<f64> = picked.iter().map(|&f| timestamps[f]).collect();
+            let (shape, pixels) = scizor_video::decode_rgb(file, &wanted)
+                .map_err(|e| DriverError::new(file, e.to_string()).episode(key.clone()).key(camera))?;
+            let step = shape.iter().product::<usize>();
+            if step == 0 || pixels.len() != step * wanted.len() {
+                return Err(fail(format!(
+                    "{} gave {} bytes of {shape:?} frames for {} timestamps",
+                    file.display(),
+                    pixels.len(),
+                    wanted.len()
+                )));
+            }
+            pixels.par_chunks(step).map(|p| each(p, [shape[0], shape[1], 3])).collect::<Result<_, _>>().map_err(fail)
+        }
+        Column::Numeric(col) => {
+            let [h, w, c] = col.step_shape[..] else {
+                return Err(fail(format!("image shape {:?} is not H x W x C", col.step_shape)));
+            };
+            if col.dtype != scizor_episode::DType::U8 || c == 0 {
+                return Err(fail(format!(
+                    "camera frames must be uint8 H x W x C, found {} {:?}",
+                    col.dtype, col.step_shape
+                )));
+            }
+            picked
+                .par_iter()
+                .map(|&f| each(col.step(f).expect("frame index checked against the length"), [h, w, c]))
+                .collect::<Result<_, _>>()
+                .map_err(fail)
+        }
+        Column::Text(_) => Err(fail("a text column is not a camera".into())),
+    }
 }
 
 /// Every camera feature of the dataset (raw or encoded frames), in `info` order.
 pub fn cameras(source: &dyn Source) -> Vec<&str> {
-    use scizor_episode::FeatureKind;
     source
         .info()
         .features
         .iter()
-        .filter(|f| matches!(f.kind, FeatureKind::RawImage | FeatureKind::EncodedImage | FeatureKind::Video))
+        .filter(|f| f.kind.is_camera())
         .map(|f| f.key.as_str())
         .collect()
 }
 
-/// The camera the model watches: `obs/agentview_image` when present (the reference's choice
-/// for robomimic), else the first raw-image feature under `obs/`, else the first at all.
+/// The camera the model watches: the one the input's driver names (`DatasetInfo::roles`),
+/// else the first camera feature.
 pub fn default_camera(source: &dyn Source) -> Option<String> {
-    let images = cameras(source);
-    images
-        .iter()
-        .find(|k| **k == "obs/agentview_image")
-        .or_else(|| images.iter().find(|k| k.starts_with("obs/") || k.starts_with("observation/")))
-        .or_else(|| images.first())
-        .map(|k| k.to_string())
+    let info = source.info();
+    let named = info.roles.camera.as_deref().filter(|k| info.features.iter().any(|f| f.key == *k && f.kind.is_camera()));
+    named.or_else(|| cameras(source).first().copied()).map(str::to_string)
 }
 
 #[cfg(test)]

@@ -27,9 +27,9 @@ impl StateInput {
 #[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StateChoice {
-    /// The end-effector position and gripper where the dataset names them (robomimic's
-    /// `robot0_eef_pos` + `robot0_gripper_qpos`, else LeRobot's `observation.state`, else RLDS's
-    /// `observation/state`); none when it names none of them.
+    /// The robot state and gripper the input's driver names (`DatasetInfo::roles`: robomimic's
+    /// end-effector position and gripper joints, LeRobot's and RLDS's state vector); none when
+    /// it names none.
     #[default]
     Auto,
     None,
@@ -68,15 +68,9 @@ pub fn resolve_keys(source: &dyn Source, choice: &StateChoice) -> Vec<String> {
         StateChoice::None => Vec::new(),
         StateChoice::Keys(keys) => keys.clone(),
         StateChoice::Auto => {
-            let robomimic = ["obs/robot0_eef_pos", "obs/robot0_gripper_qpos"];
-            if robomimic.iter().all(|k| numeric(k)) {
-                return robomimic.iter().map(|k| k.to_string()).collect();
-            }
-            ["observation.state", "observation/state"]
-                .iter()
-                .find(|k| numeric(k))
-                .map(|k| vec![k.to_string()])
-                .unwrap_or_default()
+            // The parts the driver names, where they are numeric features.
+            let roles = &source.info().roles;
+            roles.state.iter().chain(&roles.gripper).filter(|k| numeric(k)).cloned().collect()
         }
     }
 }

@@ -370,7 +370,7 @@ mod tests {
             )
         };
         let training_states = vec![steady.clone(); 6];
-        let input = state::statistics(vec!["obs/robot0_eef_pos".into()], &training_states);
+        let input = state::statistics(vec!["eef_position".into()], &training_states);
         let store = store_of(training_states.clone()).with_states(training_states, &input).unwrap();
         let config = ProgressConfig {
             image_size: size,
