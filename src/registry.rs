@@ -21,7 +21,11 @@ pub struct Registered {
 static REGISTRY: &[Registered] = &[
     Registered { driver: &RobomimicDriver, open_options: None, write_options: None },
     Registered { driver: &RldsDriver, open_options: None, write_options: Some(OptionSet::of::<RldsWriteOptions>()) },
-    Registered { driver: &LeRobotDriver, open_options: None, write_options: Some(OptionSet::of::<LeRobotWriteOptions>()) },
+    Registered {
+        driver: &LeRobotDriver,
+        open_options: None,
+        write_options: Some(OptionSet::of::<LeRobotWriteOptions>()),
+    },
     Registered { driver: &McapDriver, open_options: Some(OptionSet::of::<McapOpenOptions>()), write_options: None },
 ];
 
@@ -83,7 +87,9 @@ pub enum RegistryError {
 }
 
 pub fn by_name(name: &str) -> Result<&'static dyn Driver, RegistryError> {
-    drivers().find(|d| d.name() == name).ok_or_else(|| RegistryError::UnknownFormat(name.to_string(), names().join(", ")))
+    drivers()
+        .find(|d| d.name() == name)
+        .ok_or_else(|| RegistryError::UnknownFormat(name.to_string(), names().join(", ")))
 }
 
 /// The driver for an existing input: `--from` if given, else the best probe.

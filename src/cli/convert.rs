@@ -33,8 +33,7 @@ pub fn run(args: Args) -> CliResult {
 /// Converts `args.input` into `args.output` and reports; printing is the caller's.
 pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let started = Instant::now();
-    let (in_driver, source) =
-        args.write.file.open(&args.input)?;
+    let (in_driver, source) = args.write.file.open(&args.input)?;
     let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
     let plan: Vec<Vec<Segment>> =
         source.episodes().iter().enumerate().map(|(i, e)| vec![Segment::whole(i, &e.key, e.len)]).collect();

@@ -9,9 +9,7 @@ use clap::ValueEnum;
 use scizor_episode::SinkOptions;
 use serde_json::json;
 
-use super::common::{
-    gather_scores, human_bytes, ChunkingArgs, ScoringArgs, Summary, ThresholdArgs, WriteArgs,
-};
+use super::common::{gather_scores, human_bytes, ChunkingArgs, ScoringArgs, Summary, ThresholdArgs, WriteArgs};
 use super::{CliError, CliResult};
 use crate::curation::decision::{self, DecisionSettings, OutputMode};
 use crate::{pipeline, registry};
@@ -77,8 +75,7 @@ pub fn run(args: Args) -> CliResult {
 /// Prunes `args.input` into `args.output` and reports; printing is the caller's.
 pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let started = Instant::now();
-    let (in_driver, source) =
-        args.write.file.open(&args.input)?;
+    let (in_driver, source) = args.write.file.open(&args.input)?;
     let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
     // The output's options are checked before any scoring work.
     let layout = args.write.layout.sink_options(out_driver, SinkOptions::default())?;

@@ -7,9 +7,7 @@ use std::process::ExitCode;
 
 use serde_json::json;
 
-use super::common::{
-    gather_scores, human_bytes, print_json, ChunkingArgs, FileOutputArgs, ThresholdArgs,
-};
+use super::common::{gather_scores, human_bytes, print_json, ChunkingArgs, FileOutputArgs, ThresholdArgs};
 use super::{CliError, CliResult};
 use crate::curation::decision::{self, DecisionSettings, OutputMode};
 use crate::output::PendingOutput;

@@ -3,7 +3,7 @@
 //! out. `prune` writes the segments, `report` draws them, `score` stores the keep column, and
 //! a sharded run's reduce step will call the same entry point, so none of them can disagree.
 
-use scizor_episode::driver::{ChunkSimilarity, EpisodeEntry};
+use scizor_episode::{ChunkSimilarity, EpisodeEntry};
 use scizor_episode::{FrameRole, Segment};
 
 use super::plan::{self, Chunking};
@@ -300,7 +300,6 @@ impl Decision {
     pub fn removed_in(&self, episode: usize) -> usize {
         self.removal.removed[episode].iter().filter(|r| **r != 0).count()
     }
-
 }
 
 #[cfg(test)]
@@ -312,8 +311,12 @@ mod tests {
     fn removal_at(scores: &DatasetScores, lens: &[usize], th: &Thresholds) -> Removal {
         let episodes: Vec<EpisodeEntry> =
             lens.iter().enumerate().map(|(i, len)| EpisodeEntry { key: format!("e{i}"), len: *len }).collect();
-        let settings =
-            DecisionSettings { thresholds: th.clone(), chunking: Chunking::default(), mode: OutputMode::Cut, use_keep: true };
+        let settings = DecisionSettings {
+            thresholds: th.clone(),
+            chunking: Chunking::default(),
+            mode: OutputMode::Cut,
+            use_keep: true,
+        };
         decide(scores, &episodes, &settings).removal
     }
 
@@ -353,7 +356,8 @@ mod tests {
             &Thresholds { alpha: 0.0, subop: Some(Rule::Absolute(0.9)), dedup: None, ..th.clone() },
         );
         assert_eq!(no_alpha.removed[0], vec![0, 0, 1, 1]);
-        let ratio = removal_at(&scores, &[4, 2], &Thresholds { subop: Some(Rule::RemoveFraction(0.5)), dedup: None, ..th });
+        let ratio =
+            removal_at(&scores, &[4, 2], &Thresholds { subop: Some(Rule::RemoveFraction(0.5)), dedup: None, ..th });
         // percentile 50 of [0.25, 0.25, 0.75, 0.75] = 0.5 -> both 0.75 frames removed
         assert_eq!(ratio.subop_threshold, Some(0.5));
         assert_eq!(ratio.removed[0].iter().filter(|r| **r != 0).count(), 2);

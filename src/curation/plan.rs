@@ -7,10 +7,9 @@
 //! one output episode, so every sample sees exactly the history and chunk it had in the full
 //! trajectory (scizor-method.md §8).
 
-use scizor_episode::driver::ChunkSimilarity;
 use scizor_episode::segment::SegmentScores;
+use scizor_episode::ChunkSimilarity;
 use scizor_episode::{FrameRole, Segment};
-
 
 /// The consumer's window: history H, action chunk K (both >= 1), and the longest run of
 /// dropped frames that is written as context anyway to avoid splitting an episode.

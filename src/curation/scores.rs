@@ -15,7 +15,7 @@ use arrow::array::{Array, ArrayRef, BooleanArray, Float64Array, Int64Array, Reco
 use arrow::datatypes::{DataType, Field, Schema};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::ArrowWriter;
-use scizor_episode::driver::ChunkSimilarity;
+use scizor_episode::ChunkSimilarity;
 use scizor_episode::Source;
 
 use crate::normalize::timeline;

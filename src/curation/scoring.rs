@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use scizor_episode::driver::ChunkSimilarity;
+use scizor_episode::ChunkSimilarity;
 use scizor_episode::{ActionConvention, Column, Source};
 
 use super::dedup;

@@ -1,7 +1,7 @@
 //! Thresholds and presets, as the SCIZOR reference applies them at load time
 //! (../shared/reference/scizor-method.md §5-7).
 
-use scizor_episode::driver::ChunkSimilarity;
+use scizor_episode::ChunkSimilarity;
 
 /// numpy's default `percentile` (linear interpolation): with sorted x and h = (n-1)q/100,
 /// x[floor h] + (h - floor h)(x[floor h + 1] - x[floor h]). `q` in [0, 100].

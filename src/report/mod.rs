@@ -66,7 +66,7 @@ mod tests {
     use crate::curation::plan::Chunking;
     use crate::curation::scores::{DatasetScores, EpisodeScoreSet};
     use crate::curation::thresholds::{FractionMethod, Rule, Thresholds};
-    use scizor_episode::driver::{ChunkSimilarity, EpisodeEntry};
+    use scizor_episode::{ChunkSimilarity, EpisodeEntry};
 
     fn curate(scores: &DatasetScores, episodes: &[EpisodeEntry], th: &Thresholds, chunking: Chunking) -> Decision {
         let settings = DecisionSettings { thresholds: th.clone(), chunking, mode: OutputMode::Cut, use_keep: false };

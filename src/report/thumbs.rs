@@ -63,10 +63,11 @@ pub fn strips(source: &dyn Source, camera: &str, runs: &[RemovedRun]) -> Result<
     for same_episode in runs.chunk_by(|a, b| a.episode == b.episode) {
         let shown: Vec<Vec<usize>> = same_episode.iter().map(|r| frames_of(r)).collect();
         let all: Vec<usize> = shown.iter().flatten().copied().collect();
-        let mut encoded = map_camera_frames(source, same_episode[0].episode, camera, Some(&all), |pixels, [h, w, c]| {
-            encode(pixels, &[h, w, c])
-        })?
-        .into_iter();
+        let mut encoded =
+            map_camera_frames(source, same_episode[0].episode, camera, Some(&all), |pixels, [h, w, c]| {
+                encode(pixels, &[h, w, c])
+            })?
+            .into_iter();
         for (run, frames) in same_episode.iter().zip(shown) {
             let frames = frames
                 .into_iter()

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use crate::dtype::DType;
 use crate::episode::{AttrValue, Episode};
 use crate::error::DriverError;
+use crate::scores::EpisodeScores;
 use crate::segment::Segment;
 
 /// How sure a driver is that a path is in its format.
@@ -142,23 +143,6 @@ pub enum ActionConvention {
 pub struct ActionInfo {
     pub key: String,
     pub convention: ActionConvention,
-}
-
-/// Per-dedup-chunk similarity as the SCIZOR reference stores it.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ChunkSimilarity {
-    pub start: usize,
-    pub end: usize,
-    /// NaN for a singleton cluster.
-    pub max_sim: f64,
-}
-
-/// Scores a dataset carries inside itself (the SCIZOR reference layouts).
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct EpisodeScores {
-    /// Per-transition suboptimality before the alpha mix.
-    pub subop: Option<Vec<f64>>,
-    pub dedup_chunks: Option<Vec<ChunkSimilarity>>,
 }
 
 /// A dataset opened for reading. Episodes are read one at a time, on demand.

@@ -12,15 +12,17 @@ pub mod episode;
 pub mod error;
 pub mod normalize;
 pub mod npy;
+pub mod scores;
 pub mod segment;
 pub mod write_plan;
 
 pub use column::{Column, NumericColumn};
 pub use driver::{
-    ActionConvention, ActionInfo, DatasetInfo, Driver, EpisodeEntry, EpisodeScores, FeatureInfo, FeatureRoles, FeatureKind,
+    ActionConvention, ActionInfo, DatasetInfo, Driver, EpisodeEntry, FeatureInfo, FeatureKind, FeatureRoles,
     FormatOptions, OpenOptions, Probe, Sink, SinkOptions, SinkReport, SkippedEpisode, Source, TopicInfo, Violation,
 };
 pub use dtype::DType;
 pub use episode::{AttrValue, Episode, Provenance};
 pub use error::{DriverError, Location};
+pub use scores::{ChunkSimilarity, EpisodeScores};
 pub use segment::{FrameRole, Segment};

@@ -44,7 +44,7 @@ pub struct SegmentScores {
     /// imported keep mask.
     pub removal_reason: Vec<u8>,
     /// The dedup chunks of the segment's frames, for formats that store them per chunk.
-    pub dedup_chunks: Vec<crate::driver::ChunkSimilarity>,
+    pub dedup_chunks: Vec<crate::scores::ChunkSimilarity>,
 }
 
 impl Segment {

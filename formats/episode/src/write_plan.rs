@@ -152,19 +152,30 @@ impl WritePlan {
     }
 
     /// The instruction of frames `[start, end)` of `episode`: its language column's text at
-    /// `start`, else the default; None when there is neither (or the text is empty).
+    /// `start` (the planned column, else a text column of the episode named like one), else the
+    /// default; None when there is neither (or the text is empty).
     pub fn language(&self, episode: &Episode, start: usize, end: usize) -> Option<SegmentLanguage> {
-        let from_column = self.language_key.as_ref().and_then(|key| match episode.steps.get(key) {
-            Some(Column::Text(text)) => {
-                let rows = text.get(start..end.min(text.len()))?;
+        let planned = self.language_key.as_ref().and_then(|key| episode.steps.get(key));
+        let column = planned.or_else(|| {
+            episode.steps.iter().find(|(k, c)| matches!(c, Column::Text(_)) && is_language_key(k)).map(|(_, c)| c)
+        });
+        let from_column = match column {
+            Some(Column::Text(text)) => text.get(start..end.min(text.len())).and_then(|rows| {
                 let first = rows.first().filter(|t| !t.is_empty())?;
                 Some(SegmentLanguage { text: first.clone(), uniform: rows.iter().all(|t| t == first) })
-            }
+            }),
             _ => None,
-        });
-        from_column.or_else(|| {
-            self.default_language.clone().map(|text| SegmentLanguage { text, uniform: true })
-        })
+        };
+        from_column.or_else(|| self.default_language.clone().map(|text| SegmentLanguage { text, uniform: true }))
+    }
+
+    /// The instruction when every frame of `[start, end)` agrees on it, else the default
+    /// (robomimic's `ep_meta` holds one instruction per demo).
+    pub fn uniform_language(&self, episode: &Episode, start: usize, end: usize) -> Option<String> {
+        match self.language(episode, start, end) {
+            Some(l) if l.uniform => Some(l.text),
+            _ => self.default_language.clone(),
+        }
     }
 }
 
@@ -248,7 +259,11 @@ mod tests {
         };
         assert_eq!(plan.language(&episode, 0, 3), Some(SegmentLanguage { text: "a".into(), uniform: false }));
         assert_eq!(plan.language(&episode, 1, 3), Some(SegmentLanguage { text: "b".into(), uniform: true }));
-        let without = WritePlan { language_key: None, ..plan };
-        assert_eq!(without.language(&episode, 0, 3).unwrap().text, "fallback");
+        // A column the plan did not list is found by its name; without one, the default.
+        let unlisted = WritePlan { language_key: None, ..plan.clone() };
+        assert_eq!(unlisted.language(&episode, 1, 3).unwrap().text, "b");
+        assert_eq!(plan.uniform_language(&episode, 0, 3).as_deref(), Some("fallback"), "not uniform: the default");
+        let silent = Episode { len: 3, ..Default::default() };
+        assert_eq!(plan.language(&silent, 0, 3), Some(SegmentLanguage { text: "fallback".into(), uniform: true }));
     }
 }

@@ -9,9 +9,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use arrow::array::RecordBatch;
-use scizor_episode::{FeatureRoles, 
+use scizor_episode::{
     ActionConvention, ActionInfo, AttrValue, Column, DatasetInfo, DriverError, Episode, EpisodeEntry, EpisodeScores,
-    FeatureInfo, FeatureKind, OpenOptions, Provenance, SkippedEpisode, Source,
+    FeatureInfo, FeatureKind, FeatureRoles, OpenOptions, Provenance, SkippedEpisode, Source,
 };
 
 use crate::data::{column_from_arrow, dtype_from_name, read_episode_rows};

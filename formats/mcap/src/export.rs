@@ -23,9 +23,8 @@ use std::path::{Path, PathBuf};
 use mcap::records::{MessageHeader, Metadata};
 use mcap::WriteOptions;
 use rayon::prelude::*;
-use scizor_episode::{
-    Column, DType, DriverError, FeatureKind, NumericColumn, Segment, Sink, SinkOptions, SinkReport, Source,
-};
+use scizor_episode::write_plan::WritePlan;
+use scizor_episode::{Column, DType, DriverError, NumericColumn, Segment, Sink, SinkOptions, SinkReport, Source};
 
 /// The gap between two output episodes on the time axis.
 pub const EPISODE_GAP_NS: u64 = 1_000_000_000;
@@ -235,7 +234,9 @@ struct Channel {
 pub struct ExportSink {
     target: PathBuf,
     writer: Option<mcap::Writer<BufWriter<File>>>,
-    features: BTreeMap<String, FeatureKind>,
+    /// What the source's features are (the shared write plan): a numeric feature the source
+    /// calls a camera is sent as images.
+    plan: WritePlan,
     schemas: BTreeMap<&'static str, u16>,
     channels: BTreeMap<String, Channel>,
     next_start_ns: u64,
@@ -256,7 +257,6 @@ impl ExportSink {
             .create(BufWriter::with_capacity(1 << 20, file))
             .map_err(|e| DriverError::new(path, format!("cannot start writing MCAP: {e}")))?;
         let info = source.info();
-        let features = info.features.iter().map(|f| (f.key.clone(), f.kind)).collect();
         let mut dataset = BTreeMap::new();
         dataset.insert("name".to_string(), info.name.clone());
         dataset.insert("format".to_string(), info.format.clone());
@@ -270,7 +270,7 @@ impl ExportSink {
         Ok(ExportSink {
             target: path.to_path_buf(),
             writer: Some(writer),
-            features,
+            plan: WritePlan::new(info, options),
             schemas: BTreeMap::new(),
             channels: BTreeMap::new(),
             next_start_ns: 0,
@@ -284,8 +284,8 @@ impl ExportSink {
         match column {
             Column::EncodedImages { .. } | Column::VideoFrames { .. } => Kind::Image,
             Column::Text(_) => Kind::Text,
-            Column::Numeric(_) => match self.features.get(key) {
-                Some(FeatureKind::RawImage | FeatureKind::EncodedImage | FeatureKind::Video) => Kind::Image,
+            Column::Numeric(_) => match self.plan.features.iter().find(|f| f.source_key == key) {
+                Some(feature) if feature.is_camera() => Kind::Image,
                 _ => Kind::Joints,
             },
         }

@@ -19,9 +19,9 @@ pub mod ros2msg;
 use std::any::Any;
 use std::path::{Path, PathBuf};
 
-use scizor_episode::{FeatureRoles, 
+use scizor_episode::{
     ActionConvention, ActionInfo, DatasetInfo, Driver, DriverError, Episode, EpisodeEntry, EpisodeScores, FeatureKind,
-    OpenOptions, Probe, Provenance, Segment, Sink, SinkOptions, SinkReport, Source, Violation,
+    FeatureRoles, OpenOptions, Probe, Provenance, Segment, Sink, SinkOptions, SinkReport, Source, Violation,
 };
 
 use episodes::MappedRecording;

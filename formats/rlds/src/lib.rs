@@ -18,10 +18,10 @@ use std::path::Path;
 
 use scizor_episode::{Driver, DriverError, OpenOptions, Probe, Sink, SinkOptions, Source, Violation};
 
+pub use options::RldsWriteOptions;
 pub use sink::{
     rlds_step_name, RldsSink, DEFAULT_SHARD_BYTES, IS_SAMPLE, RUN_SETTINGS_FILE, SOURCE_END, SOURCE_ID, SOURCE_START,
 };
-pub use options::RldsWriteOptions;
 pub use source::{resolve_version_dir, EpisodeLocation, RldsSource, DATASET_INFO_FILE, FEATURES_FILE, UNIFIED_ACTION};
 
 pub struct RldsDriver;

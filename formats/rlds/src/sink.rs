@@ -167,11 +167,8 @@ impl RldsSink {
         };
         let unchanged_set =
             rlds.is_some_and(|s| s.skipped().is_empty()) && options.keep_episode_keys && own.name.is_none();
-        let layout = if unchanged_set {
-            Layout::Mirror
-        } else {
-            Layout::BySize(own.shard_size.unwrap_or(DEFAULT_SHARD_BYTES))
-        };
+        let layout =
+            if unchanged_set { Layout::Mirror } else { Layout::BySize(own.shard_size.unwrap_or(DEFAULT_SHARD_BYTES)) };
         let mut splits: Vec<SplitOut> =
             templates.into_iter().map(|(name, template)| SplitOut { name, template, shards: Vec::new() }).collect();
         if let (Layout::Mirror, Some(src)) = (&layout, rlds) {
@@ -418,7 +415,8 @@ fn foreign_features(
 ) -> Result<(FeatureTree, Vec<ForeignFeature>, WritePlan), DriverError> {
     let info = source.info();
     let plan = WritePlan::new(info, options);
-    let named = plan.named(&rlds_name).map_err(|e| DriverError::new(&info.path, e.to_string()).key(e.second.clone()))?;
+    let named =
+        plan.named(&rlds_name).map_err(|e| DriverError::new(&info.path, e.to_string()).key(e.second.clone()))?;
     let mut foreign = Vec::new();
     let mut steps = Map::new();
     for (planned, name) in named {

@@ -8,9 +8,10 @@ use std::sync::Arc;
 
 use bytes::Bytes;
 use prost::Message;
-use scizor_episode::{FeatureRoles, 
+use scizor_episode::{
     ActionConvention, ActionInfo, AttrValue, Column, DType, DatasetInfo, DriverError, Episode, EpisodeEntry,
-    EpisodeScores, FeatureInfo, FeatureKind, NumericColumn, OpenOptions, Provenance, SkippedEpisode, Source,
+    EpisodeScores, FeatureInfo, FeatureKind, FeatureRoles, NumericColumn, OpenOptions, Provenance, SkippedEpisode,
+    Source,
 };
 
 use crate::dataset_info::{is_valid_version, shard_file_name, DatasetInfoFile};

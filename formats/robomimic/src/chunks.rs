@@ -507,7 +507,7 @@ mod engine_tests {
         src.write_raw(&values).unwrap();
         for (start, end) in [(4usize, 24usize), (5, 23), (29, 30), (0, 30), (2, 3)] {
             let name = format!("cut_{start}_{end}");
-            crate::h5::copy_rows(&src, &file, &name, start, end).unwrap();
+            crate::rows::copy_rows(&src, &file, &name, start, end).unwrap();
             let out = file.dataset(&name).unwrap();
             let got: Vec<f32> = out.read_raw().unwrap();
             assert_eq!(got, values[start * 5..end * 5].to_vec(), "{name}");

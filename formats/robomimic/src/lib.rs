@@ -8,6 +8,7 @@ mod chunks;
 mod h5;
 mod layout;
 mod neutral;
+mod rows;
 mod sink;
 mod source;
 mod validate;
@@ -18,7 +19,7 @@ use std::path::Path;
 use scizor_episode::{Driver, DriverError, Probe, Sink, SinkOptions, Source, Violation};
 
 pub use layout::{demo_number, PER_CHUNK_NAMES, PER_EPISODE_NAMES, REMOVAL_REASON, SAMPLE_MASK};
-pub use neutral::{robomimic_key, NeutralSink};
+pub use neutral::{robomimic_key, robomimic_name, NeutralSink};
 pub use sink::RobomimicSink;
 pub use source::RobomimicSource;
 

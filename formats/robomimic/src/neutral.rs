@@ -6,9 +6,10 @@
 //!
 //! What the output holds, and why:
 //!
-//! * **Names.** Neutral column keys are the source's own names; [`robomimic_key`] maps them
-//!   onto robomimic's (`observation/<x>` → `obs/<x>`, `action` → `actions`, ...). A slash makes a
-//!   group. Two keys landing on one name, or a dataset where another key needs a group, is an
+//! * **Names.** Neutral column keys are the source's own names; the shared write plan
+//!   (`scizor_episode::write_plan`) reads each for its role and [`robomimic_name`] names the
+//!   role in robomimic's words (`observation/<x>` → `obs/<x>`, `action` → `actions`, ...). A
+//!   slash makes a group. Two keys landing on one name, or a dataset where another key needs a group, is an
 //!   error naming both keys rather than a silent overwrite.
 //! * **Numbers** become `[T, ...step_shape]` datasets in the column's dtype; bool is stored as
 //!   uint8 (robomimic reads numbers, and h5py's bool enum is awkward elsewhere), float16 is
@@ -23,7 +24,8 @@
 //! * **Text per step** is written as a 1-D dataset of variable-length UTF-8 strings, so
 //!   nothing is lost and `RobomimicSource` reads it back as text (robomimic's loaders only
 //!   read the keys they are configured with, so the extra dataset is harmless). When a
-//!   language column (a key whose last part contains `lang` or `instruction`) holds one string
+//!   language column (the write plan's: a text key whose last part contains `lang`,
+//!   `instruction` or is `task`) holds one string
 //!   for every written step, that string is also stored the way robomimic v0.5 / robocasa
 //!   datasets carry language: the demo attribute `ep_meta`, a JSON string `{"lang": ...}`.
 //!   An `ep_meta` the source episode already has is kept as it is; without any language,
@@ -55,8 +57,10 @@ use std::path::{Path, PathBuf};
 use hdf5::types::VarLenUnicode;
 use hdf5::{File, Group, H5Type};
 use rayon::prelude::*;
+use scizor_episode::write_plan::{name_all, plan_feature, PlannedFeature, Role, WritePlan};
 use scizor_episode::{
-    AttrValue, Column, DType, DriverError, Episode, NumericColumn, Segment, Sink, SinkOptions, SinkReport, Source,
+    AttrValue, Column, DType, DriverError, Episode, FeatureKind, NumericColumn, Segment, Sink, SinkOptions, SinkReport,
+    Source,
 };
 
 use crate::h5;
@@ -69,31 +73,36 @@ pub const GZIP_LEVEL: u8 = 4;
 pub const CHUNK_TARGET_BYTES: usize = 1 << 20;
 /// robomimic `EnvType.GYM_TYPE`: the generic, non-robosuite environment.
 pub const ENV_TYPE_NON_ROBOSUITE: i64 = 2;
-/// RLDS bookkeeping flags that are not written: robomimic has no such datasets, and both
-/// are derivable from the demo itself (`is_first` is step 0, `is_last` step `num_samples - 1`).
-pub const SKIPPED_KEYS: &[&str] = &["is_first", "is_last"];
-
-/// The robomimic name of a neutral column key, or None for a key that is not written.
+/// How robomimic names a planned feature of another format's episode (the roles are the
+/// shared write plan's, `scizor_episode::write_plan`):
 ///
-/// * `observation/<x>` → `obs/<x>`; `obs/<x>` stays; a bare `observation` tensor → `obs/observation`
-/// * `action` → `actions`, `reward` → `rewards`, `is_terminal` → `dones` (written as int64 0/1)
-/// * `is_first`, `is_last` → not written (see [`SKIPPED_KEYS`])
+/// * observations → `obs/<x>` (a bare `observation` tensor → `obs/observation`), next
+///   observations → `next_obs/<x>`
+/// * the action → `actions`, the reward → `rewards`, the terminal flag → `dones` (written as
+///   int64 0/1)
+/// * RLDS's `is_first` / `is_last` → not written: robomimic has no such datasets, and both are
+///   derivable from the demo itself (`is_first` is step 0, `is_last` step `num_samples - 1`)
 /// * anything else keeps its path under the demo (`discount`, `language_instruction`,
 ///   `action_dict/gripper`, `episode_metadata/file_path`), slashes making groups.
-pub fn robomimic_key(key: &str) -> Option<String> {
-    if SKIPPED_KEYS.contains(&key) {
-        return None;
-    }
-    Some(match key {
-        "action" => "actions".to_string(),
-        "reward" => "rewards".to_string(),
-        "is_terminal" => "dones".to_string(),
-        "observation" => "obs/observation".to_string(),
-        _ => match key.strip_prefix("observation/") {
-            Some(rest) => format!("obs/{rest}"),
-            None => key.to_string(),
-        },
+pub fn robomimic_name(feature: &PlannedFeature) -> Option<String> {
+    let joined = feature.path.join("/");
+    Some(match feature.role {
+        Role::Boundary => return None,
+        Role::Action => "actions".into(),
+        Role::Reward => "rewards".into(),
+        Role::Terminal => "dones".into(),
+        Role::Observation if joined.is_empty() => "obs/observation".into(),
+        Role::Observation => format!("obs/{joined}"),
+        Role::NextObservation => format!("next_obs/{joined}"),
+        // The key as it is: an unusable HDF5 path (`a//b`) is refused when the demo is planned.
+        Role::Language | Role::Other => feature.source_key.clone(),
     })
+}
+
+/// The robomimic name of a neutral column key, or None for a key that is not written (see
+/// [`robomimic_name`]).
+pub fn robomimic_key(key: &str) -> Option<String> {
+    robomimic_name(&plan_feature(key, FeatureKind::Numeric))
 }
 
 /// Writes a robomimic file from segments of any Source.
@@ -102,6 +111,8 @@ pub struct NeutralSink {
     file: File,
     data: Group,
     options: SinkOptions,
+    /// What the source's episodes become (roles, the language): the shared write plan.
+    plan: WritePlan,
     /// The source's path, for errors about its content when an episode names no file.
     source_path: PathBuf,
     /// Output demos keep the source episode keys (`keep_episode_keys` and every source key
@@ -125,6 +136,7 @@ impl NeutralSink {
             file,
             data,
             options: options.clone(),
+            plan: WritePlan::new(info, options),
             source_path: info.path.clone(),
             keep_names,
             demos: 0,
@@ -160,17 +172,17 @@ impl NeutralSink {
             return Err(at_source(&key, format!("has {len} steps but the episode has {}", episode.len)));
         }
 
-        // Plan every output name first, so collisions are reported before anything is written.
+        // Name every output first, so collisions are reported before anything is written.
+        let features: Vec<PlannedFeature> = (episode.steps.iter().map(|(k, c)| plan_feature(k, column_kind(c))))
+            .chain(episode.values.keys().map(|k| plan_feature(k, FeatureKind::Numeric)))
+            .collect();
+        let named = name_all(features.iter(), &robomimic_name).map_err(|e| at_source(&e.second, e.to_string()))?;
         let mut planned: BTreeMap<String, String> = BTreeMap::new();
-        let keys = episode.steps.keys().chain(episode.values.keys());
-        for key in keys {
-            let Some(out) = robomimic_key(key) else { continue };
+        for (feature, out) in named {
             if out.split('/').any(|c| c.is_empty() || c == "." || c == "..") {
-                return Err(at_source(key, format!("{out:?} is not a usable HDF5 path")));
+                return Err(at_source(&feature.source_key, format!("{out:?} is not a usable HDF5 path")));
             }
-            if let Some(other) = planned.insert(out.clone(), key.clone()) {
-                return Err(at_source(key, format!("both {other:?} and {key:?} would be written as {out}")));
-            }
+            planned.insert(out, feature.source_key.clone());
         }
         for (out, key) in &planned {
             let parts: Vec<&str> = out.split('/').collect();
@@ -191,10 +203,10 @@ impl NeutralSink {
             .map_err(|e| h5_error(&self.path, "creating the demo", e).episode(name.to_string()))?;
         let rows = end - start;
         for (key, column) in &episode.steps {
-            let Some(out) = robomimic_key(key) else { continue };
+            let Some(out) = planned.iter().find(|(_, k)| *k == key).map(|(o, _)| o.clone()) else { continue };
             let (parent, leaf) = open_parent(&demo, &out).map_err(|e| at_output(&out, "creating its group", &e))?;
             let written = match column {
-                Column::Numeric(c) if key == "is_terminal" => {
+                Column::Numeric(c) if out == "dones" && c.dtype != DType::I64 => {
                     let flags: Vec<u8> = c
                         .slice(start, end)
                         .to_f64()
@@ -246,7 +258,7 @@ impl NeutralSink {
         }
 
         for (key, value) in &episode.values {
-            let Some(out) = robomimic_key(key) else { continue };
+            let Some(out) = planned.iter().find(|(_, k)| *k == key).map(|(o, _)| o.clone()) else { continue };
             let elements = value.step_shape.iter().product::<usize>();
             let dims = if value.data.len() == elements * value.dtype.size() {
                 value.step_shape.clone()
@@ -275,8 +287,7 @@ impl NeutralSink {
             write_attribute(&demo, attr, value).map_err(|e| at_output(attr, "writing attribute", &e))?;
         }
         if !episode.attributes.contains_key("ep_meta") {
-            let lang = language(episode, start, end).or(self.options.language_instruction.as_deref());
-            if let Some(lang) = lang {
+            if let Some(lang) = self.plan.uniform_language(episode, start, end) {
                 let meta = serde_json::json!({ "lang": lang }).to_string();
                 h5::write_string_attr(&demo, "ep_meta", &meta)
                     .map_err(|e| at_output("ep_meta", "writing attribute", &e))?;
@@ -335,18 +346,15 @@ pub fn env_args(name: &str, fps: Option<f64>) -> String {
     serde_json::json!({ "env_name": name, "type": ENV_TYPE_NON_ROBOSUITE, "env_kwargs": kwargs }).to_string()
 }
 
-/// The one string a language column holds for every step of `[start, end)`, if any.
-fn language(episode: &Episode, start: usize, end: usize) -> Option<&str> {
-    episode.steps.iter().find_map(|(key, column)| {
-        let leaf = key.rsplit('/').next().unwrap_or(key).to_ascii_lowercase();
-        let Column::Text(text) = column else { return None };
-        if !(leaf.contains("lang") || leaf.contains("instruction")) {
-            return None;
-        }
-        let rows = text.get(start..end)?;
-        let first = rows.first()?;
-        (!first.is_empty() && rows.iter().all(|t| t == first)).then_some(first.as_str())
-    })
+/// The kind of feature a column holds, for planning keys an episode has but `info` does not
+/// list.
+fn column_kind(column: &Column) -> FeatureKind {
+    match column {
+        Column::Numeric(_) => FeatureKind::Numeric,
+        Column::EncodedImages { .. } => FeatureKind::EncodedImage,
+        Column::VideoFrames { .. } => FeatureKind::Video,
+        Column::Text(_) => FeatureKind::Text,
+    }
 }
 
 fn step_dims(rows: usize, step_shape: &[usize]) -> Vec<usize> {

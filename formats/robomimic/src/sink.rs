@@ -126,7 +126,7 @@ impl RobomimicSink {
             }
             if !targets.is_empty() {
                 let writer = self.writer.as_ref().expect("the writer lives until finish");
-                h5::copy_row_ranges(&m.dataset, &targets, writer).map_err(|e| located(&e))?;
+                crate::rows::copy_row_ranges(&m.dataset, &targets, writer).map_err(|e| located(&e))?;
             }
         }
         for (segment, out, name) in segments {

@@ -6,10 +6,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use hdf5::{File, Group};
-use scizor_episode::driver::ChunkSimilarity;
-use scizor_episode::{FeatureRoles, 
+use scizor_episode::ChunkSimilarity;
+use scizor_episode::{
     ActionConvention, ActionInfo, AttrValue, Column, DatasetInfo, DriverError, Episode, EpisodeEntry, EpisodeScores,
-    FeatureInfo, FeatureKind, NumericColumn, Provenance, Source,
+    FeatureInfo, FeatureKind, FeatureRoles, NumericColumn, Provenance, Source,
 };
 
 use crate::h5;

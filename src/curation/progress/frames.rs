@@ -97,9 +97,8 @@ pub fn map_camera_frames<T: Send>(
         Column::EncodedImages { frames, .. } => picked
             .par_iter()
             .map(|&f| {
-                let image = image::load_from_memory(&frames[f])
-                    .map_err(|e| format!("cannot decode image {f}: {e}"))?
-                    .to_rgb8();
+                let image =
+                    image::load_from_memory(&frames[f]).map_err(|e| format!("cannot decode image {f}: {e}"))?.to_rgb8();
                 let (w, h) = image.dimensions();
                 each(image.as_raw(), [h as usize, w as usize, 3])
             })
@@ -142,20 +141,15 @@ pub fn map_camera_frames<T: Send>(
 
 /// Every camera feature of the dataset (raw or encoded frames), in `info` order.
 pub fn cameras(source: &dyn Source) -> Vec<&str> {
-    source
-        .info()
-        .features
-        .iter()
-        .filter(|f| f.kind.is_camera())
-        .map(|f| f.key.as_str())
-        .collect()
+    source.info().features.iter().filter(|f| f.kind.is_camera()).map(|f| f.key.as_str()).collect()
 }
 
 /// The camera the model watches: the one the input's driver names (`DatasetInfo::roles`),
 /// else the first camera feature.
 pub fn default_camera(source: &dyn Source) -> Option<String> {
     let info = source.info();
-    let named = info.roles.camera.as_deref().filter(|k| info.features.iter().any(|f| f.key == *k && f.kind.is_camera()));
+    let named =
+        info.roles.camera.as_deref().filter(|k| info.features.iter().any(|f| f.key == *k && f.kind.is_camera()));
     named.or_else(|| cameras(source).first().copied()).map(str::to_string)
 }
 
