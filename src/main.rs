@@ -1,6 +1,7 @@
 fn main() -> std::process::ExitCode {
     // Die quietly on a closed pipe (`scizor-convert info x --json | head`), as Unix tools do,
     // instead of panicking on the failed write.
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts; no handler is involved.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }

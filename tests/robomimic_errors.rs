@@ -262,6 +262,7 @@ fn an_interrupted_prune_leaves_nothing_behind() {
     let temp = listing(out_dir.path());
     assert_eq!(temp.len(), 1, "the run should be writing a temporary file: {temp:?}");
     assert!(temp[0].starts_with(".out.hdf5.scizor-tmp-"), "{temp:?}");
+    // SAFETY: the pid is our own child's, not yet reaped.
     unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
     let status = child.wait().unwrap();
     assert!(!status.success(), "the run finished before the interrupt; make the input longer");

@@ -1,5 +1,6 @@
 //! Shared helpers of the end-to-end tests: the real binary, the real fixtures, the Python
 //! reference clients. A test that needs something missing says what and fails.
+// Each test binary compiles this module and uses only some of its helpers.
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};

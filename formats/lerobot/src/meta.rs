@@ -140,7 +140,7 @@ impl Info {
         })?;
         // Older v2.0 files store fps as a float; lerobot requires an integral rate > 0.
         let fps_value = raw.get("fps").and_then(Value::as_f64).ok_or_else(|| bad("fps", "missing or not a number"))?;
-        if !(fps_value > 0.0) || fps_value.fract() != 0.0 || fps_value > u32::MAX as f64 {
+        if !fps_value.is_finite() || fps_value <= 0.0 || fps_value.fract() != 0.0 || fps_value > u32::MAX as f64 {
             return Err(bad("fps", &format!("{fps_value} is not a positive whole number of frames per second")));
         }
         let features_json = raw.get("features").and_then(Value::as_object).ok_or_else(|| bad("features", "missing"))?;

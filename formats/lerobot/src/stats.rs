@@ -237,9 +237,9 @@ fn reduce_column<T: Real>(column: &[T], pairwise: bool) -> Reduced {
 fn finish<T: Real>(min: T, max: T, mean: T, mean_sq: T, count: usize, fill: impl FnOnce(&[T], &mut [u64])) -> Reduced {
     // lerobot folds the batch into its fresh running state, `m + (m - m) * 1`: an identity except
     // that -0.0 becomes 0.0 and an infinite mean NaN.
-    #[allow(clippy::eq_op)]
+    #[allow(clippy::eq_op)] // `m - m` on purpose: lerobot's arithmetic, reproduced bit for bit
     let mean = mean + (mean - mean) * T::ONE;
-    #[allow(clippy::eq_op)]
+    #[allow(clippy::eq_op)] // as above
     let mean_sq = mean_sq + (mean_sq - mean_sq) * T::ONE;
     let variance = mean_sq - mean * mean;
     let std = if variance.is_nan() || variance > T::ZERO { variance.sqrt() } else { T::ZERO };

@@ -140,7 +140,7 @@ pub fn validate(root: &Path) -> Result<Vec<Violation>, DriverError> {
             }
             if info.version == Version::V30 {
                 let span = &meta.videos[key];
-                if !(span.from_timestamp < span.to_timestamp) {
+                if span.from_timestamp.partial_cmp(&span.to_timestamp) != Some(std::cmp::Ordering::Less) {
                     out.push(violation(
                         e,
                         Some(key),

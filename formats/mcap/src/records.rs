@@ -1429,6 +1429,8 @@ enum CursorInner<'a> {
 
 impl MessageCursor<'_> {
     /// The next message; its data borrows from the cursor until the next call.
+    // Not `Iterator::next`: the item borrows from the cursor (a lending iterator), which the
+    // Iterator trait cannot express.
     #[allow(clippy::should_implement_trait)]
     pub fn next(&mut self) -> Option<Result<MessageView<'_>, McapError>> {
         match &mut self.inner {

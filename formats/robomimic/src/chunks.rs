@@ -197,6 +197,7 @@ impl ChunkWriter {
                 let result = batch.and_then(|batch| {
                     hdf5::sync::sync(|| {
                         for (off, bytes, mask) in &batch.chunks {
+                            // SAFETY: the dataset id is held open by the batch; `off` has the dataset's rank and `bytes` is one whole encoded chunk, which H5Dwrite_chunk stores as given; under hdf5::sync.
                             let status = unsafe {
                                 H5Dwrite_chunk(
                                     batch.dataset.0,
@@ -369,6 +370,7 @@ pub fn copy_ranges_direct(src: &Dataset, targets: &[Target], writer: &ChunkWrite
     if stages.is_empty() {
         return Ok(false);
     }
+    // SAFETY: a size query on the datatype id the row slice keeps alive.
     let elem = unsafe { H5Tget_size(first.slice.dtype.0) };
     let grid = trailing_grid(&first.slice.dims, src_chunk);
     let row_bytes = src_chunk[1..].iter().product::<hsize_t>() as usize * elem;
@@ -385,6 +387,7 @@ pub fn copy_ranges_direct(src: &Dataset, targets: &[Target], writer: &ChunkWrite
                 let off = offset((r * c0) as hsize_t, rest);
                 let (mut mask, mut addr, mut size) = (0u32, 0 as haddr_t, 0 as hsize_t);
                 let status =
+                    // SAFETY: src is an open dataset, `off` has its rank, and the three out-pointers are live locals; under hdf5::sync.
                     unsafe { H5Dget_chunk_info_by_coord(src.id(), off.as_ptr(), &mut mask, &mut addr, &mut size) };
                 if status < 0 || addr == HADDR_UNDEF {
                     return false;
@@ -431,6 +434,7 @@ pub fn copy_ranges_direct(src: &Dataset, targets: &[Target], writer: &ChunkWrite
                     let mut buf = vec![0u8; stored[&(r, g)] as usize];
                     let mut mask = 0u32;
                     let off = offset((r * c0) as hsize_t, rest);
+                    // SAFETY: the buffer has the stored chunk's size as H5Dget_chunk_info_by_coord reported it, `off` has the dataset's rank; under hdf5::sync.
                     let status = unsafe {
                         H5Dread_chunk(src.id(), H5P_DEFAULT, off.as_ptr(), &mut mask, buf.as_mut_ptr() as *mut c_void)
                     };
@@ -489,6 +493,7 @@ mod engine_tests {
     use super::*;
 
     fn stored_chunk(ds: &Dataset, off: &[hsize_t]) -> Vec<u8> {
+        // SAFETY: as in copy_ranges_direct: the buffer is sized from the chunk info, `off` has the dataset's rank.
         hdf5::sync::sync(|| unsafe {
             let (mut mask, mut addr, mut size) = (0u32, 0 as haddr_t, 0 as hsize_t);
             assert!(H5Dget_chunk_info_by_coord(ds.id(), off.as_ptr(), &mut mask, &mut addr, &mut size) >= 0);

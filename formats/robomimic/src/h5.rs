@@ -31,6 +31,7 @@ pub struct OwnedId(pub hid_t);
 impl Drop for OwnedId {
     fn drop(&mut self) {
         if self.0 > 0 {
+            // SAFETY: the id is one this OwnedId owns (positive, not yet released); the call is made under hdf5::sync, as libhdf5 is not thread-safe.
             hdf5::sync::sync(|| unsafe {
                 H5Idec_ref(self.0);
             });
@@ -75,6 +76,7 @@ fn cstring(name: &str) -> RawResult<CString> {
 /// True when values of this type hold pointers to heap data (variable-length strings or
 /// sequences, possibly inside compounds or arrays) that HDF5 must free after a read.
 fn has_variable_data(type_id: hid_t) -> bool {
+    // SAFETY: type queries on a datatype id the caller keeps alive; member and super types are released by OwnedId.
     unsafe {
         match H5Tget_class(type_id) {
             H5T_class_t::H5T_VLEN => true,
@@ -94,6 +96,7 @@ fn has_variable_data(type_id: hid_t) -> bool {
 
 /// Dimensions of a dataspace; empty for a scalar, None for a null (empty) dataspace.
 fn space_dims(space: hid_t) -> RawResult<Option<(Vec<hsize_t>, Vec<hsize_t>)>> {
+    // SAFETY: dataspace queries on an id the caller keeps alive; `dims` and `max` are sized from the rank HDF5 reports.
     unsafe {
         match H5Sget_simple_extent_type(space) {
             H5S_class_t::H5S_NULL => return Ok(None),
@@ -130,6 +133,7 @@ pub fn copy_attributes(src: &Location, dst: &Location, skip: &[&str]) -> RawResu
 
 fn copy_attribute(src: hid_t, dst: hid_t, name: &str) -> RawResult<()> {
     let cname = cstring(name)?;
+    // SAFETY: every id comes from HDF5 here and is released by OwnedId; the buffer is sized from the attribute's dataspace and stored type, and variable-length data is reclaimed with the same type and space.
     hdf5::sync::sync(|| unsafe {
         let what = format!("copy attribute {name}");
         let attr = check_id(H5Aopen(src, cname.as_ptr(), H5P_DEFAULT), &what)?;
@@ -197,6 +201,7 @@ pub(crate) fn create_row_slice(
     let cname = cstring(name)?;
     let rows = end - start;
     let what = format!("create {name}");
+    // SAFETY: ids come from HDF5 (checked, released by OwnedId); the creation property list is a copy of the source's; dims and chunk arrays have the dataspace's rank.
     hdf5::sync::sync(|| unsafe {
         let dtype = check_id(H5Dget_type(src.id()), &what)?;
         let space = check_id(H5Dget_space(src.id()), &what)?;
@@ -244,6 +249,7 @@ pub(crate) fn create_row_slice(
 /// SPACEPAD, or variable-length), as robomimic masks come in both.
 pub fn read_string_array(ds: &Dataset) -> RawResult<Vec<String>> {
     let what = "read a string dataset";
+    // SAFETY: ids come from HDF5 (checked, released by OwnedId); the read buffer is sized from the dataspace and the type size, variable-length strings are read as pointers and reclaimed.
     hdf5::sync::sync(|| unsafe {
         let dtype = check_id(H5Dget_type(ds.id()), what)?;
         if H5Tget_class(dtype.0) != H5T_class_t::H5T_STRING {
@@ -303,6 +309,7 @@ pub fn write_fixed_string_array(parent: &Location, name: &str, values: &[String]
         slot[..v.len()].copy_from_slice(v.as_bytes());
     }
     let what = format!("write string dataset {name}");
+    // SAFETY: the buffer holds values.len() * width bytes, exactly the fixed-length string type and dataspace created here; ids are checked and released by OwnedId.
     hdf5::sync::sync(|| unsafe {
         let dtype = check_id(H5Tcopy(*hdf5::globals::H5T_C_S1), &what)?;
         check(H5Tset_size(dtype.0, width), &what)?;
@@ -325,6 +332,7 @@ pub fn write_fixed_string_array(parent: &Location, name: &str, values: &[String]
 pub fn read_string_attr(loc: &Location, name: &str) -> RawResult<String> {
     let cname = cstring(name)?;
     let what = format!("read attribute {name}");
+    // SAFETY: ids come from HDF5 (checked, released by OwnedId); the buffer is sized from the attribute's type and dataspace, variable-length data reclaimed.
     hdf5::sync::sync(|| unsafe {
         let attr = check_id(H5Aopen(loc.id(), cname.as_ptr(), H5P_DEFAULT), &what)?;
         let dtype = check_id(H5Aget_type(attr.0), &what)?;
@@ -419,6 +427,8 @@ pub fn neutral_dtype(ds: &Dataset) -> Option<scizor_episode::DType> {
         T::Unsigned(IntSize::U2) => Some(DType::U16),
         T::Unsigned(IntSize::U4) => Some(DType::U32),
         T::Unsigned(IntSize::U8) => Some(DType::U64),
+        // hdf5-metno's FloatSize has a U2 variant only with its `f16` feature, which this build
+        // leaves off; with it on, the `_` arm below would be reachable again.
         #[allow(unreachable_patterns)]
         T::Float(FloatSize::U4) => Some(DType::F32),
         T::Float(FloatSize::U8) => Some(DType::F64),

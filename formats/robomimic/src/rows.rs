@@ -57,7 +57,9 @@ pub fn copy_row_ranges(
     for (slice, (_, name, _, _)) in slices.iter().zip(targets) {
         // A second reference for the high-level type, which releases it when dropped.
         let id = slice.out.0;
+        // SAFETY: the id is the live dataset the row slice owns; the extra reference is the one `from_id` takes over.
         hdf5::sync::sync(|| unsafe { hdf5_sys::h5i::H5Iinc_ref(id) });
+        // SAFETY: the id is a valid dataset id with the reference taken just above, which the Dataset releases.
         let out: Dataset = unsafe { hdf5::from_id(id) }.map_err(|e| RawError(format!("{name}: {e}")))?;
         copy_attributes(src, &out, &[])?;
     }
@@ -74,6 +76,7 @@ fn copy_rows_through_hdf5(src: &Dataset, slice: &RowSlice, name: &str, start: us
         let c0 = chunk[0].max(1) as usize;
         block_rows = (block_rows / c0).max(1) * c0;
     }
+    // SAFETY: the buffer holds n rows of step_bytes each, the memory space describes exactly those n rows, both selections have the dataset's rank; variable-length data is reclaimed with the same type and space; under hdf5::sync.
     hdf5::sync::sync(|| unsafe {
         let mut buf: Vec<u8> = Vec::new();
         let mut done = 0usize;
