@@ -20,22 +20,6 @@ fn scores_for(input: &Path, extra: &[&str], dir: &Path, seed: u32) -> PathBuf {
     table
 }
 
-/// The decision's numbers as `prune --json` and `report --json` both print them.
-const SHARED: [&str; 12] = [
-    "transitions_in",
-    "transitions_kept",
-    "removed_suboptimal",
-    "removed_duplicate",
-    "removed_both",
-    "removed_by_keep_mask",
-    "context_frames",
-    "frames_written",
-    "episodes_in",
-    "episodes_out",
-    "subop_threshold",
-    "dedup_threshold",
-];
-
 /// Prunes and reports `input` at the same settings and checks that every shared number agrees
 /// and that something was removed (so agreement is not 0 == 0).
 fn assert_prune_and_report_agree(input: &Path, output_name: &str, extra: &[&str]) {
@@ -52,7 +36,7 @@ fn assert_prune_and_report_agree(input: &Path, output_name: &str, extra: &[&str]
     report.extend_from_slice(&settings);
     report.extend_from_slice(extra);
     let reported = cli(&report).ok().json();
-    for key in SHARED {
+    for key in common::DECISION_COUNTS.iter().chain(&["subop_threshold", "dedup_threshold"]) {
         assert_eq!(pruned[key], reported[key], "{}: {key} differs between prune and report", input.display());
     }
     let removed = pruned["transitions_in"].as_u64().unwrap() - pruned["transitions_kept"].as_u64().unwrap();

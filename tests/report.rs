@@ -17,18 +17,7 @@ const SMALL: &str = "robomimic_small.hdf5";
 const SIDECAR: &str = "robomimic_small_scores.parquet";
 
 /// The counts of the deletion table, named as `prune --json` names them.
-const TABLE_KEYS: [&str; 10] = [
-    "transitions_in",
-    "transitions_kept",
-    "removed_suboptimal",
-    "removed_duplicate",
-    "removed_both",
-    "removed_by_keep_mask",
-    "context_frames",
-    "frames_written",
-    "episodes_in",
-    "episodes_out",
-];
+const TABLE_KEYS: [&str; 10] = common::DECISION_COUNTS;
 
 /// Debian's chromium (or SCIZOR_CHROMIUM). Missing is a failure, not a skip.
 fn chromium() -> PathBuf {

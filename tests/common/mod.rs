@@ -6,6 +6,21 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+/// The counts of a curation decision as `prune --json` names them (and `report --json` and the
+/// report's deletion table repeat them).
+pub const DECISION_COUNTS: [&str; 10] = [
+    "transitions_in",
+    "transitions_kept",
+    "removed_suboptimal",
+    "removed_duplicate",
+    "removed_both",
+    "removed_by_keep_mask",
+    "context_frames",
+    "frames_written",
+    "episodes_in",
+    "episodes_out",
+];
+
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }

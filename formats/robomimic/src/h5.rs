@@ -466,13 +466,14 @@ pub fn read_numeric(ds: &Dataset) -> RawResult<(scizor_episode::DType, Vec<u8>)>
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     //! On the real h5py-made files of ../shared/fixtures/hdf5/jhdf: every string kind robomimic
     //! masks and attributes come in, and gzip / LZF chunked datasets with odd chunk shapes.
     use super::*;
     use std::path::PathBuf;
 
-    fn fixture(name: &str) -> PathBuf {
+    /// A file of ../shared/fixtures/hdf5/jhdf (the unit tests of `rows` read them too).
+    pub(crate) fn fixture(name: &str) -> PathBuf {
         let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures/hdf5/jhdf").join(name);
         assert!(path.exists(), "fixture {} not found (../shared/fixtures beside the project)", path.display());
         path

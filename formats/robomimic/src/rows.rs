@@ -135,13 +135,7 @@ mod tests {
     //! On the real h5py-made files of ../shared/fixtures/hdf5/jhdf: gzip / LZF chunked datasets
     //! with odd chunk shapes.
     use super::*;
-    use std::path::PathBuf;
-
-    fn fixture(name: &str) -> PathBuf {
-        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures/hdf5/jhdf").join(name);
-        assert!(path.exists(), "fixture {} not found (../shared/fixtures beside the project)", path.display());
-        path
-    }
+    use crate::h5::tests::fixture;
 
     #[test]
     fn copies_row_ranges_of_gzip_and_lzf_chunked_datasets_exactly() {
