@@ -7,6 +7,7 @@
 
 pub mod cli;
 pub mod curation;
+pub mod error;
 /// Lives in the episode crate so drivers can form the 7-DoF action too (MCAP from poses).
 pub use scizor_episode::normalize;
 pub mod output;

@@ -7,6 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, Once};
 
+use crate::error::Error;
 use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
 
 /// The marker between a target's name and the writing process's id in a temporary output's
@@ -86,18 +87,6 @@ fn remove_stale_temps(dir: &Path, name: &str) {
     }
 }
 
-#[derive(Debug, thiserror::Error)]
-pub enum OutputError {
-    #[error("{0}: the output is the input; write to another path")]
-    IsInput(String),
-    #[error("{0}: already exists; pass --force to replace it")]
-    Exists(String),
-    #[error("{0}: the output's folder does not exist")]
-    NoParent(String),
-    #[error("{path}: {message}")]
-    Io { path: String, message: String },
-}
-
 /// An output being written under a temporary name; removed on drop unless committed.
 #[derive(Debug)]
 pub struct PendingOutput {
@@ -115,13 +104,13 @@ fn same_file(a: &Path, b: &Path) -> bool {
 
 impl PendingOutput {
     /// Checks the target against the inputs and reserves a temporary name beside it.
-    pub fn prepare(target: &Path, inputs: &[&Path], force: bool) -> Result<Self, OutputError> {
+    pub fn prepare(target: &Path, inputs: &[&Path], force: bool) -> Result<Self, Error> {
         let shown = target.display().to_string();
         if inputs.iter().any(|i| same_file(i, target)) {
-            return Err(OutputError::IsInput(shown));
+            return Err(Error::IsInput(shown));
         }
         if target.exists() && !force {
-            return Err(OutputError::Exists(shown));
+            return Err(Error::Exists(shown));
         }
         let parent = match target.parent() {
             Some(p) if p.as_os_str().is_empty() => Path::new("."),
@@ -129,7 +118,7 @@ impl PendingOutput {
             None => Path::new("."),
         };
         if !parent.is_dir() {
-            return Err(OutputError::NoParent(shown));
+            return Err(Error::NoParent(shown));
         }
         let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "output".into());
         remove_stale_temps(parent, &name);
@@ -149,7 +138,7 @@ impl PendingOutput {
     }
 
     /// Moves the finished output into place.
-    pub fn commit(mut self) -> Result<PathBuf, OutputError> {
+    pub fn commit(mut self) -> Result<PathBuf, Error> {
         if self.target.is_dir() {
             std::fs::remove_dir_all(&self.target).map_err(|e| self.io_error(e))?;
         }
@@ -159,8 +148,8 @@ impl PendingOutput {
         Ok(self.target.clone())
     }
 
-    fn io_error(&self, e: std::io::Error) -> OutputError {
-        OutputError::Io {
+    fn io_error(&self, e: std::io::Error) -> Error {
+        Error::Io {
             path: self.target.display().to_string(),
             message: format!("cannot move the output into place: {e}"),
         }
@@ -204,10 +193,10 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let input = dir.path().join("in.hdf5");
         std::fs::write(&input, b"x").unwrap();
-        assert!(matches!(PendingOutput::prepare(&input, &[&input], true), Err(OutputError::IsInput(_))));
+        assert!(matches!(PendingOutput::prepare(&input, &[&input], true), Err(Error::IsInput(_))));
         let other = dir.path().join("out.hdf5");
         std::fs::write(&other, b"y").unwrap();
-        assert!(matches!(PendingOutput::prepare(&other, &[&input], false), Err(OutputError::Exists(_))));
+        assert!(matches!(PendingOutput::prepare(&other, &[&input], false), Err(Error::Exists(_))));
         assert!(PendingOutput::prepare(&other, &[&input], true).is_ok());
     }
 

@@ -4,16 +4,9 @@ use std::path::{Path, PathBuf};
 
 use scizor_episode::{Driver, DriverError, Segment, SinkOptions, SinkReport, Source};
 
-use crate::output::{size_on_disk, OutputError, PendingOutput};
+use crate::error::Error;
+use crate::output::{size_on_disk, PendingOutput};
 use crate::progress;
-
-#[derive(Debug, thiserror::Error)]
-pub enum PipelineError {
-    #[error(transparent)]
-    Driver(#[from] DriverError),
-    #[error(transparent)]
-    Output(#[from] OutputError),
-}
 
 /// What a write produced.
 #[derive(Debug)]
@@ -44,7 +37,7 @@ pub fn write_plan(
     options: &SinkOptions,
     plan: &[Vec<Segment>],
     dest: &Destination,
-) -> Result<Written, PipelineError> {
+) -> Result<Written, Error> {
     let (target, force, quiet, verb) = (dest.target, dest.force, dest.quiet, dest.verb);
     let pending = PendingOutput::prepare(target, &[source.info().path.as_path()], force)?;
     let shown = |mut e: DriverError| {

@@ -5,6 +5,7 @@
 use std::any::Any;
 use std::path::Path;
 
+use crate::error::Error;
 use scizor_episode::{Driver, FormatOptions, Probe};
 use scizor_lerobot::{LeRobotDriver, LeRobotWriteOptions};
 use scizor_mcap::{McapDriver, McapOpenOptions};
@@ -74,42 +75,24 @@ pub fn names() -> Vec<&'static str> {
     drivers().map(|d| d.name()).collect()
 }
 
-#[derive(Debug, thiserror::Error)]
-pub enum RegistryError {
-    #[error("unknown format {0:?}; known formats: {1}")]
-    UnknownFormat(String, String),
-    #[error("{0}: no such file or directory")]
-    Missing(String),
-    #[error("{0}: not a format scizor-convert reads (known formats: {1}); name one with --from")]
-    Unrecognised(String, String),
-    #[error("{0}: cannot tell the output format from the name; name one with --to ({1})")]
-    UnknownOutput(String, String),
-}
-
-pub fn by_name(name: &str) -> Result<&'static dyn Driver, RegistryError> {
-    drivers()
-        .find(|d| d.name() == name)
-        .ok_or_else(|| RegistryError::UnknownFormat(name.to_string(), names().join(", ")))
+pub fn by_name(name: &str) -> Result<&'static dyn Driver, Error> {
+    drivers().find(|d| d.name() == name).ok_or_else(|| Error::UnknownFormat(name.to_string(), names().join(", ")))
 }
 
 /// The driver for an existing input: `--from` if given, else the best probe.
-pub fn for_input(path: &Path, from: Option<&str>) -> Result<&'static dyn Driver, RegistryError> {
+pub fn for_input(path: &Path, from: Option<&str>) -> Result<&'static dyn Driver, Error> {
     if let Some(name) = from {
         return by_name(name);
     }
     if !path.exists() {
-        return Err(RegistryError::Missing(path.display().to_string()));
+        return Err(Error::Missing(path.display().to_string()));
     }
-    best(path, Probe::Yes).ok_or_else(|| RegistryError::Unrecognised(path.display().to_string(), names().join(", ")))
+    best(path, Probe::Yes).ok_or_else(|| Error::Unrecognised(path.display().to_string(), names().join(", ")))
 }
 
 /// The driver for an output: `--to` if given, else what the name suggests, else the
 /// input's own format.
-pub fn for_output(
-    path: &Path,
-    to: Option<&str>,
-    input: &'static dyn Driver,
-) -> Result<&'static dyn Driver, RegistryError> {
+pub fn for_output(path: &Path, to: Option<&str>, input: &'static dyn Driver) -> Result<&'static dyn Driver, Error> {
     if let Some(name) = to {
         return by_name(name);
     }

@@ -5,15 +5,7 @@
 
 use rayon::prelude::*;
 
-#[derive(Debug, thiserror::Error, PartialEq)]
-pub enum DedupError {
-    #[error("modality weights must sum to 1, got {0}")]
-    Weights(f64),
-    #[error("modality {modality} has {found} chunks, expected {expected}")]
-    ChunkCount { modality: usize, found: usize, expected: usize },
-    #[error("modality {modality}: chunk {chunk} has {found} values, expected {expected}")]
-    Width { modality: usize, chunk: usize, found: usize, expected: usize },
-}
+use crate::error::Error;
 
 /// SplitMix64: a tiny, well-mixed, seedable generator, so clustering is reproducible from the
 /// seed alone on every platform.
@@ -44,21 +36,21 @@ impl SplitMix64 {
 
 /// The joint feature of every chunk: per modality, x + 1e-6, scaled to unit length, times
 /// sqrt(weight), then concatenated, so z_a . z_b = sum_m w_m cos_m(a, b) and |z| = 1.
-pub fn joint_features(modalities: &[(&[Vec<f32>], f64)]) -> Result<Vec<Vec<f32>>, DedupError> {
+pub fn joint_features(modalities: &[(&[Vec<f32>], f64)]) -> Result<Vec<Vec<f32>>, Error> {
     let total: f64 = modalities.iter().map(|(_, w)| w).sum();
     if (total - 1.0).abs() > 1e-9 {
-        return Err(DedupError::Weights(total));
+        return Err(Error::Weights(total));
     }
     let chunks = modalities.first().map(|(m, _)| m.len()).unwrap_or(0);
     let mut out = vec![Vec::new(); chunks];
     for (modality, (values, weight)) in modalities.iter().enumerate() {
         if values.len() != chunks {
-            return Err(DedupError::ChunkCount { modality, found: values.len(), expected: chunks });
+            return Err(Error::ChunkCount { modality, found: values.len(), expected: chunks });
         }
         let width = values.first().map(Vec::len).unwrap_or(0);
         for (chunk, x) in values.iter().enumerate() {
             if x.len() != width {
-                return Err(DedupError::Width { modality, chunk, found: x.len(), expected: width });
+                return Err(Error::Width { modality, chunk, found: x.len(), expected: width });
             }
             let shifted: Vec<f64> = x.iter().map(|v| *v as f64 + 1e-6).collect();
             let norm = shifted.iter().map(|v| v * v).sum::<f64>().sqrt().max(f64::MIN_POSITIVE);
@@ -830,7 +822,10 @@ mod tests {
         assert!((norm - 1.0).abs() < 1e-6);
         // Images orthogonal (cos ~ 0), actions identical (cos 1): 0.8 * 0 + 0.2 * 1.
         assert!((dot(&z[0], &z[1]) - 0.2).abs() < 1e-5, "{}", dot(&z[0], &z[1]));
-        assert_eq!(joint_features(&[(&images, 0.7), (&actions, 0.2)]), Err(DedupError::Weights(0.8999999999999999)));
+        let Err(Error::Weights(sum)) = joint_features(&[(&images, 0.7), (&actions, 0.2)]) else {
+            panic!("weights that do not sum to 1 must be refused")
+        };
+        assert_eq!(sum, 0.8999999999999999);
     }
 
     #[test]

@@ -14,21 +14,20 @@ use std::fs::File;
 use std::path::Path;
 use std::sync::Arc;
 
+use crate::error::Error;
 use arrow::array::{Array, Float64Array, Int64Array, ListArray, RecordBatch, StringArray};
 use arrow::datatypes::{DataType, Field};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use scizor_episode::Source;
 
-use super::scores::ScoreError;
-
-fn table_error(file: &Path, message: impl Into<String>) -> ScoreError {
-    ScoreError::Table { file: file.display().to_string(), message: message.into() }
+fn table_error(file: &Path, message: impl Into<String>) -> Error {
+    Error::Table { file: file.display().to_string(), message: message.into() }
 }
 
 /// Rows of a (episode, position, vector) table, grouped by source episode index.
 type Rows = Vec<HashMap<usize, Vec<f64>>>;
 
-fn read_vectors(path: &Path, source: &dyn Source, position: &str, vector: &str) -> Result<Rows, ScoreError> {
+fn read_vectors(path: &Path, source: &dyn Source, position: &str, vector: &str) -> Result<Rows, Error> {
     let file = File::open(path).map_err(|e| table_error(path, format!("cannot open: {e}")))?;
     let reader = ParquetRecordBatchReaderBuilder::try_new(file)
         .map_err(|e| table_error(path, format!("not a Parquet file: {e}")))?
@@ -78,7 +77,7 @@ fn read_vectors(path: &Path, source: &dyn Source, position: &str, vector: &str) 
 
 /// Per episode, one probability vector per frame; an episode without rows gets none and is
 /// left unscored, one with rows must have every frame.
-pub fn read_probabilities(path: &Path, source: &dyn Source) -> Result<Vec<Option<Vec<Vec<f64>>>>, ScoreError> {
+pub fn read_probabilities(path: &Path, source: &dyn Source) -> Result<Vec<Option<Vec<Vec<f64>>>>, Error> {
     let rows = read_vectors(path, source, "frame", "probs")?;
     rows.into_iter()
         .enumerate()
@@ -111,16 +110,16 @@ pub fn read_embeddings(
     path: &Path,
     source: &dyn Source,
     chunk_steps: usize,
-) -> Result<Vec<HashMap<usize, Vec<f64>>>, ScoreError> {
+) -> Result<Vec<HashMap<usize, Vec<f64>>>, Error> {
     if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("npy")) {
         return read_embedding_array(path, source, chunk_steps);
     }
     read_vectors(path, source, "start", "embedding")
 }
 
-fn read_embedding_array(path: &Path, source: &dyn Source, chunk_steps: usize) -> Result<Rows, ScoreError> {
+fn read_embedding_array(path: &Path, source: &dyn Source, chunk_steps: usize) -> Result<Rows, Error> {
     let bytes = std::fs::read(path).map_err(|e| table_error(path, format!("cannot read: {e}")))?;
-    let (dims, values) = scizor_episode::npy::read(&bytes).map_err(|m| table_error(path, m))?;
+    let (dims, values) = scizor_episode::npy::read(path, &bytes)?;
     let [rows, width] = dims[..] else {
         return Err(table_error(path, format!("embeddings must be 2-D (chunks x values), the shape is {dims:?}")));
     };

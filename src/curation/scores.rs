@@ -18,6 +18,7 @@ use parquet::arrow::ArrowWriter;
 use scizor_episode::ChunkSimilarity;
 use scizor_episode::Source;
 
+use crate::error::Error;
 use crate::normalize::timeline;
 
 /// Scores of one episode.
@@ -54,20 +55,12 @@ impl DatasetScores {
     }
 }
 
-#[derive(Debug, thiserror::Error)]
-pub enum ScoreError {
-    #[error("{file}: {message}")]
-    Table { file: String, message: String },
-    #[error(transparent)]
-    Driver(#[from] scizor_episode::DriverError),
-}
-
-fn table_error(file: &Path, message: impl Into<String>) -> ScoreError {
-    ScoreError::Table { file: file.display().to_string(), message: message.into() }
+fn table_error(file: &Path, message: impl Into<String>) -> Error {
+    Error::Table { file: file.display().to_string(), message: message.into() }
 }
 
 /// Scores stored inside the dataset in the SCIZOR reference layout.
-pub fn from_source(source: &dyn Source) -> Result<DatasetScores, ScoreError> {
+pub fn from_source(source: &dyn Source) -> Result<DatasetScores, Error> {
     let mut episodes = Vec::with_capacity(source.episodes().len());
     for index in 0..source.episodes().len() {
         let native = source.native_scores(index)?;
@@ -83,7 +76,7 @@ pub fn from_source(source: &dyn Source) -> Result<DatasetScores, ScoreError> {
     Ok(DatasetScores { origin: format!("{} (in-file SCIZOR scores)", source.info().path.display()), episodes })
 }
 
-fn column(batch: &RecordBatch, name: &str, file: &Path, want: &DataType) -> Result<Option<ArrayRef>, ScoreError> {
+fn column(batch: &RecordBatch, name: &str, file: &Path, want: &DataType) -> Result<Option<ArrayRef>, Error> {
     let Some(col) = batch.column_by_name(name) else { return Ok(None) };
     arrow::compute::cast(col, want)
         .map(Some)
@@ -102,7 +95,7 @@ struct Collected {
 
 /// Reads a sidecar score table for `source`. Every row must name an episode of the source
 /// and a frame inside it; an episode with rows must have a row for every frame.
-pub fn from_sidecar(path: &Path, source: &dyn Source) -> Result<DatasetScores, ScoreError> {
+pub fn from_sidecar(path: &Path, source: &dyn Source) -> Result<DatasetScores, Error> {
     let file = File::open(path).map_err(|e| table_error(path, format!("cannot open: {e}")))?;
     let reader = ParquetRecordBatchReaderBuilder::try_new(file)
         .map_err(|e| table_error(path, format!("not a Parquet file: {e}")))?
@@ -178,7 +171,7 @@ pub fn from_sidecar(path: &Path, source: &dyn Source) -> Result<DatasetScores, S
                 format!("episode {key}: no row for frame {missing}; a scored episode needs every frame"),
             ));
         }
-        let complete = |values: &[Option<f64>], name: &str| -> Result<Option<Vec<f64>>, ScoreError> {
+        let complete = |values: &[Option<f64>], name: &str| -> Result<Option<Vec<f64>>, Error> {
             if values.iter().all(Option::is_none) {
                 return Ok(None);
             }
@@ -254,7 +247,7 @@ pub fn write_sidecar(
     scores: &DatasetScores,
     keep: Option<&[Vec<bool>]>,
     metadata: Vec<(String, String)>,
-) -> Result<(), ScoreError> {
+) -> Result<(), Error> {
     let mut episode = Vec::new();
     let mut frame = Vec::new();
     let mut subop: Vec<Option<f64>> = Vec::new();

@@ -15,8 +15,9 @@ use super::progress::state::{self, StateChoice, StateInput};
 use super::progress::{
     self as progress_model, FrameStore, FrozenEncoder, ProgressConfig, ProgressModel, TrainSettings,
 };
-use super::scores::{DatasetScores, EpisodeScoreSet, ScoreError};
+use super::scores::{DatasetScores, EpisodeScoreSet};
 use super::subopt::{self, SuboptSettings};
+use crate::error::Error;
 use crate::normalize::{actions, timeline};
 
 /// Where suboptimality comes from.
@@ -83,8 +84,8 @@ pub struct ScoringSettings {
     pub image_weight: f64,
 }
 
-fn error(source: &dyn Source, message: String) -> ScoreError {
-    ScoreError::Table { file: source.info().path.display().to_string(), message }
+fn error(source: &dyn Source, message: String) -> Error {
+    Error::Table { file: source.info().path.display().to_string(), message }
 }
 
 /// The actions (7-DoF delta end effector where the format's convention allows, else the raw
@@ -94,7 +95,7 @@ fn chunk_actions(all: &[Vec<f64>], start: usize, end: usize) -> Result<Vec<f32>,
     Ok(picks.iter().flat_map(|i| all[start + i].iter().map(|v| *v as f32)).collect())
 }
 
-fn dedup_actions(source: &dyn Source, index: usize) -> Result<Vec<Vec<f64>>, ScoreError> {
+fn dedup_actions(source: &dyn Source, index: usize) -> Result<Vec<Vec<f64>>, Error> {
     let info =
         source.info().action.clone().ok_or_else(|| error(source, "the dataset declares no action feature".into()))?;
     let episode = source.read_columns(index, &[info.key.as_str()])?;
@@ -119,7 +120,7 @@ fn dedup_actions(source: &dyn Source, index: usize) -> Result<Vec<Vec<f64>>, Sco
     converted.map_err(|e| error(source, format!("episode {key}: key {}: {e}", info.key)))
 }
 
-fn scoring_camera(source: &dyn Source, settings: &ScoringSettings) -> Result<String, ScoreError> {
+fn scoring_camera(source: &dyn Source, settings: &ScoringSettings) -> Result<String, Error> {
     match &settings.camera {
         Some(c) => Ok(c.clone()),
         None => frames::default_camera(source)
@@ -128,11 +129,7 @@ fn scoring_camera(source: &dyn Source, settings: &ScoringSettings) -> Result<Str
 }
 
 /// Frames of the scoring camera, read once for training, prediction and thumbnails.
-fn frame_store(
-    source: &dyn Source,
-    settings: &ScoringSettings,
-    size: usize,
-) -> Result<(FrameStore, String), ScoreError> {
+fn frame_store(source: &dyn Source, settings: &ScoringSettings, size: usize) -> Result<(FrameStore, String), Error> {
     let camera = scoring_camera(source, settings)?;
     Ok((FrameStore::read(source, &camera, size)?, camera))
 }
@@ -144,7 +141,7 @@ fn load_encoder(
     settings: &ScoringSettings,
     name: &str,
     expected: Option<&FrozenEncoder>,
-) -> Result<Dinov2, ScoreError> {
+) -> Result<Dinov2, Error> {
     let folder = dinov2::locate(name).map_err(|e| error(source, format!("--encoder {e}")))?;
     let device = settings.training.device.candle().map_err(|e| error(source, e))?;
     let encoder = Dinov2::load(&folder, &device).map_err(|e| error(source, e))?;
@@ -168,7 +165,7 @@ fn new_encoder(
     source: &dyn Source,
     settings: &ScoringSettings,
     choice: &EncoderSettings,
-) -> Result<(Dinov2, FrozenEncoder), ScoreError> {
+) -> Result<(Dinov2, FrozenEncoder), Error> {
     let encoder = load_encoder(source, settings, &choice.name, None)?;
     let setup = FrozenEncoder {
         folder: encoder.folder.display().to_string(),
@@ -186,7 +183,7 @@ fn encoded_store(
     encoder: &Dinov2,
     setup: &FrozenEncoder,
     report: &mut impl FnMut(ScoringProgress),
-) -> Result<(FrameStore, String), ScoreError> {
+) -> Result<(FrameStore, String), Error> {
     let camera = scoring_camera(source, settings)?;
     let store = FrameStore::read_encoded(source, &camera, 32, encoder, setup, |done, total| {
         report(ScoringProgress::Encoding { done, total })
@@ -200,7 +197,7 @@ fn with_states(
     frames: FrameStore,
     states: Vec<Vec<Vec<f32>>>,
     input: &StateInput,
-) -> Result<FrameStore, ScoreError> {
+) -> Result<FrameStore, Error> {
     frames
         .with_states(states, input)
         .map_err(|e| error(source, format!("progress state {}: {e}", input.keys.join(","))))
@@ -228,7 +225,7 @@ pub fn score_dataset(
     source: &dyn Source,
     settings: &ScoringSettings,
     mut report: impl FnMut(ScoringProgress),
-) -> Result<DatasetScores, ScoreError> {
+) -> Result<DatasetScores, Error> {
     let n = source.episodes().len();
     let mut episodes = vec![EpisodeScoreSet::default(); n];
     let fps = source.info().fps.ok_or_else(|| error(source, "the dataset has no control frequency".into()))?;

@@ -7,6 +7,7 @@
 //! over the windows covering each transition and discounted backwards in time, so the frames
 //! leading into a stall are raised too.
 
+use crate::error::Error;
 use crate::normalize::timeline;
 
 /// The reference's five time bins in seconds: [0, 0.5), [0.5, 1), [1, 2), [2, 5), [5, 10000).
@@ -60,18 +61,6 @@ impl Default for SuboptSettings {
     }
 }
 
-#[derive(Debug, thiserror::Error, PartialEq)]
-pub enum SuboptError {
-    #[error("{0}")]
-    Timeline(String),
-    #[error("episode {episode}: frame {frame} has {found} probabilities, expected one per bin ({expected})")]
-    WrongBins { episode: usize, frame: usize, found: usize, expected: usize },
-    #[error("bin edges must ascend from 0 and give at least two bins, got {0:?}")]
-    BadBins(Vec<f64>),
-    #[error("the window of {steps} steps is shorter than 2 steps at {fps} Hz: the reference's aggregation breaks")]
-    WindowTooShort { steps: usize, fps: f64 },
-}
-
 /// Steps from frame i to its goal frame: min(i + W, L - 1) - i.
 pub fn goal_distances(len: usize, window: usize) -> Vec<usize> {
     (0..len).map(|i| (i + window).min(len.saturating_sub(1)) - i).collect()
@@ -87,13 +76,7 @@ pub fn expected_bin(seconds: f64, edges: &[f64]) -> f64 {
 }
 
 /// The per-frame lag v_i = (g_i - sum_k k p_ik) / max(d_i, 1), before any clip.
-fn frame_lags(
-    probs: &[Vec<f64>],
-    fps: f64,
-    window: usize,
-    edges: &[f64],
-    episode: usize,
-) -> Result<Vec<f64>, SuboptError> {
+fn frame_lags(probs: &[Vec<f64>], fps: f64, window: usize, edges: &[f64], episode: usize) -> Result<Vec<f64>, Error> {
     let bins = edges.len() - 1;
     let distances = goal_distances(probs.len(), window);
     probs
@@ -102,7 +85,7 @@ fn frame_lags(
         .enumerate()
         .map(|(frame, (p, d))| {
             if p.len() != bins {
-                return Err(SuboptError::WrongBins { episode, frame, found: p.len(), expected: bins });
+                return Err(Error::WrongBins { episode, frame, found: p.len(), expected: bins });
             }
             let target = expected_bin(d as f64 / fps, edges);
             let predicted: f64 = p.iter().enumerate().map(|(k, pk)| k as f64 * pk).sum();
@@ -141,11 +124,7 @@ fn discount_forward(values: &mut [f64], lambda: f64) {
 /// Scores every transition of every episode of one dataset from per-frame probabilities.
 /// `episodes[e][i]` is the probability vector of frame i of episode e (frame i against its
 /// goal frame). Returns one score per frame.
-pub fn subopt_scores(
-    episodes: &[Vec<Vec<f64>>],
-    fps: f64,
-    settings: &SuboptSettings,
-) -> Result<Vec<Vec<f64>>, SuboptError> {
+pub fn subopt_scores(episodes: &[Vec<Vec<f64>>], fps: f64, settings: &SuboptSettings) -> Result<Vec<Vec<f64>>, Error> {
     Ok(subopt_detailed(episodes, fps, settings)?.scores)
 }
 
@@ -157,19 +136,15 @@ pub struct SuboptResult {
     pub scores: Vec<Vec<f64>>,
 }
 
-pub fn subopt_detailed(
-    episodes: &[Vec<Vec<f64>>],
-    fps: f64,
-    settings: &SuboptSettings,
-) -> Result<SuboptResult, SuboptError> {
+pub fn subopt_detailed(episodes: &[Vec<Vec<f64>>], fps: f64, settings: &SuboptSettings) -> Result<SuboptResult, Error> {
     let edges = &settings.bin_edges;
     if edges.len() < 3 || edges[0] != 0.0 || edges.windows(2).any(|w| w[1] <= w[0]) {
-        return Err(SuboptError::BadBins(edges.clone()));
+        return Err(Error::BadBins(edges.clone()));
     }
     let window =
-        timeline::steps_for_seconds(settings.window_seconds, fps).map_err(|e| SuboptError::Timeline(e.to_string()))?;
+        timeline::steps_for_seconds(settings.window_seconds, fps).map_err(|e| Error::Timeline(e.to_string()))?;
     if window < 2 {
-        return Err(SuboptError::WindowTooShort { steps: window, fps });
+        return Err(Error::WindowTooShort { steps: window, fps });
     }
     let lambda = settings.gamma.powf(1.0 / fps);
     let discount = settings.aggregate && settings.discount;
@@ -342,9 +317,9 @@ mod tests {
     fn bad_inputs_are_errors() {
         let settings = SuboptSettings::default();
         let err = subopt_scores(&[vec![vec![1.0, 0.0]]], 20.0, &settings).unwrap_err();
-        assert_eq!(err, SuboptError::WrongBins { episode: 0, frame: 0, found: 2, expected: 5 });
-        assert!(matches!(subopt_scores(&[], 0.5, &settings), Err(SuboptError::WindowTooShort { .. })));
+        assert!(matches!(err, Error::WrongBins { episode: 0, frame: 0, found: 2, expected: 5 }), "{err}");
+        assert!(matches!(subopt_scores(&[], 0.5, &settings), Err(Error::WindowTooShort { .. })));
         let bad = SuboptSettings { bin_edges: vec![0.0, 1.0, 0.5], ..Default::default() };
-        assert!(matches!(subopt_scores(&[], 20.0, &bad), Err(SuboptError::BadBins(_))));
+        assert!(matches!(subopt_scores(&[], 20.0, &bad), Err(Error::BadBins(_))));
     }
 }

@@ -27,8 +27,13 @@ fn preamble(descr: &str, shape_text: &str) -> Vec<u8> {
     out
 }
 
-/// A float64 or float32 array (C order, little-endian) as its shape and values in f64.
-pub fn read(bytes: &[u8]) -> Result<(Vec<usize>, Vec<f64>), String> {
+/// A float64 or float32 array (C order, little-endian) as its shape and values in f64; an
+/// error names `file`, the bytes' origin.
+pub fn read(file: &std::path::Path, bytes: &[u8]) -> Result<(Vec<usize>, Vec<f64>), crate::DriverError> {
+    parse(bytes).map_err(|message| crate::DriverError::new(file, message))
+}
+
+fn parse(bytes: &[u8]) -> Result<(Vec<usize>, Vec<f64>), String> {
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
         return Err("not an NPY file".into());
     }
@@ -87,6 +92,7 @@ fn field<'a>(header: &'a str, name: &str) -> Option<&'a str> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::path::Path;
 
     #[test]
     fn round_trips_one_and_two_dimensions() {
@@ -94,7 +100,7 @@ mod tests {
         for shape in [vec![6], vec![2, 3]] {
             let bytes = write(&values, &shape);
             assert_eq!((bytes.len() - values.len() * 8) % 64, 0, "header padded to 64 bytes");
-            let (dims, back) = read(&bytes).unwrap();
+            let (dims, back) = read(Path::new("a.npy"), &bytes).unwrap();
             assert_eq!(dims, shape);
             assert_eq!(back[..2], values[..2]);
             assert!(back[2].is_nan());
@@ -109,13 +115,13 @@ mod tests {
         for v in [1f32, 2.0, 3.0, 4.0] {
             bytes.extend_from_slice(&v.to_le_bytes());
         }
-        assert_eq!(read(&bytes).unwrap(), (vec![2, 2], vec![1.0, 2.0, 3.0, 4.0]));
+        assert_eq!(read(Path::new("a.npy"), &bytes).unwrap(), (vec![2, 2], vec![1.0, 2.0, 3.0, 4.0]));
         let short = &bytes[..bytes.len() - 1];
-        assert!(read(short).unwrap_err().contains("4 values need 16 bytes"));
+        assert!(read(Path::new("a.npy"), short).unwrap_err().message.contains("4 values need 16 bytes"));
         let mut int = bytes.clone();
         let at = int.windows(3).position(|w| w == b"<f4").unwrap();
         int[at + 1] = b'i';
-        assert!(read(&int).unwrap_err().contains("dtype <i4"));
-        assert_eq!(read(b"hello world").unwrap_err(), "not an NPY file");
+        assert!(read(Path::new("a.npy"), &int).unwrap_err().message.contains("dtype <i4"));
+        assert_eq!(read(Path::new("a.npy"), b"hello world").unwrap_err().message, "not an NPY file");
     }
 }

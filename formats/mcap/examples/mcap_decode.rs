@@ -57,7 +57,7 @@ fn run(path: &std::path::Path) -> Result<(), String> {
             skipped += 1;
             continue;
         };
-        let where_ = |e: scizor_mcap::cdr::CdrError| {
+        let where_ = |e: scizor_mcap::McapError| {
             format!("message at offset {} on {} (log time {}): {e}", m.offset, m.channel.topic, m.log_time)
         };
         // Images through the typed paths, which borrow the pixels instead of copying them (what

@@ -26,9 +26,8 @@ mod typed;
 
 pub use typed::*;
 
-use crate::ros2msg::{
-    self, ArrayKind, BaseType, FieldType, MessageDefinition, MessageRegistry, PrimitiveType, SchemaError,
-};
+use crate::error::McapError;
+use crate::ros2msg::{self, ArrayKind, BaseType, FieldType, MessageDefinition, MessageRegistry, PrimitiveType};
 
 /// A decoded value. Exact wire types are kept (a converter can keep dtypes): `byte` and `char`
 /// decode as [`Value::U8`]; arrays of `uint8`/`byte`/`char` (fixed or sequence) as
@@ -233,26 +232,6 @@ impl fmt::Display for DataErrorKind {
     }
 }
 
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum CdrError {
-    #[error("message encoding `{0}` is not `cdr`: not a ROS 2 CDR payload, refusing to decode")]
-    UnsupportedMessageEncoding(String),
-    #[error("schema encoding `{encoding}` of {schema} is not supported (only `ros2msg`)")]
-    UnsupportedSchemaEncoding { encoding: String, schema: String },
-    #[error("channel `{0}` has no schema; a CDR payload cannot be decoded without one")]
-    NoSchema(String),
-    #[error("schema text is not UTF-8 ({0})")]
-    SchemaNotUtf8(String),
-    #[error(transparent)]
-    Schema(#[from] SchemaError),
-    #[error("message type `{0}` is not in the registry")]
-    UnknownType(String),
-    #[error("CDR encapsulation header: {0}")]
-    Encapsulation(String),
-    #[error("CDR {type_name} field `{path}` at byte {offset}: {kind}")]
-    Data { type_name: String, path: String, offset: usize, kind: DataErrorKind },
-}
-
 #[derive(Debug, Clone)]
 enum Seg {
     Field(Arc<str>),
@@ -275,7 +254,7 @@ impl DataErr {
         s
     }
 
-    fn into_error(self, type_name: &str) -> CdrError {
+    fn into_error(self, type_name: &str) -> McapError {
         let mut path = String::new();
         for seg in self.rev_path.iter().rev() {
             match seg {
@@ -297,7 +276,7 @@ impl DataErr {
         if path.is_empty() {
             path.push_str("<message>");
         }
-        CdrError::Data { type_name: type_name.to_string(), path, offset: self.offset + HEADER_LEN, kind: self.kind }
+        McapError::Data { type_name: type_name.to_string(), path, offset: self.offset + HEADER_LEN, kind: self.kind }
     }
 }
 
@@ -352,9 +331,9 @@ macro_rules! vec_reader {
 
 impl<'a> CdrReader<'a> {
     /// Check the encapsulation header and position after it.
-    pub fn new(bytes: &'a [u8]) -> Result<Self, CdrError> {
+    pub fn new(bytes: &'a [u8]) -> Result<Self, McapError> {
         if bytes.len() < HEADER_LEN {
-            return Err(CdrError::Encapsulation(format!(
+            return Err(McapError::Encapsulation(format!(
                 "payload of {} bytes is shorter than the 4-byte header",
                 bytes.len()
             )));
@@ -363,18 +342,18 @@ impl<'a> CdrReader<'a> {
             (0, 1) => true,
             (0, 0) => false,
             (0, 2) | (0, 3) => {
-                return Err(CdrError::Encapsulation(format!(
+                return Err(McapError::Encapsulation(format!(
                     "PL_CDR (parameter list, id {:02x}{:02x}) is not supported",
                     bytes[0], bytes[1]
                 )))
             }
             (0, 6..=0x0b) => {
-                return Err(CdrError::Encapsulation(format!(
+                return Err(McapError::Encapsulation(format!(
                     "XCDR2 encapsulation (id {:02x}{:02x}) is not supported",
                     bytes[0], bytes[1]
                 )))
             }
-            (a, b) => return Err(CdrError::Encapsulation(format!("unknown encapsulation id {a:02x}{b:02x}"))),
+            (a, b) => return Err(McapError::Encapsulation(format!("unknown encapsulation id {a:02x}{b:02x}"))),
         };
         Ok(CdrReader { buf: &bytes[HEADER_LEN..], pos: 0, little_endian })
     }
@@ -604,18 +583,18 @@ fn min_size(b: &BaseType) -> usize {
 }
 
 /// Decode `bytes` (a whole CDR message, header included) as `type_name` from `registry`.
-pub fn decode(registry: &MessageRegistry, type_name: &str, bytes: &[u8]) -> Result<Value, CdrError> {
+pub fn decode(registry: &MessageRegistry, type_name: &str, bytes: &[u8]) -> Result<Value, McapError> {
     decode_with_end(registry, type_name, bytes).map(|(v, _)| v)
 }
 
 /// Like [`decode`], also returning the offset (header included) after the last decoded byte;
 /// `bytes.len() - end` is the trailing padding.
-pub fn decode_with_end(registry: &MessageRegistry, type_name: &str, bytes: &[u8]) -> Result<(Value, usize), CdrError> {
-    let def = registry.get(type_name).ok_or_else(|| CdrError::UnknownType(type_name.to_string()))?;
+pub fn decode_with_end(registry: &MessageRegistry, type_name: &str, bytes: &[u8]) -> Result<(Value, usize), McapError> {
+    let def = registry.get(type_name).ok_or_else(|| McapError::UnknownType(type_name.to_string()))?;
     decode_def(registry, def, bytes)
 }
 
-fn decode_def(registry: &MessageRegistry, def: &MessageDefinition, bytes: &[u8]) -> Result<(Value, usize), CdrError> {
+fn decode_def(registry: &MessageRegistry, def: &MessageDefinition, bytes: &[u8]) -> Result<(Value, usize), McapError> {
     if bytes.is_empty() && def.fields.is_empty() {
         return Ok((Value::Struct(Vec::new()), 0));
     }
@@ -639,29 +618,29 @@ impl ChannelDecoder {
         schema_name: &str,
         schema_encoding: &str,
         schema_data: &[u8],
-    ) -> Result<Self, CdrError> {
+    ) -> Result<Self, McapError> {
         if message_encoding != "cdr" {
-            return Err(CdrError::UnsupportedMessageEncoding(message_encoding.to_string()));
+            return Err(McapError::UnsupportedMessageEncoding(message_encoding.to_string()));
         }
         if schema_encoding != "ros2msg" {
-            return Err(CdrError::UnsupportedSchemaEncoding {
+            return Err(McapError::UnsupportedSchemaEncoding {
                 encoding: schema_encoding.to_string(),
                 schema: schema_name.to_string(),
             });
         }
         let text =
-            std::str::from_utf8(schema_data).map_err(|e| CdrError::SchemaNotUtf8(format!("{schema_name}: {e}")))?;
+            std::str::from_utf8(schema_data).map_err(|e| McapError::SchemaNotUtf8(format!("{schema_name}: {e}")))?;
         let registry = ros2msg::parse_schema(schema_name, text)?;
-        let def = registry.get(schema_name).cloned().ok_or_else(|| CdrError::UnknownType(schema_name.to_string()))?;
+        let def = registry.get(schema_name).cloned().ok_or_else(|| McapError::UnknownType(schema_name.to_string()))?;
         Ok(ChannelDecoder { registry, def })
     }
 
     /// From an MCAP channel (with its schema).
-    pub fn for_channel(channel: &mcap::Channel<'_>) -> Result<Self, CdrError> {
+    pub fn for_channel(channel: &mcap::Channel<'_>) -> Result<Self, McapError> {
         if channel.message_encoding != "cdr" {
-            return Err(CdrError::UnsupportedMessageEncoding(channel.message_encoding.clone()));
+            return Err(McapError::UnsupportedMessageEncoding(channel.message_encoding.clone()));
         }
-        let schema = channel.schema.as_ref().ok_or_else(|| CdrError::NoSchema(channel.topic.clone()))?;
+        let schema = channel.schema.as_ref().ok_or_else(|| McapError::NoSchema(channel.topic.clone()))?;
         Self::new(&channel.message_encoding, &schema.name, &schema.encoding, &schema.data)
     }
 
@@ -674,19 +653,19 @@ impl ChannelDecoder {
         &self.def
     }
 
-    pub fn decode(&self, bytes: &[u8]) -> Result<Value, CdrError> {
+    pub fn decode(&self, bytes: &[u8]) -> Result<Value, McapError> {
         decode_def(&self.registry, &self.def, bytes).map(|(v, _)| v)
     }
 
     /// See [`decode_with_end`].
-    pub fn decode_with_end(&self, bytes: &[u8]) -> Result<(Value, usize), CdrError> {
+    pub fn decode_with_end(&self, bytes: &[u8]) -> Result<(Value, usize), McapError> {
         decode_def(&self.registry, &self.def, bytes)
     }
 }
 
 /// One-shot: decode a message of `channel` (parses the schema each call; keep a
 /// [`ChannelDecoder`] per channel for many messages).
-pub fn decode_for_channel(channel: &mcap::Channel<'_>, bytes: &[u8]) -> Result<Value, CdrError> {
+pub fn decode_for_channel(channel: &mcap::Channel<'_>, bytes: &[u8]) -> Result<Value, McapError> {
     ChannelDecoder::for_channel(channel)?.decode(bytes)
 }
 
@@ -705,10 +684,10 @@ mod tests {
         assert_eq!(v.get("b"), Some(&Value::F64(2.5)));
         assert_eq!(v.get("s").and_then(Value::as_str), Some("hi"));
         let e = decode(&reg, "a/M", &m[..m.len() - 2]).unwrap_err();
-        let CdrError::Data { path, offset, .. } = &e else { panic!("{e}") };
+        let McapError::Data { path, offset, .. } = &e else { panic!("{e}") };
         assert_eq!((path.as_str(), *offset), ("s", 20), "{e}");
         let mut be = m.clone();
         be[1] = 2;
-        assert!(matches!(decode(&reg, "a/M", &be), Err(CdrError::Encapsulation(_))));
+        assert!(matches!(decode(&reg, "a/M", &be), Err(McapError::Encapsulation(_))));
     }
 }

@@ -9,6 +9,7 @@
 
 pub mod cdr;
 pub mod episodes;
+pub mod error;
 pub mod export;
 pub mod mapping;
 pub mod options;
@@ -25,6 +26,7 @@ use scizor_episode::{
 };
 
 use episodes::MappedRecording;
+pub use error::McapError;
 use mapping::Mapping;
 pub use options::{MappingFlags, McapOpenOptions};
 use records::{FileSummary, McapFile};
@@ -48,7 +50,7 @@ const NO_MAPPING: &str =
 
 impl McapSource {
     pub fn open(path: &Path, options: &OpenOptions) -> Result<Self, DriverError> {
-        let error = |e: records::McapError| DriverError::new(path, e.to_string());
+        let error = |e: McapError| DriverError::new(path, e.to_string());
         let file = McapFile::open(path).map_err(error)?;
         let summary = file.summary().map_err(error)?;
         let topics = summary.topic_infos();

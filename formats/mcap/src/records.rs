@@ -28,6 +28,8 @@ use std::sync::{Arc, OnceLock};
 use mcap::records::{op, ChunkHeader, ChunkIndex};
 use memmap2::Mmap;
 
+use crate::error::McapError;
+
 pub use mcap::records::{Record, Statistics};
 
 /// The 8 magic bytes at both ends of an MCAP file.
@@ -37,74 +39,6 @@ pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 const FRAME_HEADER: usize = 9;
 /// Footer record: frame header + summary_start (8) + summary_offset_start (8) + summary_crc (4).
 const FOOTER_RECORD_LEN: usize = FRAME_HEADER + 20;
-
-// ---------------------------------------------------------------------------------------------
-// Errors
-
-/// An error reading an MCAP file. Every variant names the file; all but [`McapError::Io`] also
-/// name the byte offset of the offending record (for records inside a compressed chunk: the
-/// offset of the chunk record).
-#[derive(Debug, thiserror::Error)]
-pub enum McapError {
-    #[error("{}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("{}: byte {offset}: not an MCAP file: {detail}", path.display())]
-    BadMagic { path: PathBuf, offset: u64, detail: String },
-    /// The file (or a record inside a chunk) ends in the middle of a record.
-    #[error("{}: byte {offset}: truncated: {detail}", path.display())]
-    Truncated { path: PathBuf, offset: u64, detail: String },
-    /// A structurally invalid record (bad opcode, nested chunk, size or CRC mismatch, ...).
-    #[error("{}: byte {offset}: {detail}", path.display())]
-    Malformed { path: PathBuf, offset: u64, detail: String },
-    /// The `mcap` crate failed to parse or decompress a record.
-    #[error("{}: byte {offset}: {what}: {source}", path.display())]
-    Record {
-        path: PathBuf,
-        offset: u64,
-        what: String,
-        #[source]
-        source: mcap::McapError,
-    },
-    /// A message on a channel id that no Channel record (before it) defines.
-    #[error("{}: byte {offset}: message (sequence {sequence}) on unknown channel {channel_id}", path.display())]
-    UnknownChannel { path: PathBuf, offset: u64, channel_id: u16, sequence: u32 },
-}
-
-impl McapError {
-    /// The byte offset the error refers to, if any.
-    pub fn offset(&self) -> Option<u64> {
-        match self {
-            McapError::Io { .. } => None,
-            McapError::BadMagic { offset, .. }
-            | McapError::Truncated { offset, .. }
-            | McapError::Malformed { offset, .. }
-            | McapError::Record { offset, .. }
-            | McapError::UnknownChannel { offset, .. } => Some(*offset),
-        }
-    }
-
-    /// The file the error refers to.
-    pub fn path(&self) -> &Path {
-        match self {
-            McapError::Io { path, .. }
-            | McapError::BadMagic { path, .. }
-            | McapError::Truncated { path, .. }
-            | McapError::Malformed { path, .. }
-            | McapError::Record { path, .. }
-            | McapError::UnknownChannel { path, .. } => path,
-        }
-    }
-
-    /// Whether the error is the file ending in the middle of a record (e.g. a recording that
-    /// was cut off), as opposed to corrupt content.
-    pub fn is_truncation(&self) -> bool {
-        matches!(self, McapError::Truncated { .. })
-    }
-}
 
 // ---------------------------------------------------------------------------------------------
 // Public data types
@@ -498,8 +432,8 @@ impl McapFile {
         let buf = &self.map[..limit.min(self.map.len())];
         match frame(buf, pos) {
             Ok(f) => Ok(f),
-            Err(FrameError::Short(detail)) => Err(self.truncated(pos as u64, detail)),
-            Err(FrameError::Bad(detail)) => Err(self.malformed(pos as u64, detail)),
+            Err(FrameFault::Short(detail)) => Err(self.truncated(pos as u64, detail)),
+            Err(FrameFault::Bad(detail)) => Err(self.malformed(pos as u64, detail)),
         }
     }
 
@@ -789,7 +723,7 @@ pub(crate) fn opcode_name(op: u8) -> &'static str {
 // ---------------------------------------------------------------------------------------------
 // Framing and CRC
 
-enum FrameError {
+enum FrameFault {
     /// Not enough bytes left.
     Short(String),
     /// Invalid frame.
@@ -797,19 +731,19 @@ enum FrameError {
 }
 
 /// The record frame at `pos` of `buf`: (opcode, body, position after the record).
-fn frame(buf: &[u8], pos: usize) -> Result<(u8, &[u8], usize), FrameError> {
+fn frame(buf: &[u8], pos: usize) -> Result<(u8, &[u8], usize), FrameFault> {
     let left = buf.len().saturating_sub(pos);
     if left < FRAME_HEADER {
-        return Err(FrameError::Short(format!("{left} bytes left, a record needs at least {FRAME_HEADER}")));
+        return Err(FrameFault::Short(format!("{left} bytes left, a record needs at least {FRAME_HEADER}")));
     }
     let opcode = buf[pos];
     if opcode == 0 {
-        return Err(FrameError::Bad("invalid opcode 0x00".into()));
+        return Err(FrameFault::Bad("invalid opcode 0x00".into()));
     }
     let len = u64::from_le_bytes(buf[pos + 1..pos + FRAME_HEADER].try_into().unwrap());
     let avail = (left - FRAME_HEADER) as u64;
     if len > avail {
-        return Err(FrameError::Short(format!(
+        return Err(FrameFault::Short(format!(
             "{} record of {len} bytes, only {avail} bytes left",
             opcode_name(opcode)
         )));
@@ -916,7 +850,7 @@ impl<'a> Iterator for ChunkRecords<'a> {
                 let offset = *base + *pos as u64;
                 let (opcode, body, next) = match frame(buf, *pos) {
                     Ok(f) => f,
-                    Err(FrameError::Short(d) | FrameError::Bad(d)) => {
+                    Err(FrameFault::Short(d) | FrameFault::Bad(d)) => {
                         *pos = buf.len();
                         return Some(Err(file.malformed(offset, format!("in chunk at byte {chunk_offset}: {d}"))));
                     }
@@ -1636,7 +1570,7 @@ fn frame_step(
     let offset = base.map_or(chunk_offset, |b| b + *pos as u64);
     let (opcode, body, next) = match frame(bytes, *pos) {
         Ok(f) => f,
-        Err(FrameError::Short(d) | FrameError::Bad(d)) => {
+        Err(FrameFault::Short(d) | FrameFault::Bad(d)) => {
             *pos = bytes.len();
             return Err(file.malformed(offset, format!("in chunk at byte {chunk_offset}: {d}")));
         }

@@ -11,17 +11,8 @@ use std::path::Path;
 use mcap::records::MessageHeader;
 use mcap::{Attachment, WriteOptions};
 
-use crate::records::{FileSummary, McapError, McapFile, MessageFilter, MessageView};
-
-#[derive(Debug, thiserror::Error)]
-pub enum RewriteError {
-    #[error(transparent)]
-    Read(#[from] McapError),
-    #[error("{path}: {what}: {source}")]
-    Write { path: String, what: String, source: mcap::McapError },
-    #[error("{path}: {source}")]
-    Io { path: String, source: std::io::Error },
-}
+use crate::error::McapError;
+use crate::records::{FileSummary, McapFile, MessageFilter, MessageView};
 
 /// What a rewrite wrote.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
@@ -48,14 +39,14 @@ pub fn rewrite(
     summary: &FileSummary,
     target: &Path,
     keep: &dyn Fn(&MessageView) -> bool,
-) -> Result<RewriteReport, RewriteError> {
+) -> Result<RewriteReport, McapError> {
     let shown = target.display().to_string();
     let write_error = |what: &str| {
         let path = shown.clone();
         let what = what.to_string();
-        move |source| RewriteError::Write { path: path.clone(), what: what.clone(), source }
+        move |source| McapError::Write { path: path.clone(), what: what.clone(), source }
     };
-    let file = File::create(target).map_err(|e| RewriteError::Io { path: shown.clone(), source: e })?;
+    let file = File::create(target).map_err(|e| McapError::WriteIo { path: shown.clone(), source: e })?;
     let chunked = summary.chunks.count > 0;
     let options = WriteOptions::new()
         .profile(summary.profile.clone())

@@ -26,6 +26,8 @@ use std::collections::HashMap;
 use std::fmt;
 use std::sync::Arc;
 
+use crate::error::McapError;
+
 /// A primitive (fixed-size) ROS 2 type. `byte` and `char` are kept apart from `uint8` so the
 /// definition round-trips; all three are one unsigned byte on the wire.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -197,23 +199,6 @@ impl MessageDefinition {
     }
 }
 
-/// A schema text could not be parsed or resolved.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum SchemaError {
-    #[error("ros2msg schema for {type_name}, line {line}: {message}: `{text}`")]
-    Syntax { type_name: String, line: usize, text: String, message: String },
-    #[error("ros2msg schema: type `{referenced}` used by field `{field}` of {type_name} (line {line}) is not defined in the schema")]
-    UnknownType { type_name: String, field: String, referenced: String, line: usize },
-    #[error("ros2msg schema: bad type name `{0}`")]
-    BadTypeName(String),
-    #[error("ros2msg schema: {0} is defined twice with different fields")]
-    Conflict(String),
-    #[error("ros2msg schema: {0} contains itself")]
-    Recursive(String),
-    #[error("ros2msg schema for {type_name}: {message}")]
-    Unsupported { type_name: String, message: String },
-}
-
 /// Resolved message definitions of one schema (the main type and all it depends on).
 #[derive(Debug, Clone, Default)]
 pub struct MessageRegistry {
@@ -319,8 +304,8 @@ fn is_separator(line: &str) -> bool {
 }
 
 /// Parse the `ros2msg` schema data of an MCAP Schema record named `name` into a registry.
-pub fn parse_schema(name: &str, text: &str) -> Result<MessageRegistry, SchemaError> {
-    let main = canonical_name(name).ok_or_else(|| SchemaError::BadTypeName(name.to_string()))?;
+pub fn parse_schema(name: &str, text: &str) -> Result<MessageRegistry, McapError> {
+    let main = canonical_name(name).ok_or_else(|| McapError::BadTypeName(name.to_string()))?;
     let mut raw: Vec<RawDef> = Vec::new();
 
     // Split into sections: (type name, first line number, lines).
@@ -340,7 +325,7 @@ pub fn parse_schema(name: &str, text: &str) -> Result<MessageRegistry, SchemaErr
             expect_header = false;
             if let Some(rest) = t.strip_prefix("MSG:") {
                 let n = rest.trim();
-                let canon = canonical_name(n).ok_or_else(|| SchemaError::Syntax {
+                let canon = canonical_name(n).ok_or_else(|| McapError::SchemaSyntax {
                     type_name: main.clone(),
                     line: lineno,
                     text: line.to_string(),
@@ -354,7 +339,7 @@ pub fn parse_schema(name: &str, text: &str) -> Result<MessageRegistry, SchemaErr
             } else {
                 "expected `MSG: pkg/Type` after a separator line"
             };
-            return Err(SchemaError::Syntax {
+            return Err(McapError::SchemaSyntax {
                 type_name: main.clone(),
                 line: lineno,
                 text: line.to_string(),
@@ -383,7 +368,7 @@ pub fn parse_schema(name: &str, text: &str) -> Result<MessageRegistry, SchemaErr
         if let Some(existing) = index.get(&key) {
             let prev = &by_canon[existing];
             if !same_raw(prev, &def) && !BUILTIN_DEFS.iter().any(|(n, _)| *n == def.canonical) {
-                return Err(SchemaError::Conflict(def.canonical));
+                return Err(McapError::SchemaConflict(def.canonical));
             }
             continue;
         }
@@ -399,7 +384,7 @@ pub fn parse_schema(name: &str, text: &str) -> Result<MessageRegistry, SchemaErr
             let base = match &f.base {
                 RawBase::Resolved(b) => b.clone(),
                 RawBase::Named(n) => {
-                    let target = resolve_name(&index, &def.package, n).ok_or_else(|| SchemaError::UnknownType {
+                    let target = resolve_name(&index, &def.package, n).ok_or_else(|| McapError::SchemaUnknownType {
                         type_name: canon.clone(),
                         field: f.name.to_string(),
                         referenced: n.clone(),
@@ -422,10 +407,10 @@ pub fn parse_schema(name: &str, text: &str) -> Result<MessageRegistry, SchemaErr
         n: &'a str,
         defs: &'a HashMap<String, Arc<MessageDefinition>>,
         state: &mut HashMap<&'a str, u8>,
-    ) -> Result<(), SchemaError> {
+    ) -> Result<(), McapError> {
         match state.get(n) {
             Some(2) => return Ok(()),
-            Some(1) => return Err(SchemaError::Recursive(n.to_string())),
+            Some(1) => return Err(McapError::Recursive(n.to_string())),
             _ => {}
         }
         state.insert(n, 1);
@@ -470,14 +455,14 @@ fn resolve_name(index: &HashMap<(String, String), String>, package: &str, name: 
 }
 
 /// Parse one section; a service definition (`---`) may give several types.
-fn parse_section(canon: &str, lines: &[(usize, &str)]) -> Result<Vec<RawDef>, SchemaError> {
+fn parse_section(canon: &str, lines: &[(usize, &str)]) -> Result<Vec<RawDef>, McapError> {
     let (package, folder, short) = split_type_name(canon).expect("canonical");
     let parts: Vec<&[(usize, &str)]> = lines.split(|(_, l)| l.trim() == "---").collect();
     if parts.len() == 1 {
         return Ok(vec![parse_fields(canon, package, lines)?]);
     }
     let folder = folder.unwrap_or("srv");
-    let unsupported = |message: String| SchemaError::Unsupported { type_name: canon.to_string(), message };
+    let unsupported = |message: String| McapError::SchemaUnsupported { type_name: canon.to_string(), message };
     if parts.len() != 2 {
         return Err(unsupported(format!(
             "{} `---` separators (an action definition?) cannot be decoded as one message",
@@ -518,11 +503,11 @@ fn strip_comment(s: &str) -> &str {
     }
 }
 
-fn parse_fields(canon: &str, package: &str, lines: &[(usize, &str)]) -> Result<RawDef, SchemaError> {
+fn parse_fields(canon: &str, package: &str, lines: &[(usize, &str)]) -> Result<RawDef, McapError> {
     let mut fields = Vec::new();
     let mut constants = Vec::new();
     for &(lineno, line) in lines {
-        let err = |message: &str| SchemaError::Syntax {
+        let err = |message: &str| McapError::SchemaSyntax {
             type_name: canon.to_string(),
             line: lineno,
             text: line.to_string(),
@@ -648,6 +633,6 @@ mod tests {
         let e = parse_schema("a/B", "int32 x\nint32[ y\n").unwrap_err();
         assert!(e.to_string().contains("line 2"), "{e}");
         let e = parse_schema("a/B", "int32 x\nMissing y\n").unwrap_err();
-        assert!(matches!(e, SchemaError::UnknownType { line: 2, .. }), "{e}");
+        assert!(matches!(e, McapError::SchemaUnknownType { line: 2, .. }), "{e}");
     }
 }

@@ -395,7 +395,7 @@ fn truncated_file_falls_back_to_linear() {
     let last = file.records().last().unwrap();
     let err = last.expect_err("a truncated file ends with an error");
     assert!(err.is_truncation(), "{err}");
-    assert_eq!(err.path(), cut.as_path());
+    assert_eq!(err.path(), Some(cut.as_path()));
     assert!(err.offset().unwrap() < bytes.len() as u64 - 100);
     assert!(err.to_string().contains("talker_cut.mcap"), "{err}");
 }

@@ -8,8 +8,9 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
 
-use scizor_mcap::cdr::{self, CdrError, ChannelDecoder, DataErrorKind, Value};
+use scizor_mcap::cdr::{self, ChannelDecoder, DataErrorKind, Value};
 use scizor_mcap::ros2msg::{self, ArrayKind, BaseType, PrimitiveType};
+use scizor_mcap::McapError;
 use serde_json::json;
 
 fn fixtures_dir() -> PathBuf {
@@ -286,15 +287,15 @@ fn wrong_message_encoding_is_refused() {
         let msg = msg.unwrap();
         assert_eq!(msg.channel.message_encoding, "wrong_format");
         let e = ChannelDecoder::for_channel(&msg.channel).unwrap_err();
-        assert_eq!(e, CdrError::UnsupportedMessageEncoding("wrong_format".into()));
+        assert!(matches!(&e, McapError::UnsupportedMessageEncoding(enc) if enc == "wrong_format"), "{e}");
         assert!(e.to_string().contains("`wrong_format` is not `cdr`"), "{e}");
         let e = cdr::decode_for_channel(&msg.channel, &msg.data).unwrap_err();
-        assert!(matches!(e, CdrError::UnsupportedMessageEncoding(_)));
+        assert!(matches!(e, McapError::UnsupportedMessageEncoding(_)));
         n += 1;
     }
     assert_eq!(n, 7);
     let e = ChannelDecoder::new("cdr", "a/B", "ros2idl", b"").unwrap_err();
-    assert!(matches!(e, CdrError::UnsupportedSchemaEncoding { .. }), "{e}");
+    assert!(matches!(e, McapError::UnsupportedSchemaEncoding { .. }), "{e}");
 }
 
 #[test]
@@ -395,8 +396,8 @@ fn truncated_messages_fail_with_path_and_offset() {
             let (_, end) = dec.decode_with_end(&msg.data).unwrap();
             for cut in 0..end {
                 match dec.decode(&msg.data[..cut]) {
-                    Err(CdrError::Encapsulation(_)) if cut < 4 => {}
-                    Err(CdrError::Data { offset, .. }) => {
+                    Err(McapError::Encapsulation(_)) if cut < 4 => {}
+                    Err(McapError::Data { offset, .. }) => {
                         assert!(offset <= cut, "{offset} > {cut}")
                     }
                     other => panic!("{} cut at {cut} of {end}: {other:?}", msg.channel.topic),
@@ -418,13 +419,13 @@ fn truncated_messages_fail_with_path_and_offset() {
     let dec = ChannelDecoder::for_channel(&msg.channel).unwrap();
     let cut = msg.data.len() - 8; // inside effort[3]
     let e = dec.decode(&msg.data[..cut]).unwrap_err();
-    let CdrError::Data { path, offset, kind, type_name } = &e else { panic!("{e}") };
+    let McapError::Data { path, offset, kind, type_name } = &e else { panic!("{e}") };
     assert_eq!((type_name.as_str(), path.as_str()), ("sensor_msgs/msg/JointState", "effort"));
     assert_eq!(*offset, msg.data.len() - 32, "{e}");
     assert!(matches!(kind, DataErrorKind::Eof { needed: 32, available: 24 }), "{kind:?}");
     assert!(e.to_string().contains("field `effort` at byte"), "{e}");
     let fe = cdr::decode_joint_state(&msg.data[..cut]).unwrap_err();
-    assert_eq!(fe, e, "fast path reports the same error");
+    assert_eq!(format!("{fe:?}"), format!("{e:?}"), "fast path reports the same error");
     let e = dec.decode(&msg.data[..20]).unwrap_err();
     assert!(e.to_string().contains("header.frame_id"), "{e}");
 
@@ -434,7 +435,7 @@ fn truncated_messages_fail_with_path_and_offset() {
     assert_eq!(bad[i], 0);
     bad[i] = b'!';
     let e = dec.decode(&bad).unwrap_err();
-    let CdrError::Data { path, offset, kind: DataErrorKind::BadString(_), .. } = &e else { panic!("{e}") };
+    let McapError::Data { path, offset, kind: DataErrorKind::BadString(_), .. } = &e else { panic!("{e}") };
     assert_eq!((path.as_str(), *offset), ("header.frame_id", 12));
 
     // A corrupt sequence count must not allocate or panic.
@@ -461,7 +462,7 @@ fn encapsulation_kinds() {
         let mut p = le.clone();
         p[1] = id;
         let e = cdr::decode(&reg, "std_msgs/msg/Float64", &p).unwrap_err();
-        assert!(matches!(e, CdrError::Encapsulation(_)), "{e}");
+        assert!(matches!(e, McapError::Encapsulation(_)), "{e}");
         assert!(cdr::decode_float64(&p).is_err());
     }
     // An empty message with or without its dummy byte.
@@ -469,7 +470,7 @@ fn encapsulation_kinds() {
     for p in [&[0u8, 1, 0, 0, 0][..], &[0, 1, 0, 0][..], &[][..]] {
         assert_eq!(cdr::decode(&empty, "test_msgs/msg/Empty", p).unwrap(), Value::Struct(vec![]));
     }
-    assert!(matches!(cdr::decode(&empty, "test_msgs/msg/Other", &[0, 1, 0, 0]), Err(CdrError::UnknownType(_))));
+    assert!(matches!(cdr::decode(&empty, "test_msgs/msg/Other", &[0, 1, 0, 0]), Err(McapError::UnknownType(_))));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -703,21 +704,18 @@ fn schema_syntax() {
     over.header(1, 2, "f").i32(5).u32(0).u32(3);
     let e = cdr::decode(&reg, "my_pkg/msg/Thing", &over.buf).unwrap_err();
     assert!(
-        matches!(&e, CdrError::Data { path, kind: DataErrorKind::BoundExceeded { len: 3, bound: 2 }, .. } if path == "s"),
+        matches!(&e, McapError::Data { path, kind: DataErrorKind::BoundExceeded { len: 3, bound: 2 }, .. } if path == "s"),
         "{e}"
     );
 
     // Errors name the type and the line.
     let e =
         ros2msg::parse_schema("a/msg/B", &with_deps("int32 x\n", &[("a/C", "int32 ok\nfloat99 bad\n")])).unwrap_err();
-    assert!(
-        matches!(&e, ros2msg::SchemaError::UnknownType { type_name, line: 6, .. } if type_name == "a/msg/C"),
-        "{e}"
-    );
+    assert!(matches!(&e, McapError::SchemaUnknownType { type_name, line: 6, .. } if type_name == "a/msg/C"), "{e}");
     let e = ros2msg::parse_schema("a/msg/B", "int32 x\nint32[x] y\n").unwrap_err();
     assert!(e.to_string().contains("a/msg/B, line 2"), "{e}");
     let e = ros2msg::parse_schema("a/msg/B", &format!("int32 x\n{SEP}\nIDL: a/msg/C\n")).unwrap_err();
     assert!(e.to_string().contains("ros2idl"), "{e}");
     let e = ros2msg::parse_schema("a/msg/B", "a/B inner\n").unwrap_err();
-    assert!(matches!(e, ros2msg::SchemaError::Recursive(_)), "{e}");
+    assert!(matches!(e, McapError::Recursive(_)), "{e}");
 }

@@ -5,6 +5,8 @@
 //! `observation/clip_function_input/base_pose_tool_reached`).
 
 use scizor_episode::DType;
+
+use crate::error::RldsError;
 use serde_json::{json, Map, Value};
 
 /// The top-level feature RLDS keeps its steps in.
@@ -141,19 +143,12 @@ pub struct FeatureTree {
     pub json: Value,
 }
 
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("feature {path}: {message}")]
-pub struct SpecError {
-    pub path: String,
-    pub message: String,
-}
-
-fn spec_error(path: &str, message: impl Into<String>) -> SpecError {
-    SpecError { path: if path.is_empty() { "(root)".into() } else { path.into() }, message: message.into() }
+fn spec_error(path: &str, message: impl Into<String>) -> RldsError {
+    RldsError::Spec { path: if path.is_empty() { "(root)".into() } else { path.into() }, message: message.into() }
 }
 
 impl FeatureTree {
-    pub fn parse(text: &str) -> Result<FeatureTree, SpecError> {
+    pub fn parse(text: &str) -> Result<FeatureTree, RldsError> {
         let json: Value = serde_json::from_str(text).map_err(|e| spec_error("", format!("not JSON: {e}")))?;
         let mut leaves = Vec::new();
         walk(&json, "", false, 0, &mut leaves)?;
@@ -180,27 +175,27 @@ impl FeatureTree {
     }
 
     /// Adds (or replaces) a feature under `steps` (per step) or `episode_metadata`.
-    pub fn declare(&mut self, per_step: bool, name: &str, feature: Value) -> Result<(), SpecError> {
+    pub fn declare(&mut self, per_step: bool, name: &str, feature: Value) -> Result<(), RldsError> {
         self.container(per_step)?.insert(name.to_string(), feature);
         self.reindex()
     }
 
     /// Moves a feature (and everything below it) to another name at the same level.
-    pub fn rename(&mut self, per_step: bool, from: &str, to: &str) -> Result<(), SpecError> {
+    pub fn rename(&mut self, per_step: bool, from: &str, to: &str) -> Result<(), RldsError> {
         let features = self.container(per_step)?;
         let node = features.remove(from).ok_or_else(|| spec_error(from, "no such feature to rename"))?;
         features.insert(to.to_string(), node);
         self.reindex()
     }
 
-    fn reindex(&mut self) -> Result<(), SpecError> {
+    fn reindex(&mut self) -> Result<(), RldsError> {
         let mut leaves = Vec::new();
         walk(&self.json, "", false, 0, &mut leaves)?;
         self.leaves = leaves;
         Ok(())
     }
 
-    fn container(&mut self, per_step: bool) -> Result<&mut Map<String, Value>, SpecError> {
+    fn container(&mut self, per_step: bool) -> Result<&mut Map<String, Value>, RldsError> {
         Ok(if per_step {
             let steps = dict_features_mut(&mut self.json)
                 .and_then(|f| f.get_mut(STEPS))
@@ -237,7 +232,7 @@ fn field<'a>(value: &'a Value, camel: &str, snake: &str) -> Option<&'a Value> {
     value.get(camel).or_else(|| value.get(snake))
 }
 
-fn parse_shape(path: &str, tensor: &Value) -> Result<Vec<Option<usize>>, SpecError> {
+fn parse_shape(path: &str, tensor: &Value) -> Result<Vec<Option<usize>>, RldsError> {
     let Some(shape) = tensor.get("shape") else { return Ok(Vec::new()) };
     let Some(dims) = shape.get("dimensions") else { return Ok(Vec::new()) };
     let dims = dims.as_array().ok_or_else(|| spec_error(path, "shape.dimensions is not a list"))?;
@@ -254,12 +249,12 @@ fn parse_shape(path: &str, tensor: &Value) -> Result<Vec<Option<usize>>, SpecErr
         .collect()
 }
 
-fn parse_dtype(path: &str, value: &Value) -> Result<TfType, SpecError> {
+fn parse_dtype(path: &str, value: &Value) -> Result<TfType, RldsError> {
     let name = value.get("dtype").and_then(Value::as_str).unwrap_or("float32");
     TfType::parse(name).ok_or_else(|| spec_error(path, format!("unknown dtype {name:?}")))
 }
 
-fn walk(value: &Value, path: &str, per_step: bool, sequences: usize, out: &mut Vec<Leaf>) -> Result<(), SpecError> {
+fn walk(value: &Value, path: &str, per_step: bool, sequences: usize, out: &mut Vec<Leaf>) -> Result<(), RldsError> {
     let join = |name: &str| if path.is_empty() { name.to_string() } else { format!("{path}/{name}") };
     let description = value.get("description").and_then(Value::as_str).map(str::to_string);
     let mut leaf = |kind: LeafKind| {
@@ -430,7 +425,7 @@ mod tests {
     fn unsupported_types_name_the_feature() {
         let text = r#"{"featuresDict": {"features": {"steps": {"sequence": {"feature": {"featuresDict": {"features": {
             "audio": {"audio": {}} }}}}}}}}"#;
-        let err = FeatureTree::parse(text).unwrap_err();
-        assert_eq!(err.path, "steps/audio");
+        let RldsError::Spec { path, .. } = FeatureTree::parse(text).unwrap_err() else { panic!("not a spec error") };
+        assert_eq!(path, "steps/audio");
     }
 }

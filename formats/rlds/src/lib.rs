@@ -4,6 +4,7 @@
 //! and the feature specs are implemented here from their definitions.
 
 pub mod dataset_info;
+pub mod error;
 pub mod example;
 pub mod features;
 pub mod options;
@@ -18,6 +19,7 @@ use std::path::Path;
 
 use scizor_episode::{Driver, DriverError, OpenOptions, Probe, Sink, SinkOptions, Source, Violation};
 
+pub use error::RldsError;
 pub use options::RldsWriteOptions;
 pub use sink::{
     rlds_step_name, RldsSink, DEFAULT_SHARD_BYTES, IS_SAMPLE, RUN_SETTINGS_FILE, SOURCE_END, SOURCE_ID, SOURCE_START,

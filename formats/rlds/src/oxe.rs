@@ -26,6 +26,8 @@ use std::sync::OnceLock;
 
 use serde::Deserialize;
 
+use crate::error::RldsError;
+
 const OXE_TOML: &str = include_str!("../profiles/oxe.toml");
 const MIXTURES_TOML: &str = include_str!("../profiles/mixtures.toml");
 
@@ -161,20 +163,6 @@ pub struct Mixture {
     pub weights: Vec<(String, f64)>,
 }
 
-/// Why a profile could not produce its vector from an episode. Every variant names the dataset
-/// so a failure in a multi-dataset run says where it came from.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ProfileError {
-    #[error("OXE profile {dataset}: its {encoding} action has no 7-DoF EEF form")]
-    NotUnifiable { dataset: String, encoding: String },
-    #[error("OXE profile {dataset}: step feature `{key}` is missing")]
-    MissingKey { dataset: String, key: String },
-    #[error("OXE profile {dataset}: step feature `{key}` is misshaped: {detail}")]
-    Misshaped { dataset: String, key: String, detail: String },
-    #[error("OXE profile {dataset}: the action parts give {width} values per step, not 7")]
-    ActionWidth { dataset: String, width: usize },
-}
-
 // ---------------------------------------------------------------------------------------------
 // Lookup
 // ---------------------------------------------------------------------------------------------
@@ -252,17 +240,14 @@ impl OxeProfile {
     /// per-step width (1 for scalars, booleans as 0/1), or `None` when the episode lacks it.
     /// The whole episode is needed at once because `binarize`, `rel2abs` and the state relabel
     /// look at neighbouring steps.
-    pub fn eef_action(&self, len: usize, column: &dyn Fn(&str) -> Option<Column>) -> Result<Vec<f64>, ProfileError> {
+    pub fn eef_action(&self, len: usize, column: &dyn Fn(&str) -> Option<Column>) -> Result<Vec<f64>, RldsError> {
         if !self.can_unify() {
-            return Err(ProfileError::NotUnifiable {
-                dataset: self.name.clone(),
-                encoding: self.action_encoding.clone(),
-            });
+            return Err(RldsError::NotUnifiable { dataset: self.name.clone(), encoding: self.action_encoding.clone() });
         }
         let mut cache = Vec::new();
         let (mut out, width) = self.assemble(&self.action, len, column, &mut cache)?;
         if width != EEF_WIDTH {
-            return Err(ProfileError::ActionWidth { dataset: self.name.clone(), width });
+            return Err(RldsError::ActionWidth { dataset: self.name.clone(), width });
         }
         if let Some(key) = &self.relabel_from_state {
             let (state, sw) = self.fetch(key, len, column, &mut cache)?;
@@ -289,7 +274,7 @@ impl OxeProfile {
         &self,
         len: usize,
         column: &dyn Fn(&str) -> Option<Column>,
-    ) -> Result<Option<Column>, ProfileError> {
+    ) -> Result<Option<Column>, RldsError> {
         if self.proprio.is_empty() {
             return Ok(None);
         }
@@ -304,7 +289,7 @@ impl OxeProfile {
         len: usize,
         column: &dyn Fn(&str) -> Option<Column>,
         cache: &mut Vec<(String, Column)>,
-    ) -> Result<Column, ProfileError> {
+    ) -> Result<Column, RldsError> {
         let mut blocks: Vec<Column> = Vec::with_capacity(parts.len());
         for part in parts {
             blocks.push(match part {
@@ -328,7 +313,7 @@ impl OxeProfile {
         len: usize,
         column: &dyn Fn(&str) -> Option<Column>,
         cache: &mut Vec<(String, Column)>,
-    ) -> Result<Column, ProfileError> {
+    ) -> Result<Column, RldsError> {
         let key = take.key.as_str();
         let (values, width) = self.fetch(key, len, column, cache)?;
         let (lo, hi) = match take.select {
@@ -377,12 +362,12 @@ impl OxeProfile {
         len: usize,
         column: &dyn Fn(&str) -> Option<Column>,
         cache: &mut Vec<(String, Column)>,
-    ) -> Result<Column, ProfileError> {
+    ) -> Result<Column, RldsError> {
         if let Some((_, c)) = cache.iter().find(|(k, _)| k == key) {
             return Ok(c.clone());
         }
         let (values, width) =
-            column(key).ok_or_else(|| ProfileError::MissingKey { dataset: self.name.clone(), key: key.to_string() })?;
+            column(key).ok_or_else(|| RldsError::MissingKey { dataset: self.name.clone(), key: key.to_string() })?;
         if values.len() != len * width {
             return Err(self.misshaped(key, format!("{} values for {len} steps of width {width}", values.len())));
         }
@@ -390,8 +375,8 @@ impl OxeProfile {
         Ok((values, width))
     }
 
-    fn misshaped(&self, key: &str, detail: String) -> ProfileError {
-        ProfileError::Misshaped { dataset: self.name.clone(), key: key.to_string(), detail }
+    fn misshaped(&self, key: &str, detail: String) -> RldsError {
+        RldsError::Misshaped { dataset: self.name.clone(), key: key.to_string(), detail }
     }
 }
 
@@ -1051,7 +1036,7 @@ mod tests {
         let e = p.eef_action(1, &col).unwrap_err();
         assert_eq!(
             e,
-            ProfileError::MissingKey { dataset: "fractal20220817_data".into(), key: "action/rotation_delta".into() }
+            RldsError::MissingKey { dataset: "fractal20220817_data".into(), key: "action/rotation_delta".into() }
         );
         assert!(e.to_string().contains("fractal20220817_data"));
         assert!(e.to_string().contains("action/rotation_delta"));
@@ -1063,7 +1048,7 @@ mod tests {
             ("action/gripper_closedness_action", vec![0.0], 1),
         ]);
         match p.eef_action(1, &col).unwrap_err() {
-            ProfileError::Misshaped { dataset, key, .. } => {
+            RldsError::Misshaped { dataset, key, .. } => {
                 assert_eq!(dataset, "fractal20220817_data");
                 assert_eq!(key, "action/world_vector");
             }
@@ -1073,17 +1058,17 @@ mod tests {
         // an "as stored" action of the wrong width
         let p = profile("maniskill_dataset_converted_externally_to_rlds").unwrap();
         let e = p.eef_action(1, &columns(vec![("action", vec![0.0; 6], 6)])).unwrap_err();
-        assert!(matches!(e, ProfileError::ActionWidth { width: 6, .. }), "{e}");
+        assert!(matches!(e, RldsError::ActionWidth { width: 6, .. }), "{e}");
 
         // index out of range
         let p = profile("iamlab_cmu_pickup_insert_converted_externally_to_rlds").unwrap();
         let e = p.eef_action(1, &columns(vec![("action", vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], 7)]));
-        assert!(matches!(e, Err(ProfileError::Misshaped { .. })), "{e:?}");
+        assert!(matches!(e, Err(RldsError::Misshaped { .. })), "{e:?}");
 
         // JOINT_POS datasets refuse
         let p = profile("berkeley_mvp_converted_externally_to_rlds").unwrap();
         let e = p.eef_action(1, &columns(vec![])).unwrap_err();
-        assert!(matches!(e, ProfileError::NotUnifiable { .. }));
+        assert!(matches!(e, RldsError::NotUnifiable { .. }));
     }
 
     #[test]

@@ -38,7 +38,7 @@ pub fn read(dir: &Path) -> Result<Option<ReferenceScores>, DriverError> {
     }
     let meta_path = dir.join(TRAJ_META_FILE);
     let bytes = std::fs::read(&scores_path).map_err(|e| DriverError::new(&scores_path, format!("cannot read: {e}")))?;
-    let scores = read_npy(&bytes).map_err(|m| DriverError::new(&scores_path, m))?;
+    let scores = read_npy(&scores_path, &bytes)?;
     let meta = std::fs::read(&meta_path).map_err(|e| {
         DriverError::new(
             &meta_path,
@@ -95,11 +95,11 @@ pub fn write_npy(values: &[f64]) -> Vec<u8> {
 }
 
 /// A 1-D float64 or float32 array (C order, little-endian), as the reference writes it.
-pub fn read_npy(bytes: &[u8]) -> Result<Vec<f64>, String> {
-    let (dims, values) = scizor_episode::npy::read(bytes)?;
+pub fn read_npy(path: &Path, bytes: &[u8]) -> Result<Vec<f64>, DriverError> {
+    let (dims, values) = scizor_episode::npy::read(path, bytes)?;
     match dims[..] {
         [_] => Ok(values),
-        _ => Err(format!("scores.npy must be 1-D, its shape is {dims:?}")),
+        _ => Err(DriverError::new(path, format!("scores.npy must be 1-D, its shape is {dims:?}"))),
     }
 }
 
@@ -157,7 +157,7 @@ mod tests {
         let values = [0.25, -1.0, f64::NAN, 3.5];
         let bytes = write_npy(&values);
         assert_eq!((10 + u16::from_le_bytes([bytes[8], bytes[9]]) as usize) % 64, 0, "header aligned to 64");
-        let back = read_npy(&bytes).unwrap();
+        let back = read_npy(Path::new("scores.npy"), &bytes).unwrap();
         assert_eq!(back[0], 0.25);
         assert!(back[2].is_nan());
         assert_eq!(back.len(), 4);
@@ -166,8 +166,8 @@ mod tests {
         two_d.extend_from_slice(&(header.len() as u16).to_le_bytes());
         two_d.extend_from_slice(header.as_bytes());
         two_d.extend_from_slice(&1.0f64.to_le_bytes());
-        let err = read_npy(&two_d).unwrap_err();
-        assert!(err.contains("1-D"), "{err}");
+        let err = read_npy(Path::new("scores.npy"), &two_d).unwrap_err();
+        assert!(err.message.contains("1-D"), "{err}");
     }
 
     #[test]

@@ -152,7 +152,7 @@ impl RldsSink {
                     format!("--unify-actions needs an RLDS dataset with an OXE profile that forms a 7-DoF action; {:?} has none", source.info().name),
                 )
             })?;
-            let spec_error = |e: crate::features::SpecError| DriverError::new(&src.root, e.to_string());
+            let spec_error = |e: crate::error::RldsError| DriverError::new(&src.root, e.to_string());
             features.rename(true, ACTION, NATIVE_ACTION).map_err(spec_error)?;
             features
                 .declare(true, ACTION, tensor_feature(DType::F32, &[7], Some(UNIFIED_DESCRIPTION)))
@@ -476,7 +476,7 @@ fn insert_nested(features: &mut Map<String, Value>, path: &str, node: Value) {
     }
 }
 
-fn declare_provenance(features: &mut FeatureTree, with_source: bool) -> Result<(), crate::features::SpecError> {
+fn declare_provenance(features: &mut FeatureTree, with_source: bool) -> Result<(), crate::error::RldsError> {
     features.declare(true, IS_SAMPLE, tensor_feature(DType::Bool, &[], Some("scizor-convert: true for a training sample, false for a frame kept only as history or action-chunk context.")))?;
     if with_source {
         features.declare(

@@ -15,6 +15,7 @@ use scizor_episode::{
 };
 
 use crate::dataset_info::{is_valid_version, shard_file_name, DatasetInfoFile};
+use crate::error::RldsError;
 use crate::example::{count_elements, Example, Kind};
 use crate::features::{Encoding, FeatureTree, Leaf, LeafKind, TfType, STEPS};
 use crate::oxe::{self, OxeProfile};
@@ -151,8 +152,10 @@ impl RldsSource {
             DatasetInfoFile::parse(&read_text(&info_path)?).map_err(|m| DriverError::new(&info_path, m))?;
         let features_path = root.join(FEATURES_FILE);
         let features_text = read_text(&features_path)?;
-        let features = FeatureTree::parse(&features_text)
-            .map_err(|e| DriverError::new(&features_path, e.message.clone()).key(e.path.clone()))?;
+        let features = FeatureTree::parse(&features_text).map_err(|e| match e {
+            RldsError::Spec { path, message } => DriverError::new(&features_path, message).key(path),
+            other => DriverError::new(&features_path, other.to_string()),
+        })?;
         let length_leaf = features
             .length_key()
             .ok_or_else(|| {

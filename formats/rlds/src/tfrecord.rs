@@ -7,6 +7,8 @@
 
 use std::io::{self, Write};
 
+use crate::error::RldsError;
+
 /// 8 bytes of length, 4 of its CRC, 4 of the payload CRC.
 pub const FRAMING_BYTES: u64 = 16;
 
@@ -38,33 +40,12 @@ impl RecordSpan {
     }
 }
 
-/// A framing problem, with the byte offset of the record it concerns.
-#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-pub enum FramingError {
-    #[error("record {index} at byte offset {offset}: truncated ({needed} bytes needed, {available} left in the file)")]
-    Truncated { index: usize, offset: u64, needed: u64, available: u64 },
-    #[error("record {index} at byte offset {offset}: length CRC mismatch (stored {stored:#010x}, computed {computed:#010x})")]
-    LengthCrc { index: usize, offset: u64, stored: u32, computed: u32 },
-    #[error("record {index} at byte offset {offset}: payload CRC mismatch (stored {stored:#010x}, computed {computed:#010x}): corrupted record")]
-    DataCrc { index: usize, offset: u64, stored: u32, computed: u32 },
-}
-
-impl FramingError {
-    pub fn offset(&self) -> u64 {
-        match self {
-            FramingError::Truncated { offset, .. }
-            | FramingError::LengthCrc { offset, .. }
-            | FramingError::DataCrc { offset, .. } => *offset,
-        }
-    }
-}
-
 fn le_u32(bytes: &[u8]) -> u32 {
     u32::from_le_bytes(bytes[..4].try_into().expect("4 bytes"))
 }
 
 /// Lists the records of a shard, checking each length CRC and that every record fits.
-pub fn scan(bytes: &[u8]) -> Result<Vec<RecordSpan>, FramingError> {
+pub fn scan(bytes: &[u8]) -> Result<Vec<RecordSpan>, RldsError> {
     let total = bytes.len() as u64;
     let mut spans = Vec::new();
     let mut offset = 0u64;
@@ -72,18 +53,18 @@ pub fn scan(bytes: &[u8]) -> Result<Vec<RecordSpan>, FramingError> {
         let index = spans.len();
         let left = total - offset;
         if left < 12 {
-            return Err(FramingError::Truncated { index, offset, needed: 12, available: left });
+            return Err(RldsError::Truncated { index, offset, needed: 12, available: left });
         }
         let header = &bytes[offset as usize..offset as usize + 12];
         let stored = le_u32(&header[8..]);
         let computed = masked_crc(&header[..8]);
         if stored != computed {
-            return Err(FramingError::LengthCrc { index, offset, stored, computed });
+            return Err(RldsError::LengthCrc { index, offset, stored, computed });
         }
         let len = u64::from_le_bytes(header[..8].try_into().expect("8 bytes"));
         let needed = len.saturating_add(FRAMING_BYTES);
         if needed > left {
-            return Err(FramingError::Truncated { index, offset, needed, available: left });
+            return Err(RldsError::Truncated { index, offset, needed, available: left });
         }
         spans.push(RecordSpan { offset, len });
         offset += needed;
@@ -92,14 +73,14 @@ pub fn scan(bytes: &[u8]) -> Result<Vec<RecordSpan>, FramingError> {
 }
 
 /// The payload of a listed record, its CRC checked.
-pub fn payload(bytes: &[u8], index: usize, span: RecordSpan) -> Result<&[u8], FramingError> {
+pub fn payload(bytes: &[u8], index: usize, span: RecordSpan) -> Result<&[u8], RldsError> {
     let start = span.payload_start() as usize;
     let end = start + span.len as usize;
     let data = &bytes[start..end];
     let stored = le_u32(&bytes[end..end + 4]);
     let computed = masked_crc(data);
     if stored != computed {
-        return Err(FramingError::DataCrc { index, offset: span.offset, stored, computed });
+        return Err(RldsError::DataCrc { index, offset: span.offset, stored, computed });
     }
     Ok(data)
 }
@@ -174,7 +155,7 @@ mod tests {
         assert_eq!(payload(&bytes, 0, spans[0]).unwrap(), b"hello");
         bytes[12 + 2] ^= 0xff;
         let err = payload(&bytes, 0, spans[0]).unwrap_err();
-        assert!(matches!(err, FramingError::DataCrc { index: 0, offset: 0, .. }), "{err}");
+        assert!(matches!(err, RldsError::DataCrc { index: 0, offset: 0, .. }), "{err}");
     }
 
     #[test]
@@ -184,9 +165,9 @@ mod tests {
         writer.write(b"second record").unwrap();
         let bytes = writer.into_inner();
         let cut = &bytes[..bytes.len() - 3];
-        assert_eq!(scan(cut).unwrap_err(), FramingError::Truncated { index: 1, offset: 21, needed: 29, available: 26 });
+        assert_eq!(scan(cut).unwrap_err(), RldsError::Truncated { index: 1, offset: 21, needed: 29, available: 26 });
         let mut bad = bytes.clone();
         bad[21] ^= 1;
-        assert!(matches!(scan(&bad).unwrap_err(), FramingError::LengthCrc { index: 1, offset: 21, .. }));
+        assert!(matches!(scan(&bad).unwrap_err(), RldsError::LengthCrc { index: 1, offset: 21, .. }));
     }
 }

@@ -133,7 +133,7 @@ impl<T> At<T> for R<T> {
     }
 }
 
-fn fast<'a, T>(type_name: &str, bytes: &'a [u8], f: impl FnOnce(&mut CdrReader<'a>) -> R<T>) -> Result<T, CdrError> {
+fn fast<'a, T>(type_name: &str, bytes: &'a [u8], f: impl FnOnce(&mut CdrReader<'a>) -> R<T>) -> Result<T, McapError> {
     let mut r = CdrReader::new(bytes)?;
     f(&mut r).map_err(|e| e.into_error(type_name))
 }
@@ -166,7 +166,7 @@ fn read_bytes_seq<'a>(r: &mut CdrReader<'a>) -> R<&'a [u8]> {
 }
 
 /// `sensor_msgs/msg/Image` without the dynamic tree.
-pub fn decode_image(bytes: &[u8]) -> Result<Image<'_>, CdrError> {
+pub fn decode_image(bytes: &[u8]) -> Result<Image<'_>, McapError> {
     fast("sensor_msgs/msg/Image", bytes, |r| {
         Ok(Image {
             header: read_header(r)?,
@@ -181,7 +181,7 @@ pub fn decode_image(bytes: &[u8]) -> Result<Image<'_>, CdrError> {
 }
 
 /// `sensor_msgs/msg/CompressedImage` without the dynamic tree.
-pub fn decode_compressed_image(bytes: &[u8]) -> Result<CompressedImage<'_>, CdrError> {
+pub fn decode_compressed_image(bytes: &[u8]) -> Result<CompressedImage<'_>, McapError> {
     fast("sensor_msgs/msg/CompressedImage", bytes, |r| {
         Ok(CompressedImage {
             header: read_header(r)?,
@@ -192,7 +192,7 @@ pub fn decode_compressed_image(bytes: &[u8]) -> Result<CompressedImage<'_>, CdrE
 }
 
 /// `sensor_msgs/msg/JointState` without the dynamic tree.
-pub fn decode_joint_state(bytes: &[u8]) -> Result<JointState, CdrError> {
+pub fn decode_joint_state(bytes: &[u8]) -> Result<JointState, McapError> {
     fast("sensor_msgs/msg/JointState", bytes, |r| {
         let header = read_header(r)?;
         let n = r.count(4, None).at("name")?;
@@ -211,7 +211,7 @@ pub fn decode_joint_state(bytes: &[u8]) -> Result<JointState, CdrError> {
 }
 
 /// `geometry_msgs/msg/PoseStamped` without the dynamic tree.
-pub fn decode_pose_stamped(bytes: &[u8]) -> Result<PoseStamped, CdrError> {
+pub fn decode_pose_stamped(bytes: &[u8]) -> Result<PoseStamped, McapError> {
     fast("geometry_msgs/msg/PoseStamped", bytes, |r| {
         let header = read_header(r)?;
         let position = read_vec3(r).at("position").at("pose")?;
@@ -225,7 +225,7 @@ pub fn decode_pose_stamped(bytes: &[u8]) -> Result<PoseStamped, CdrError> {
 }
 
 /// `geometry_msgs/msg/TwistStamped` without the dynamic tree.
-pub fn decode_twist_stamped(bytes: &[u8]) -> Result<TwistStamped, CdrError> {
+pub fn decode_twist_stamped(bytes: &[u8]) -> Result<TwistStamped, McapError> {
     fast("geometry_msgs/msg/TwistStamped", bytes, |r| {
         let header = read_header(r)?;
         let linear = read_vec3(r).at("linear").at("twist")?;
@@ -235,12 +235,12 @@ pub fn decode_twist_stamped(bytes: &[u8]) -> Result<TwistStamped, CdrError> {
 }
 
 /// `std_msgs/msg/Float64` (its `data`).
-pub fn decode_float64(bytes: &[u8]) -> Result<f64, CdrError> {
+pub fn decode_float64(bytes: &[u8]) -> Result<f64, McapError> {
     fast("std_msgs/msg/Float64", bytes, |r| r.f64().at("data"))
 }
 
 /// `std_msgs/msg/Float64MultiArray` without the dynamic tree.
-pub fn decode_float64_multi_array(bytes: &[u8]) -> Result<Float64MultiArray, CdrError> {
+pub fn decode_float64_multi_array(bytes: &[u8]) -> Result<Float64MultiArray, McapError> {
     fast("std_msgs/msg/Float64MultiArray", bytes, |r| {
         let layout = (|| {
             let n = r.count(12, None).at("dim")?;
