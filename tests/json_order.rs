@@ -14,11 +14,8 @@ fn robomimic_env_args_from_rlds_keep_robomimics_key_order() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("bridge.hdf5");
     cli(&["convert", s(&input), s(&out), "--quiet"]).ok();
-    let run = python_snippet(
-        "import sys, h5py; print(h5py.File(sys.argv[1])['data'].attrs['env_args'])",
-        &[s(&out)],
-    )
-    .ok();
+    let run =
+        python_snippet("import sys, h5py; print(h5py.File(sys.argv[1])['data'].attrs['env_args'])", &[s(&out)]).ok();
     // robomimic's own `json.dumps` order: env_name, type, env_kwargs.
     assert_eq!(run.stdout.trim(), r#"{"env_name":"bridge_dataset","type":2,"env_kwargs":{"control_freq":5.0}}"#);
 }
