@@ -54,6 +54,16 @@ fn mcap_input_options_are_refused_for_other_inputs() {
 }
 
 #[test]
+fn skip_corrupt_is_refused_where_the_input_cannot_skip() {
+    let input = testdata("robomimic_small.hdf5");
+    assert_usage_error(&["convert", s(&input), "OUT", "--skip-corrupt"], &["--skip-corrupt", "robomimic"]);
+    // Where the driver can skip, it is taken (the fixture's corrupt-free shards).
+    let rlds = fixture("rlds/octo_bridge_debug/bridge_dataset/1.0.0");
+    let run = cli(&["info", s(&rlds), "--skip-corrupt", "--json"]).ok().json();
+    assert_eq!(run["episodes"], 50);
+}
+
+#[test]
 fn language_is_refused_where_the_output_has_no_place_for_it() {
     let input = fixture("mcap/rerun/rosbag2_2025_09_10-13_03_56_0.mcap");
     let dir = tempfile::tempdir().unwrap();

@@ -28,6 +28,12 @@ pub fn open_input(
     formats: &OpenDriverArgs,
 ) -> Result<(&'static dyn Driver, Box<dyn Source>), CliError> {
     let driver = registry::for_input(path, from)?;
+    if skip_corrupt && !driver.skips_corrupt() {
+        return Err(CliError::usage(format!(
+            "--skip-corrupt: the {} input cannot leave corrupt episodes out (an error stops the run)",
+            driver.name()
+        )));
+    }
     let options = OpenOptions { skip_corrupt, format: formats.for_driver(driver)? };
     let source = driver.open_with(path, &options)?;
     for skipped in source.skipped() {

@@ -308,4 +308,9 @@ pub trait Driver: Sync {
     fn writes_language(&self) -> bool {
         true
     }
+    /// Whether `open_with` honours `OpenOptions::skip_corrupt` (a `--skip-corrupt` given for a
+    /// format that cannot tell one episode's corruption from the file's is a usage error).
+    fn skips_corrupt(&self) -> bool {
+        false
+    }
 }

@@ -50,6 +50,11 @@ impl Driver for LeRobotDriver {
         Ok(Box::new(LeRobotSink::create(path, source, options)?))
     }
 
+    /// Leaves out episodes whose data or video file is missing.
+    fn skips_corrupt(&self) -> bool {
+        true
+    }
+
     fn validate(&self, path: &Path) -> Result<Vec<Violation>, DriverError> {
         validate::validate(path)
     }

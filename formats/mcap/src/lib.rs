@@ -297,6 +297,11 @@ impl Driver for McapDriver {
         Ok(Box::new(McapSink { target: path.to_path_buf(), kept: Vec::new(), report: SinkReport::default() }))
     }
 
+    /// Leaves out messages that do not match their schema.
+    fn skips_corrupt(&self) -> bool {
+        true
+    }
+
     fn validate(&self, path: &Path) -> Result<Vec<Violation>, DriverError> {
         let file = match McapFile::open(path) {
             Ok(f) => f,

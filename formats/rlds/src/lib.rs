@@ -62,6 +62,11 @@ impl Driver for RldsDriver {
         Ok(Box::new(RldsSink::create(path, source, options)?))
     }
 
+    /// Leaves out episodes whose record has a bad CRC or does not parse.
+    fn skips_corrupt(&self) -> bool {
+        true
+    }
+
     fn validate(&self, path: &Path) -> Result<Vec<Violation>, DriverError> {
         validate::validate(path)
     }
