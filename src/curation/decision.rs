@@ -3,8 +3,7 @@
 //! out. `prune` writes the segments, `report` draws them, `score` stores the keep column, and
 //! a sharded run's reduce step will call the same entry point, so none of them can disagree.
 
-use scizor_episode::{ChunkSimilarity, EpisodeEntry};
-use scizor_episode::{FrameRole, Segment};
+use scizor_episode::{ChunkSimilarity, EpisodeEntry, FrameRole, Segment};
 
 use super::plan::{self, Chunking};
 use super::scores::DatasetScores;

@@ -177,11 +177,14 @@ impl NeutralSink {
             .chain(episode.values.keys().map(|k| plan_feature(k, FeatureKind::Numeric)))
             .collect();
         let named = name_all(features.iter(), &robomimic_name).map_err(|e| at_source(&e.second, e.to_string()))?;
+        // Output name -> source key (to check groups against datasets) and back.
         let mut planned: BTreeMap<String, String> = BTreeMap::new();
+        let mut output_name: BTreeMap<String, String> = BTreeMap::new();
         for (feature, out) in named {
             if out.split('/').any(|c| c.is_empty() || c == "." || c == "..") {
                 return Err(at_source(&feature.source_key, format!("{out:?} is not a usable HDF5 path")));
             }
+            output_name.insert(feature.source_key.clone(), out.clone());
             planned.insert(out, feature.source_key.clone());
         }
         for (out, key) in &planned {
@@ -203,7 +206,7 @@ impl NeutralSink {
             .map_err(|e| h5_error(&self.path, "creating the demo", e).episode(name.to_string()))?;
         let rows = end - start;
         for (key, column) in &episode.steps {
-            let Some(out) = planned.iter().find(|(_, k)| *k == key).map(|(o, _)| o.clone()) else { continue };
+            let Some(out) = output_name.get(key).cloned() else { continue };
             let (parent, leaf) = open_parent(&demo, &out).map_err(|e| at_output(&out, "creating its group", &e))?;
             let written = match column {
                 Column::Numeric(c) if out == "dones" && c.dtype != DType::I64 => {
@@ -258,7 +261,7 @@ impl NeutralSink {
         }
 
         for (key, value) in &episode.values {
-            let Some(out) = planned.iter().find(|(_, k)| *k == key).map(|(o, _)| o.clone()) else { continue };
+            let Some(out) = output_name.get(key).cloned() else { continue };
             let elements = value.step_shape.iter().product::<usize>();
             let dims = if value.data.len() == elements * value.dtype.size() {
                 value.step_shape.clone()
