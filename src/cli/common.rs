@@ -13,11 +13,12 @@ use crate::curation::progress::state::StateChoice;
 use crate::curation::progress::ComputeDevice;
 use crate::curation::progress::TrainSettings;
 use crate::curation::scores::{self, DatasetScores};
-use crate::curation::scoring::{self, EmbeddingSource, ProgressSource, ScoringProgress, ScoringSettings};
+use crate::curation::scoring::{self, EmbeddingSource, MappedScores, ProgressSource, ScoringProgress, ScoringSettings};
 use crate::curation::subopt::{ScoreVariant, SuboptSettings, REFERENCE_BIN_EDGES};
 use crate::curation::thresholds::{Preset, Rule, Thresholds};
 use crate::progress;
 use crate::registry;
+use crate::shard::ShardSpec;
 
 /// Opens an input: the driver from `--from` or a probe, its own options checked against it
 /// (another format's are a usage error), corrupt episodes skipped if asked (reported on stderr).
@@ -98,6 +99,22 @@ impl OutputLayoutArgs {
             format: self.formats.for_driver(driver)?,
             ..base
         })
+    }
+}
+
+/// `--shard K/N`: one shard of a sharded run (docs/scale.md).
+#[derive(Args, Clone, Debug, Default)]
+pub struct ShardArgs {
+    /// Work on shard K of N only (K from 0): the K-th of N contiguous ranges of the episode
+    /// order, so the shards' outputs taken in K order are the single run's (see `merge`)
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<ShardSpec>,
+}
+
+impl ShardArgs {
+    /// The episodes of `source` this run owns: all of them without `--shard`.
+    pub fn range(&self, source: &dyn Source) -> std::ops::Range<usize> {
+        self.shard.unwrap_or(ShardSpec::WHOLE).range(source.episodes().len())
     }
 }
 
@@ -324,9 +341,9 @@ pub struct ScoringArgs {
 }
 
 impl ScoringArgs {
-    /// Computes what the options and the dataset call for, and takes the rest from the
-    /// dataset's stored scores. Returns the scores and the settings used.
-    pub fn scores(&self, source: &dyn Source, quiet: bool) -> Result<(DatasetScores, ScoringSettings), CliError> {
+    /// The settings these options and the dataset call for, with the scores the dataset
+    /// stores (what is not computed comes from them).
+    pub fn settings(&self, source: &dyn Source) -> Result<(ScoringSettings, DatasetScores), CliError> {
         let stored = scores::from_source(source)?;
         let stored_subop = stored.episodes.iter().any(|e| e.subop.is_some());
         let stored_dedup = stored.episodes.iter().any(|e| !e.dedup_chunks.is_empty());
@@ -376,41 +393,79 @@ impl ScoringArgs {
             seed: self.seed,
             image_weight: self.image_weight,
         };
+        Ok((settings, stored))
+    }
+
+    /// Computes what the options and the dataset call for, and takes the rest from the
+    /// dataset's stored scores. Returns the scores and the settings used.
+    pub fn scores(&self, source: &dyn Source, quiet: bool) -> Result<(DatasetScores, ScoringSettings), CliError> {
+        let (settings, stored) = self.settings(source)?;
         if settings.progress.is_none() && settings.embeddings.is_none() {
             return Ok((stored, settings));
         }
-        let training = matches!(settings.progress, Some(ProgressSource::Train { .. }));
-        let bar = progress::steps_bar(settings.training.steps, quiet || !training, "training the progress model");
-        let encoding =
-            progress::episodes_bar(source.episodes().len(), quiet || settings.encoder.is_none(), "encoding frames");
-        let mut computed = scoring::score_dataset(source, &settings, |event| match event {
-            ScoringProgress::Encoding { done, .. } => {
-                encoding.set_position(done as u64);
-            }
-            ScoringProgress::Training { step, loss } => {
-                encoding.finish_and_clear();
-                bar.set_position(step as u64 + 1);
-                bar.set_message(format!("loss {loss:.3}"));
-            }
-        })?;
-        encoding.finish_and_clear();
-        bar.finish_and_clear();
-        for (c, s) in computed.episodes.iter_mut().zip(stored.episodes) {
-            if settings.progress.is_none() {
-                c.subop = s.subop;
-            }
-            if settings.embeddings.is_none() {
-                c.dedup_chunks = s.dedup_chunks;
-            }
-        }
-        if settings.progress.is_none() {
-            computed.origin = format!("{}; subop from the dataset", computed.origin);
-        }
-        if settings.embeddings.is_none() {
-            computed.origin = format!("{}; dedup from the dataset", computed.origin);
-        }
+        let mut computed =
+            with_scoring_bars(source, &settings, quiet, |report| scoring::score_dataset(source, &settings, report))?;
+        computed.origin = take_stored(&mut computed, stored, &settings);
         Ok((computed, settings))
     }
+
+    /// The episode-by-episode part of scoring on `view` (a shard), the rest taken from the
+    /// dataset's stored scores: what `score --shard` writes as its partial result.
+    pub fn mapped(&self, view: &dyn Source, quiet: bool) -> Result<(MappedScores, ScoringSettings), CliError> {
+        let (settings, stored) = self.settings(view)?;
+        let mut mapped =
+            with_scoring_bars(view, &settings, quiet, |report| scoring::map_scores(view, &settings, report))?;
+        mapped.scores.origin = mapped.origin.join("; ");
+        let origin = take_stored(&mut mapped.scores, stored, &settings);
+        mapped.origin = vec![origin];
+        Ok((mapped, settings))
+    }
+}
+
+/// Runs `work` with the progress bars of encoding and training.
+fn with_scoring_bars<T>(
+    source: &dyn Source,
+    settings: &ScoringSettings,
+    quiet: bool,
+    work: impl FnOnce(&mut dyn FnMut(ScoringProgress)) -> Result<T, crate::error::Error>,
+) -> Result<T, CliError> {
+    let training = matches!(settings.progress, Some(ProgressSource::Train { .. }));
+    let bar = progress::steps_bar(settings.training.steps, quiet || !training, "training the progress model");
+    let encoding =
+        progress::episodes_bar(source.episodes().len(), quiet || settings.encoder.is_none(), "encoding frames");
+    let result = work(&mut |event| match event {
+        ScoringProgress::Encoding { done, .. } => {
+            encoding.set_position(done as u64);
+        }
+        ScoringProgress::Training { step, loss } => {
+            encoding.finish_and_clear();
+            bar.set_position(step as u64 + 1);
+            bar.set_message(format!("loss {loss:.3}"));
+        }
+    });
+    encoding.finish_and_clear();
+    bar.finish_and_clear();
+    Ok(result?)
+}
+
+/// What was not computed, from the stored scores; returns the origin saying so.
+fn take_stored(computed: &mut DatasetScores, stored: DatasetScores, settings: &ScoringSettings) -> String {
+    for (c, s) in computed.episodes.iter_mut().zip(stored.episodes) {
+        if settings.progress.is_none() {
+            c.subop = s.subop;
+        }
+        if settings.embeddings.is_none() {
+            c.dedup_chunks = s.dedup_chunks;
+        }
+    }
+    let mut origin = computed.origin.clone();
+    if settings.progress.is_none() {
+        origin = format!("{origin}; subop from the dataset");
+    }
+    if settings.embeddings.is_none() {
+        origin = format!("{origin}; dedup from the dataset");
+    }
+    origin
 }
 
 /// How a command that writes one file reads its input format and reports.

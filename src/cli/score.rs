@@ -7,16 +7,21 @@
 //! own actions; what is not computed comes from
 //! the scores the dataset already carries in the SCIZOR reference layout.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use serde_json::json;
 
-use super::common::{print_json, FileOutputArgs, ScoringArgs, ThresholdArgs};
+use scizor_episode::Source;
+
+use super::common::{print_json, FileOutputArgs, ScoringArgs, ShardArgs, ThresholdArgs};
 use super::{CliError, CliResult};
 use crate::curation::decision::{self, DecisionSettings, OutputMode};
 use crate::curation::plan::Chunking;
+use crate::curation::partial::{self, PartialHeader};
 use crate::curation::scores;
+use crate::curation::scoring::{self, ProgressSource, ScoringProgress};
+use crate::shard::{EpisodeSubset, ShardSpec};
 use crate::output::PendingOutput;
 
 #[derive(clap::Args)]
@@ -44,13 +49,32 @@ Examples:
   scizor-convert score demos.hdf5 --out sharp.parquet --model model/ --no-discount --alpha 0
   scizor-convert score demos.hdf5 --out scores.parquet --progress-state none
   scizor-convert score bridge/1.0.0 --out scores.parquet --encoder dinov2-base --save-model dino-model/
-  scizor-convert score demos.hdf5 --out scores.parquet --probs probs.parquet --embeddings cosmos.parquet")]
+  scizor-convert score demos.hdf5 --out scores.parquet --probs probs.parquet --embeddings cosmos.parquet
+
+Sharded (map, then reduce; docs/scale.md). Train once, score each shard, reduce:
+  scizor-convert score big/ --train-only --save-model model/ --train-episodes 2000
+  scizor-convert score big/ --model model/ --shard 3/16 --out parts/part-03.parquet
+  scizor-convert score big/ --model model/ --reduce parts/ --out scores.parquet
+The reduced sidecar equals the single run's (score big/ --model model/ --out scores.parquet).")]
 pub struct Args {
     /// Dataset to score
     input: PathBuf,
-    /// The sidecar table to write (Parquet)
-    #[arg(long, value_name = "FILE")]
-    out: PathBuf,
+    /// The sidecar table to write (Parquet); with --shard, the shard's partial result
+    #[arg(long, value_name = "FILE", required_unless_present = "train_only")]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    shard: ShardArgs,
+    /// The reduce step of a sharded run: the shards' partial results (files, or folders of
+    /// them), finished into the sidecar; give the options the shards were scored with
+    #[arg(long, value_name = "PARTIAL", num_args = 1.., conflicts_with_all = ["shard", "train_only"])]
+    reduce: Vec<PathBuf>,
+    /// Only train the progress model and save it (--save-model), for `score --model` on the
+    /// shards of a sharded run
+    #[arg(long, requires = "save_model", conflicts_with = "shard")]
+    train_only: bool,
+    /// Train on a seeded sample of this many episodes (memory bounded by the sample)
+    #[arg(long, value_name = "N", requires = "train_only")]
+    train_episodes: Option<usize>,
     #[command(flatten)]
     scoring: ScoringArgs,
     /// Also write a copy of the input with the scores in the format's SCIZOR reference layout
@@ -66,7 +90,21 @@ pub struct Args {
 
 pub fn run(args: Args) -> CliResult {
     let (driver, source) = args.output.open(&args.input)?;
-    let (found, settings) = args.scoring.scores(source.as_ref(), args.output.quiet || args.output.json)?;
+    let quiet = args.output.quiet || args.output.json;
+    if args.train_only {
+        return train_only(&args, source.as_ref(), quiet);
+    }
+    let out = args.out.clone().expect("clap requires --out");
+    if let Some(shard) = args.shard.shard {
+        return map_shard(&args, source.as_ref(), shard, &out, quiet);
+    }
+    let (found, settings) = if args.reduce.is_empty() {
+        args.scoring.scores(source.as_ref(), quiet)?
+    } else {
+        let (settings, _) = args.scoring.settings(source.as_ref())?;
+        let gathered = partial::gather(&args.reduce, source.as_ref())?;
+        (partial::reduce(gathered, source.as_ref(), &settings)?, settings)
+    };
     let thresholds = args.thresholds.resolve();
     // The keep column is the decision prune makes from these scores at these thresholds.
     let decision_settings = DecisionSettings {
@@ -85,7 +123,7 @@ pub fn run(args: Args) -> CliResult {
         "subop_threshold": decided.removal.subop_threshold,
         "dedup_threshold": decided.removal.dedup_threshold,
     });
-    let pending = PendingOutput::prepare(&args.out, &[args.input.as_path()], args.output.force)?;
+    let pending = PendingOutput::prepare(&out, &[args.input.as_path()], args.output.force)?;
     scores::write_sidecar(
         pending.temp_path(),
         source.as_ref(),
@@ -110,6 +148,82 @@ pub fn run(args: Args) -> CliResult {
         if let Some(native) = native {
             println!("{}: the input with the scores in the reference layout", native.display());
         }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `score --shard K/N`: the episode-by-episode part of scoring on the shard's episodes, as a
+/// partial result for the reduce step.
+fn map_shard(args: &Args, source: &dyn Source, shard: ShardSpec, out: &Path, quiet: bool) -> CliResult {
+    let (settings, _) = args.scoring.settings(source)?;
+    if matches!(settings.progress, Some(ProgressSource::Train { .. })) {
+        return Err(CliError::usage(format!(
+            "--shard {shard}: the progress model is trained once for the whole dataset, not per shard: \
+             first `score {} --train-only --save-model DIR`, then `score --model DIR --shard {shard}` \
+             (or give --probs)",
+            args.input.display()
+        )));
+    }
+    let n = source.episodes().len();
+    let view = EpisodeSubset::range(source, shard.range(n));
+    let (mapped, settings) = args.scoring.mapped(&view, quiet)?;
+    let said = serde_json::to_value(&settings)?;
+    let header = PartialHeader::new(shard, n, said, &mapped);
+    let pending = PendingOutput::prepare(out, &[args.input.as_path()], args.output.force)?;
+    partial::write_partial(pending.temp_path(), &view, &mapped, &header)?;
+    let path = pending.commit()?;
+    let rows: usize = view.episodes().iter().map(|e| e.len).sum();
+    let chunks = mapped.chunks.as_ref().map_or(0, |c| c.chunks.len());
+    if args.output.json {
+        print_json(&json!({
+            "output": path, "shard": shard.to_string(), "episodes": view.episodes().len(),
+            "first_episode": header.first_episode, "end_episode": header.end_episode,
+            "rows": rows, "dedup_chunks": chunks, "needs_reduce": header.needs_reduce(), "settings": &header.settings,
+        }));
+    } else if !args.output.quiet {
+        println!(
+            "{}: shard {shard}, episodes {}..{} of {n} ({rows} rows, {chunks} dedup chunks){}",
+            path.display(),
+            header.first_episode,
+            header.end_episode,
+            if header.needs_reduce() { "; finish with score --reduce" } else { "" }
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `score --train-only --save-model DIR`: the progress model for a sharded run, trained once.
+fn train_only(args: &Args, source: &dyn Source, quiet: bool) -> CliResult {
+    let dir = args.scoring.save_model.clone().expect("clap requires --save-model");
+    let (settings, _) = args.scoring.settings(source)?;
+    let sample = match args.train_episodes {
+        Some(count) => EpisodeSubset::sample(source, count, settings.training.seed),
+        None => EpisodeSubset::range(source, 0..source.episodes().len()),
+    };
+    let started = std::time::Instant::now();
+    let bar = crate::progress::steps_bar(settings.training.steps, quiet, "training the progress model");
+    let (model, _, camera) = scoring::train_progress_model(&sample, &settings, |event| {
+        if let ScoringProgress::Training { step, loss } = event {
+            bar.set_position(step as u64 + 1);
+            bar.set_message(format!("loss {loss:.3}"));
+        }
+    })?;
+    bar.finish_and_clear();
+    model.save(&dir).map_err(|e| CliError::new(format!("{}: cannot save the model: {e}", dir.display())))?;
+    let elapsed = started.elapsed().as_secs_f64();
+    if args.output.json {
+        print_json(&json!({
+            "model": dir, "episodes_trained_on": sample.episodes().len(), "camera": camera,
+            "steps": settings.training.steps, "elapsed_s": elapsed,
+        }));
+    } else if !args.output.quiet {
+        println!(
+            "{}: progress model trained on {} of {} episodes ({} steps, camera {camera}) in {elapsed:.1} s",
+            dir.display(),
+            sample.episodes().len(),
+            source.episodes().len(),
+            settings.training.steps
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -262,6 +262,21 @@ impl Counts {
 }
 
 impl Decision {
+    /// The decision of one shard of a sharded run: the thresholds and flags stay those of the
+    /// whole dataset (they were resolved over every episode's scores), but only the episodes in
+    /// `range` are written, and the counts are theirs.
+    pub fn restrict_to(&mut self, range: std::ops::Range<usize>, scores: &DatasetScores) {
+        for (i, segments) in self.plan.iter_mut().enumerate() {
+            if !range.contains(&i) {
+                segments.clear();
+            }
+        }
+        let lens: Vec<usize> = self.removal.removed[range.clone()].iter().map(Vec::len).collect();
+        let scored = scores.episodes[range.clone()].iter().filter(|e| e.is_scored()).count();
+        let removal = Removal { removed: self.removal.removed[range.clone()].to_vec(), ..self.removal.clone() };
+        self.counts = Counts::of(&removal, &self.plan[range], &lens, scored);
+    }
+
     /// Per episode, per frame: whether the transition is kept (the sidecar's `keep` column).
     pub fn keep_mask(&self) -> Vec<Vec<bool>> {
         self.removal.removed.iter().map(|r| r.iter().map(|v| *v == 0).collect()).collect()

@@ -10,6 +10,7 @@
 pub mod decision;
 pub mod dedup;
 pub mod external;
+pub mod partial;
 pub mod plan;
 pub mod progress;
 pub mod scores;

@@ -37,6 +37,13 @@ pub struct EpisodeScoreSet {
     pub dedup_most_similar: Vec<Option<String>>,
 }
 
+impl EpisodeScoreSet {
+    /// Whether the episode has any score or decision at all.
+    pub fn is_scored(&self) -> bool {
+        self.subop.is_some() || !self.dedup_chunks.is_empty() || self.keep.is_some()
+    }
+}
+
 /// Scores for every episode of a Source, indexed like `Source::episodes()`.
 #[derive(Clone, Debug, Default)]
 pub struct DatasetScores {
@@ -47,11 +54,11 @@ pub struct DatasetScores {
 
 impl DatasetScores {
     pub fn has_any(&self) -> bool {
-        self.episodes.iter().any(|e| e.subop.is_some() || !e.dedup_chunks.is_empty() || e.keep.is_some())
+        self.episodes.iter().any(EpisodeScoreSet::is_scored)
     }
 
     pub fn scored_episodes(&self) -> usize {
-        self.episodes.iter().filter(|e| e.subop.is_some() || !e.dedup_chunks.is_empty() || e.keep.is_some()).count()
+        self.episodes.iter().filter(|e| e.is_scored()).count()
     }
 }
 

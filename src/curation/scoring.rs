@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use scizor_episode::ChunkSimilarity;
-use scizor_episode::{ActionConvention, Column, Source};
+use scizor_episode::{ActionConvention, Column, EpisodeEntry, Source};
 
 use super::dedup;
 use super::external;
@@ -219,17 +219,157 @@ fn describe(setup: &FrozenEncoder) -> String {
     )
 }
 
+/// What scoring computes episode by episode, before the dataset-wide dedup step: a shard of a
+/// sharded run computes this for its episodes, and the reduce step finishes it for all.
+#[derive(Debug, Default)]
+pub struct MappedScores {
+    /// Subop (and window) scores, filled; dedup still empty.
+    pub scores: DatasetScores,
+    /// Per episode, the progress model's bin probabilities per frame, where a model or a table
+    /// gave them (the reduce step recomputes subop from them over every episode).
+    pub probs: Vec<Option<Vec<Vec<f64>>>>,
+    /// The joint feature of every dedup chunk, when dedup is computed.
+    pub chunks: Option<ChunkFeatures>,
+    /// Where the parts came from, for the summary.
+    pub origin: Vec<String>,
+}
+
+/// The joint (video + actions) feature of every dedup chunk, in dataset order.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ChunkFeatures {
+    /// What the video part was computed from, for the summary.
+    pub from: String,
+    /// Steps per chunk.
+    pub steps: usize,
+    /// (episode index, start, end) of every chunk.
+    pub chunks: Vec<(usize, usize, usize)>,
+    /// One unit-length feature per chunk.
+    pub features: Vec<Vec<f32>>,
+}
+
 /// Scores the dataset from the inputs named in `settings`; `report` follows the encoding of
 /// frames and the training of the progress model.
 pub fn score_dataset(
     source: &dyn Source,
     settings: &ScoringSettings,
-    mut report: impl FnMut(ScoringProgress),
+    report: impl FnMut(ScoringProgress),
 ) -> Result<DatasetScores, Error> {
+    let mut mapped = map_scores(source, settings, report)?;
+    if let Some(chunks) = mapped.chunks.take() {
+        let said = reduce_dedup(source.episodes(), &mut mapped.scores, &chunks, settings)?;
+        mapped.origin.push(said);
+    }
+    mapped.scores.origin = mapped.origin.join("; ");
+    Ok(mapped.scores)
+}
+
+/// Suboptimality from every scored episode's probabilities, together (the OXE-compatible
+/// variant runs across episode boundaries), into `scores`.
+pub fn subop_from_probs(
+    probs: &[Option<Vec<Vec<f64>>>],
+    fps: f64,
+    settings: &SuboptSettings,
+    scores: &mut DatasetScores,
+) -> Result<(), Error> {
+    let scored: Vec<usize> = (0..probs.len()).filter(|i| probs[*i].is_some()).collect();
+    let inputs: Vec<Vec<Vec<f64>>> = scored.iter().map(|i| probs[*i].clone().unwrap_or_default()).collect();
+    let result = subopt::subopt_detailed(&inputs, fps, settings)?;
+    for ((i, window), s) in scored.iter().zip(result.window).zip(result.scores) {
+        scores.episodes[*i].subop = Some(s);
+        scores.episodes[*i].window = Some(window);
+    }
+    Ok(())
+}
+
+/// The dataset-wide dedup step: spherical k-means over every chunk's feature, then each
+/// chunk's largest similarity to an earlier member of its cluster, into `scores`. Returns
+/// what the summary says of it.
+pub fn reduce_dedup(
+    episodes: &[EpisodeEntry],
+    scores: &mut DatasetScores,
+    chunks: &ChunkFeatures,
+    settings: &ScoringSettings,
+) -> Result<String, Error> {
+    let features = &chunks.features;
+    let k = match settings.clusters {
+        0 => ((features.len() as f64).sqrt().round() as usize).max(1),
+        k => k,
+    };
+    let clusters = dedup::spherical_kmeans(features, k, settings.iterations, settings.seed);
+    let sims = dedup::max_similarity_to_earlier(features, &clusters, settings.seed);
+    let id = |c: usize| {
+        let (ep, s, e) = chunks.chunks[c];
+        format!("{}-{s}-{e}", episodes[ep].key)
+    };
+    for (c, (ep, start, end)) in chunks.chunks.iter().enumerate() {
+        let episode = &mut scores.episodes[*ep];
+        episode.dedup_chunks.push(ChunkSimilarity { start: *start, end: *end, max_sim: sims[c].max_sim });
+        episode.dedup_most_similar.push(sims[c].most_similar.map(id));
+    }
+    Ok(format!(
+        "dedup from {} ({} chunks of {} steps, {} clusters)",
+        chunks.from,
+        chunks.chunks.len(),
+        chunks.steps,
+        clusters.centroids.len()
+    ))
+}
+
+/// Trains the built-in progress model on every episode of `source` (a sharded run trains on
+/// the whole dataset or a seeded sample of it, once): the model and the frames it read.
+pub fn train_progress_model(
+    source: &dyn Source,
+    settings: &ScoringSettings,
+    mut report: impl FnMut(ScoringProgress),
+) -> Result<(ProgressModel, FrameStore, String), Error> {
+    let mut config = ProgressConfig::small(settings.subopt.bin_edges.clone());
+    let (frames, camera) = match &settings.encoder {
+        Some(choice) => {
+            let (encoder, setup) = new_encoder(source, settings, choice)?;
+            let read = encoded_store(source, settings, &encoder, &setup, &mut report)?;
+            config.encoder = describe(&setup);
+            config.frozen_encoder = Some(setup);
+            read
+        }
+        None => frame_store(source, settings, config.image_size)?,
+    };
+    let state_keys = state::resolve_keys(source, &settings.state);
+    let (frames, state) = if state_keys.is_empty() {
+        (frames, None)
+    } else {
+        let states = state::read_states(source, &state_keys)?;
+        let input = state::statistics(state_keys, &states);
+        (with_states(source, frames, states, &input)?, Some(input))
+    };
+    let config = ProgressConfig {
+        trained_on: source.info().path.display().to_string(),
+        camera: camera.clone(),
+        state,
+        ..config
+    };
+    let model = progress_model::train(&frames, config, &settings.training, |step, loss| {
+        report(ScoringProgress::Training { step, loss })
+    })
+    .map_err(|e| error(source, e))?;
+    Ok((model, frames, camera))
+}
+
+/// Everything of scoring that is computed episode by episode: the progress model's
+/// probabilities and the subop scores, and the chunk features. The model is trained here when
+/// `settings` say so (on every episode of `source`).
+pub fn map_scores(
+    source: &dyn Source,
+    settings: &ScoringSettings,
+    mut report: impl FnMut(ScoringProgress),
+) -> Result<MappedScores, Error> {
     let n = source.episodes().len();
-    let mut episodes = vec![EpisodeScoreSet::default(); n];
+    let mut mapped = MappedScores {
+        scores: DatasetScores { origin: String::new(), episodes: vec![EpisodeScoreSet::default(); n] },
+        probs: vec![None; n],
+        ..Default::default()
+    };
     let fps = source.info().fps.ok_or_else(|| error(source, "the dataset has no control frequency".into()))?;
-    let mut origin = Vec::new();
+    let origin = &mut mapped.origin;
     let mut store: Option<(FrameStore, String)> = None;
     // The goal window of a model's predictions, in steps.
     let window =
@@ -263,35 +403,7 @@ pub fn score_dataset(
             Some(probs.into_iter().map(Some).collect::<Vec<_>>())
         }
         Some(ProgressSource::Train { save }) => {
-            let mut config = ProgressConfig::small(settings.subopt.bin_edges.clone());
-            let (frames, camera) = match &settings.encoder {
-                Some(choice) => {
-                    let (encoder, setup) = new_encoder(source, settings, choice)?;
-                    let read = encoded_store(source, settings, &encoder, &setup, &mut report)?;
-                    config.encoder = describe(&setup);
-                    config.frozen_encoder = Some(setup);
-                    read
-                }
-                None => frame_store(source, settings, config.image_size)?,
-            };
-            let state_keys = state::resolve_keys(source, &settings.state);
-            let (frames, state) = if state_keys.is_empty() {
-                (frames, None)
-            } else {
-                let states = state::read_states(source, &state_keys)?;
-                let input = state::statistics(state_keys, &states);
-                (with_states(source, frames, states, &input)?, Some(input))
-            };
-            let config = ProgressConfig {
-                trained_on: source.info().path.display().to_string(),
-                camera: camera.clone(),
-                state,
-                ..config
-            };
-            let model = progress_model::train(&frames, config, &settings.training, |step, loss| {
-                report(ScoringProgress::Training { step, loss })
-            })
-            .map_err(|e| error(source, e))?;
+            let (model, frames, camera) = train_progress_model(source, settings, &mut report)?;
             if let Some(dir) = save {
                 model.save(dir).map_err(|e| error(source, e))?;
             }
@@ -313,14 +425,9 @@ pub fn score_dataset(
         None => None,
     };
     if let Some(probs) = model_probs {
-        let scored: Vec<usize> = (0..n).filter(|i| probs[*i].is_some()).collect();
-        let inputs: Vec<Vec<Vec<f64>>> = scored.iter().map(|i| probs[*i].clone().unwrap()).collect();
-        let result =
-            subopt::subopt_detailed(&inputs, fps, &settings.subopt).map_err(|e| error(source, e.to_string()))?;
-        for ((i, window), s) in scored.iter().zip(result.window).zip(result.scores) {
-            episodes[*i].subop = Some(s);
-            episodes[*i].window = Some(window);
-        }
+        subop_from_probs(&probs, fps, &settings.subopt, &mut mapped.scores)
+            .map_err(|e| error(source, e.to_string()))?;
+        mapped.probs = probs;
     }
     let thumbnails = matches!(settings.embeddings, Some(EmbeddingSource::Thumbnails));
     if thumbnails && store.is_none() {
@@ -390,28 +497,9 @@ pub fn score_dataset(
         let w = settings.image_weight;
         let features =
             dedup::joint_features(&[(&images, w), (&acts, 1.0 - w)]).map_err(|e| error(source, e.to_string()))?;
-        let k = match settings.clusters {
-            0 => ((features.len() as f64).sqrt().round() as usize).max(1),
-            k => k,
-        };
-        let clusters = dedup::spherical_kmeans(&features, k, settings.iterations, settings.seed);
-        let sims = dedup::max_similarity_to_earlier(&features, &clusters, settings.seed);
-        let id = |c: usize| {
-            let (ep, s, e) = chunks[c];
-            format!("{}-{s}-{e}", source.episodes()[ep].key)
-        };
-        for (c, (ep, start, end)) in chunks.iter().enumerate() {
-            episodes[*ep].dedup_chunks.push(ChunkSimilarity { start: *start, end: *end, max_sim: sims[c].max_sim });
-            episodes[*ep].dedup_most_similar.push(sims[c].most_similar.map(id));
-        }
-        origin.push(format!(
-            "dedup from {path} ({} chunks of {} steps, {} clusters)",
-            chunks.len(),
-            steps,
-            clusters.centroids.len()
-        ));
+        mapped.chunks = Some(ChunkFeatures { from: path, steps, chunks, features });
     }
-    Ok(DatasetScores { origin: origin.join("; "), episodes })
+    Ok(mapped)
 }
 
 /// The frame-encoder chunk embedding: the CLS tokens (the first token of each frame) of the 8 frames the reference samples from each chunk, concatenated.
