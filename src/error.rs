@@ -20,6 +20,8 @@ pub enum Error {
     NoParent(String),
     #[error("{path}: {message}")]
     Io { path: String, message: String },
+    #[error("nothing to write: no inputs")]
+    NoInputs,
 
     // Formats (`registry`).
     #[error("unknown format {0:?}; known formats: {1}")]

@@ -38,8 +38,37 @@ pub fn write_plan(
     plan: &[Vec<Segment>],
     dest: &Destination,
 ) -> Result<Written, Error> {
+    write_inputs(&[(source, plan)], driver, options, dest)
+}
+
+/// Writes every episode of each of `sources`, whole, one input after the other, through
+/// `driver` into one output (`merge`); the sink is created with the first input.
+pub fn merge_sources(
+    sources: &[&dyn Source],
+    driver: &dyn Driver,
+    options: &SinkOptions,
+    dest: &Destination,
+) -> Result<Written, Error> {
+    let plans: Vec<Vec<Vec<Segment>>> = sources
+        .iter()
+        .map(|s| s.episodes().iter().enumerate().map(|(i, e)| vec![Segment::whole(i, &e.key, e.len)]).collect())
+        .collect();
+    let inputs: Vec<(&dyn Source, &[Vec<Segment>])> =
+        sources.iter().zip(&plans).map(|(s, p)| (*s, p.as_slice())).collect();
+    write_inputs(&inputs, driver, options, dest)
+}
+
+/// The plans of one or more inputs through one sink, atomically.
+fn write_inputs(
+    inputs: &[(&dyn Source, &[Vec<Segment>])],
+    driver: &dyn Driver,
+    options: &SinkOptions,
+    dest: &Destination,
+) -> Result<Written, Error> {
     let (target, force, quiet, verb) = (dest.target, dest.force, dest.quiet, dest.verb);
-    let pending = PendingOutput::prepare(target, &[source.info().path.as_path()], force)?;
+    let Some((first, _)) = inputs.first() else { return Err(Error::NoInputs) };
+    let paths: Vec<&Path> = inputs.iter().map(|(s, _)| s.info().path.as_path()).collect();
+    let pending = PendingOutput::prepare(target, &paths, force)?;
     let shown = |mut e: DriverError| {
         // Errors about the output name the target, not the temporary file behind it.
         if e.location.file == pending.temp_path() {
@@ -47,17 +76,22 @@ pub fn write_plan(
         }
         e
     };
-    let mut sink = driver.create(pending.temp_path(), source, options).map_err(shown)?;
-    let bar = progress::episodes_bar(plan.len(), quiet, verb);
+    let mut sink = driver.create(pending.temp_path(), *first, options).map_err(shown)?;
+    let bar = progress::episodes_bar(inputs.iter().map(|(_, p)| p.len()).sum(), quiet, verb);
     let mut keys = Vec::new();
-    for segments in plan {
-        keys.extend(sink.write_episode(source, segments).map_err(shown)?);
-        if let Some(first) = segments.first() {
-            source.release_episode(first.source_index);
+    for (n, (source, plan)) in inputs.iter().enumerate() {
+        if n > 0 {
+            sink.begin_source(*source).map_err(shown)?;
         }
-        bar.inc(1);
+        for segments in plan.iter() {
+            if !segments.is_empty() {
+                keys.extend(sink.write_episode(*source, segments).map_err(shown)?);
+                source.release_episode(segments[0].source_index);
+            }
+            bar.inc(1);
+        }
+        sink.flush(*source).map_err(shown)?;
     }
-    sink.flush(source).map_err(shown)?;
     let report = sink.finish().map_err(shown)?;
     bar.finish_and_clear();
     let path = pending.commit()?;

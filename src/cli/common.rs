@@ -503,18 +503,19 @@ impl FileOutputArgs {
     }
 }
 
-/// Scores from `--scores` if given, else from inside the dataset; a clear message when
-/// there are none anywhere.
-pub fn gather_scores(source: &dyn Source, sidecar: Option<&PathBuf>) -> Result<DatasetScores, CliError> {
-    let found = match sidecar {
-        Some(path) => scores::from_sidecar(path, source)?,
-        None => scores::from_source(source)?,
+/// Scores from `--scores` if given (one table, or the shards' tables together), else from
+/// inside the dataset; a clear message when there are none anywhere.
+pub fn gather_scores(source: &dyn Source, sidecars: &[PathBuf]) -> Result<DatasetScores, CliError> {
+    let found = match sidecars {
+        [] => scores::from_source(source)?,
+        paths => scores::from_sidecars(paths, source)?,
     };
     if !found.has_any() {
         let input = source.info().path.display();
-        return Err(CliError::new(match sidecar {
-            Some(path) => format!("{}: the score table has no scores for any episode of {input}", path.display()),
-            None => format!(
+        let tables = sidecars.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ");
+        return Err(CliError::new(match sidecars {
+            [_, ..] => format!("{tables}: the score table has no scores for any episode of {input}"),
+            [] => format!(
                 "{input}: no scores found. Give a sidecar table with --scores FILE.parquet \
                  (columns episode, frame and any of subop_score, dedup_max_sim, keep), or add the SCIZOR \
                  reference scores to the file (data/<demo>/subop_score, max_sim, max_sim_idx)"

@@ -8,19 +8,21 @@ use std::time::Instant;
 use scizor_episode::{Segment, SinkOptions};
 use serde_json::json;
 
-use super::common::{human_bytes, Summary, WriteArgs};
+use super::common::{human_bytes, ShardArgs, Summary, WriteArgs};
 use super::{CliError, CliResult};
 use crate::{pipeline, registry};
 
 #[derive(clap::Args, Clone)]
 #[command(
-    after_help = "Examples:\n  scizor-convert convert demos.hdf5 copy.hdf5\n  scizor-convert convert demos.hdf5 copy.hdf5 --to robomimic --json"
+    after_help = "Examples:\n  scizor-convert convert demos.hdf5 copy.hdf5\n  scizor-convert convert demos.hdf5 copy.hdf5 --to robomimic --json\n  scizor-convert convert big/ part-03/ --shard 3/16   # then `merge` the parts"
 )]
 pub struct Args {
     /// Dataset to read
     pub(super) input: PathBuf,
     /// Where to write (never the input; an existing output needs --force)
     pub(super) output: PathBuf,
+    #[command(flatten)]
+    pub(super) shard: ShardArgs,
     #[command(flatten)]
     pub(super) write: WriteArgs,
 }
@@ -35,8 +37,13 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let started = Instant::now();
     let (in_driver, source) = args.write.file.open(&args.input)?;
     let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
-    let plan: Vec<Vec<Segment>> =
-        source.episodes().iter().enumerate().map(|(i, e)| vec![Segment::whole(i, &e.key, e.len)]).collect();
+    let owned = args.shard.range(source.as_ref());
+    let plan: Vec<Vec<Segment>> = source
+        .episodes()
+        .iter()
+        .enumerate()
+        .map(|(i, e)| if owned.contains(&i) { vec![Segment::whole(i, &e.key, e.len)] } else { vec![] })
+        .collect();
     let base = SinkOptions { keep_episode_keys: in_driver.name() == out_driver.name(), ..Default::default() };
     let options = args.write.layout.sink_options(out_driver, base)?;
     let dest = args.write.file.destination(&args.output, "converting");
@@ -46,7 +53,8 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let json = json!({
         "input": args.input, "output": written.path,
         "from": in_driver.name(), "to": out_driver.name(),
-        "episodes_in": source.episodes().len(), "episodes_out": written.report.episodes,
+        "episodes_in": owned.len(), "episodes_out": written.report.episodes,
+        "shard": args.shard.shard.map(|s| s.to_string()),
         "episodes_skipped_corrupt": source.skipped().len(),
         "episodes_copied_whole": written.report.episodes_copied_whole,
         "steps": written.report.steps, "bytes_in": bytes_in, "bytes_out": written.bytes, "elapsed_s": elapsed,

@@ -5,6 +5,7 @@ mod common;
 mod convert;
 mod driver_options;
 mod info;
+mod merge;
 mod oxe;
 mod prune;
 mod report;
@@ -27,7 +28,8 @@ Examples:
   scizor-convert score demos.hdf5 --out scores.parquet
   scizor-convert convert demos.hdf5 rlds_out --to rlds --language \"lift the cube\"
   scizor-convert prune /data/oxe/bridge_dataset/1.0.0 curated --scores bridge.parquet --preset oxe
-  scizor-convert oxe /data/oxe subset --mixture oxe_magic_soup --curate";
+  scizor-convert oxe /data/oxe subset --mixture oxe_magic_soup --curate
+  scizor-convert merge part-00.hdf5 part-01.hdf5 --out all.hdf5";
 
 #[derive(Parser)]
 #[command(
@@ -58,6 +60,8 @@ enum Command {
     Score(score::Args),
     /// Write an HTML report of a curation: histograms, timelines, removed segments
     Report(report::Args),
+    /// Merge datasets of one format into one (shard outputs in order, or recordings of several days)
+    Merge(merge::Args),
     /// Build an Open-X-Embodiment subset (by mixture or list) from a local OXE root, optionally curated
     Oxe(oxe::Args),
 }
@@ -97,6 +101,7 @@ pub fn main() -> ExitCode {
         Command::Prune(args) => prune::run(args),
         Command::Score(args) => score::run(args),
         Command::Report(args) => report::run(args),
+        Command::Merge(args) => merge::run(args),
         Command::Oxe(args) => oxe::run(args),
     };
     match result {

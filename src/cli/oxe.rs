@@ -198,7 +198,8 @@ fn process(args: &Args, stage_root: &Path, name: &str, weight: f64) -> Outcome {
     let file = FileOutputArgs { from: Some("rlds".into()), force: true, json: true, quiet: true, ..args.file.clone() };
     let write = WriteArgs { to: Some("rlds".into()), file, layout: args.layout.clone() };
     let result = if args.curate {
-        let scores = args.scores_dir.as_ref().map(|d| d.join(format!("{name}.parquet"))).filter(|p| p.exists());
+        let scores: Vec<_> =
+            args.scores_dir.as_ref().map(|d| d.join(format!("{name}.parquet"))).filter(|p| p.exists()).into_iter().collect();
         let prune_args = prune::Args {
             input: input.clone(),
             output: stage.clone(),
@@ -209,11 +210,12 @@ fn process(args: &Args, stage_root: &Path, name: &str, weight: f64) -> Outcome {
             mode: prune::Mode::Cut,
             plan_out: None,
             use_keep: false,
+            shard: Default::default(),
             write,
         };
         prune::execute(&prune_args)
     } else {
-        convert::execute(&convert::Args { input: input.clone(), output: stage.clone(), write })
+        convert::execute(&convert::Args { input: input.clone(), output: stage.clone(), shard: Default::default(), write })
     };
     let result = result.and_then(|summary| {
         std::fs::rename(stage.join(name), stage_root.join(name))

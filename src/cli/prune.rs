@@ -9,7 +9,9 @@ use clap::ValueEnum;
 use scizor_episode::SinkOptions;
 use serde_json::json;
 
-use super::common::{gather_scores, human_bytes, ChunkingArgs, ScoringArgs, Summary, ThresholdArgs, WriteArgs};
+use super::common::{
+    gather_scores, human_bytes, ChunkingArgs, ScoringArgs, ShardArgs, Summary, ThresholdArgs, WriteArgs,
+};
 use super::{CliError, CliResult};
 use crate::curation::decision::{self, DecisionSettings, OutputMode};
 use crate::{pipeline, registry};
@@ -37,15 +39,17 @@ Examples:
   scizor-convert prune demos.hdf5 curated.hdf5 --subop-remove 0.2 --dedup-threshold 0.99
   scizor-convert prune demos.hdf5 curated.hdf5 --chunking bc-transformer --plan-out plan.json
   scizor-convert prune demos.hdf5 annotated.hdf5 --mode mask --json
-  scizor-convert prune lerobot_ds/ curated_ds/ --encoder dinov2-small")]
+  scizor-convert prune lerobot_ds/ curated_ds/ --encoder dinov2-small
+  scizor-convert prune big/ out/part-03 --scores scores.parquet --shard 3/16   # then `merge`")]
 pub struct Args {
     /// Dataset to prune
     pub(super) input: PathBuf,
     /// Where to write the pruned dataset (never the input; an existing output needs --force)
     pub(super) output: PathBuf,
-    /// Sidecar score table (Parquet); default: the scores stored in the input
-    #[arg(long, value_name = "FILE")]
-    pub(super) scores: Option<PathBuf>,
+    /// Sidecar score table (Parquet); default: the scores stored in the input. Given several
+    /// times (or a folder), the shards' tables of one scoring run, thresholded together
+    #[arg(long, value_name = "FILE|DIR")]
+    pub(super) scores: Vec<PathBuf>,
     #[command(flatten)]
     pub(super) scoring: ScoringArgs,
     #[command(flatten)]
@@ -64,6 +68,8 @@ pub struct Args {
     #[arg(long)]
     pub(super) use_keep: bool,
     #[command(flatten)]
+    pub(super) shard: ShardArgs,
+    #[command(flatten)]
     pub(super) write: WriteArgs,
 }
 
@@ -81,9 +87,20 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let layout = args.write.layout.sink_options(out_driver, SinkOptions::default())?;
     // A sidecar if given; else the dataset's own scores, with what it lacks computed (the
     // built-in progress model and embedding, unless tables or a saved model are named).
-    let scores = match &args.scores {
-        Some(table) => gather_scores(source.as_ref(), Some(table))?,
-        None => args.scoring.scores(source.as_ref(), args.write.file.quiet || args.write.file.json)?.0,
+    let scores = if !args.scores.is_empty() {
+        gather_scores(source.as_ref(), &args.scores)?
+    } else if let Some(shard) = args.shard.shard {
+        // A shard thresholds over every episode's scores, so it cannot compute them itself.
+        let (settings, stored) = args.scoring.settings(source.as_ref())?;
+        if settings.progress.is_some() || settings.embeddings.is_some() {
+            return Err(CliError::usage(format!(
+                "--shard {shard}: the input carries no scores for every episode; score the dataset first \
+                 (sharded: score --shard, then score --reduce) and give the result with --scores"
+            )));
+        }
+        stored
+    } else {
+        args.scoring.scores(source.as_ref(), args.write.file.quiet || args.write.file.json)?.0
     };
     let thresholds = args.thresholds.resolve();
     let chunking = args.chunking.resolve();
@@ -91,11 +108,15 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         Mode::Cut => OutputMode::Cut,
         Mode::Mask => OutputMode::Mask,
     };
-    let decided = decision::decide(
+    let mut decided = decision::decide(
         &scores,
         source.episodes(),
         &DecisionSettings { thresholds: thresholds.clone(), chunking, mode, use_keep: args.use_keep },
     );
+    let owned = args.shard.range(source.as_ref());
+    if args.shard.shard.is_some() {
+        decided.restrict_to(owned.clone(), &scores);
+    }
     let (plan, counts, removal, keep_ignored) =
         (&decided.plan, &decided.counts, &decided.removal, decided.keep_column_ignored);
 
@@ -116,7 +137,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         reference_scores: false,
         ..layout
     };
-    if decided.writes_nothing() {
+    if decided.writes_nothing() && args.shard.shard.is_none() {
         return Err(CliError::new(format!(
             "{}: these thresholds remove every transition; nothing to write",
             args.input.display()
@@ -146,8 +167,9 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         "removed_suboptimal": counts.removed_suboptimal, "removed_duplicate": counts.removed_duplicate,
         "removed_both": counts.removed_both, "removed_by_keep_mask": counts.removed_by_keep_mask,
         "context_frames": counts.context_frames, "frames_written": counts.frames_written,
-        "episodes_in": source.episodes().len(), "episodes_out": written.report.episodes,
-        "episodes_scored": scores.scored_episodes(),
+        "episodes_in": owned.len(), "episodes_out": written.report.episodes,
+        "episodes_scored": counts.episodes_scored,
+        "shard": args.shard.shard.map(|s| s.to_string()),
         "episodes_copied_whole": written.report.episodes_copied_whole,
         "bytes_in": bytes_in, "bytes_out": written.bytes, "elapsed_s": elapsed,
         "subop_threshold": removal.subop_threshold, "dedup_threshold": removal.dedup_threshold,
@@ -186,8 +208,9 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
             counts.context_frames, chunking.history, chunking.horizon
         ),
         format!(
-            "  episodes     {} in, {} out ({} copied whole)",
-            source.episodes().len(),
+            "  episodes     {} in{}, {} out ({} copied whole)",
+            owned.len(),
+            args.shard.shard.map(|s| format!(" (shard {s} of {} episodes)", source.episodes().len())).unwrap_or_default(),
             written.report.episodes,
             written.report.episodes_copied_whole
         ),

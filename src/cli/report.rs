@@ -7,7 +7,7 @@ use std::process::ExitCode;
 
 use serde_json::json;
 
-use super::common::{gather_scores, human_bytes, print_json, ChunkingArgs, FileOutputArgs, ThresholdArgs};
+use super::common::{gather_scores, human_bytes, print_json, ChunkingArgs, FileOutputArgs, ShardArgs, ThresholdArgs};
 use super::{CliError, CliResult};
 use crate::curation::decision::{self, DecisionSettings, OutputMode};
 use crate::output::PendingOutput;
@@ -30,9 +30,12 @@ pub struct Args {
     /// Where to write the report (one HTML file; an existing one needs --force)
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
-    /// Sidecar score table (Parquet); default: the scores stored in the input
-    #[arg(long, value_name = "FILE")]
-    scores: Option<PathBuf>,
+    /// Sidecar score table (Parquet); default: the scores stored in the input. Given several
+    /// times (or a folder), the shards' tables of one scoring run, thresholded together
+    #[arg(long, value_name = "FILE|DIR")]
+    scores: Vec<PathBuf>,
+    #[command(flatten)]
+    shard: ShardArgs,
     #[command(flatten)]
     thresholds: ThresholdArgs,
     #[command(flatten)]
@@ -54,17 +57,22 @@ pub fn run(args: Args) -> CliResult {
     let (_, source) = args.output.open(&args.input)?;
     // Check the target before any work, as the other writing commands do.
     let pending = PendingOutput::prepare(&args.out, &[args.input.as_path()], args.output.force)?;
-    let scores = gather_scores(source.as_ref(), args.scores.as_ref())?;
+    let scores = gather_scores(source.as_ref(), &args.scores)?;
     let thresholds = args.thresholds.resolve();
     let chunking = args.chunking.resolve();
     // prune's decision, from the same entry point (cut mode).
     let settings =
         DecisionSettings { thresholds: thresholds.clone(), chunking, mode: OutputMode::Cut, use_keep: args.use_keep };
-    let curation = decision::decide(&scores, source.episodes(), &settings);
+    let mut curation = decision::decide(&scores, source.episodes(), &settings);
+    let owned = args.shard.range(source.as_ref());
+    if args.shard.shard.is_some() {
+        // The shard's episodes, at the thresholds of the whole dataset.
+        curation.restrict_to(owned.clone(), &scores);
+    }
     let keep_ignored = curation.keep_column_ignored;
 
     let camera = thumbs::pick_camera(source.as_ref(), args.camera.as_deref()).map_err(CliError::new)?;
-    let runs = curation.removed_runs();
+    let runs: Vec<_> = curation.removed_runs().into_iter().filter(|r| owned.contains(&r.episode)).collect();
     let shown: Vec<_> = runs.iter().take(args.thumbnails).cloned().collect();
     let strips = match &camera {
         Some(key) => thumbs::strips(source.as_ref(), key, &shown)?,

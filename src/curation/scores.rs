@@ -122,7 +122,8 @@ pub fn from_sidecar(path: &Path, source: &dyn Source) -> Result<DatasetScores, E
         let chunk = column(&batch, "dedup_chunk", path, &DataType::Int64)?;
         let keep = column(&batch, "keep", path, &DataType::Boolean)?;
         has_subop |= subop.is_some();
-        has_dedup |= dedup.is_some();
+        // An all-null column (a shard's table where dedup was not computed) is no column.
+        has_dedup |= dedup.as_ref().is_some_and(|a| a.null_count() < a.len());
         has_keep |= keep.is_some();
         has_chunk |= chunk.is_some();
         let episode = episode.as_any().downcast_ref::<StringArray>().expect("cast to utf8");
@@ -226,6 +227,88 @@ pub fn from_sidecar(path: &Path, source: &dyn Source) -> Result<DatasetScores, E
         episodes.push(EpisodeScoreSet { subop, dedup_chunks, keep, ..Default::default() });
     }
     Ok(DatasetScores { origin: format!("{} (sidecar)", path.display()), episodes })
+}
+
+/// The scoring settings a table records: a partial result's header, or the `scoring` entry
+/// of the `scizor.settings` a sidecar written by `score` carries.
+fn recorded_settings(path: &Path) -> Result<Option<serde_json::Value>, Error> {
+    if let Some(header) = super::partial::read_header(path)? {
+        return Ok(Some(header.settings));
+    }
+    let file = File::open(path).map_err(|e| table_error(path, format!("cannot open: {e}")))?;
+    let builder = ParquetRecordBatchReaderBuilder::try_new(file)
+        .map_err(|e| table_error(path, format!("not a Parquet file: {e}")))?;
+    let settings = builder.schema().metadata().get("scizor.settings").cloned();
+    Ok(settings
+        .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
+        .and_then(|v| v.get("scoring").cloned()))
+}
+
+/// Reads the score tables `paths` (files, or folders of `*.parquet` files) for `source`.
+/// One table is read as `from_sidecar` does. Several are the shards of one scoring run: each
+/// episode scored in exactly one of them, every episode in one, all made with the same
+/// settings; percentiles are then taken over all of them together, as over one table.
+pub fn from_sidecars(paths: &[std::path::PathBuf], source: &dyn Source) -> Result<DatasetScores, Error> {
+    let files = super::partial::expand(paths)?;
+    for path in &files {
+        if super::partial::read_header(path)?.is_some_and(|h| h.needs_reduce()) {
+            return Err(table_error(
+                path,
+                "a shard's partial result whose dedup is dataset-wide: finish the shards with \
+                 `score IN --reduce PARTS --out scores.parquet` and prune with that",
+            ));
+        }
+    }
+    if let [one] = files.as_slice() {
+        return from_sidecar(one, source);
+    }
+    let mut merged =
+        DatasetScores { origin: String::new(), episodes: vec![EpisodeScoreSet::default(); source.episodes().len()] };
+    let mut owner: Vec<Option<usize>> = vec![None; source.episodes().len()];
+    let mut first_settings: Option<serde_json::Value> = None;
+    for (n, path) in files.iter().enumerate() {
+        let settings = recorded_settings(path)?;
+        match (&first_settings, &settings) {
+            (None, _) => first_settings = settings.clone().or(Some(serde_json::Value::Null)),
+            (Some(first), Some(this)) if first != this && !first.is_null() => {
+                return Err(table_error(
+                    path,
+                    format!("scored with other settings than {}; shards of one run must agree", files[0].display()),
+                ))
+            }
+            _ => {}
+        }
+        let table = from_sidecar(path, source)?;
+        for (ep, scores) in table.episodes.into_iter().enumerate() {
+            if !scores.is_scored() {
+                continue;
+            }
+            if let Some(other) = owner[ep] {
+                return Err(table_error(
+                    path,
+                    format!(
+                        "episode {} is also scored in {}; the tables must not overlap",
+                        source.episodes()[ep].key,
+                        files[other].display()
+                    ),
+                ));
+            }
+            owner[ep] = Some(n);
+            merged.episodes[ep] = scores;
+        }
+    }
+    if let Some(missing) = owner.iter().position(Option::is_none) {
+        return Err(Error::Table {
+            file: files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", "),
+            message: format!(
+                "episode {} is in none of these {} score tables: a shard is missing or failed",
+                source.episodes()[missing].key,
+                files.len()
+            ),
+        });
+    }
+    merged.origin = format!("{} sidecars ({} ... {})", files.len(), files[0].display(), files[files.len() - 1].display());
+    Ok(merged)
 }
 
 /// A chunk's similarity from its frames: they should agree; if not, the largest counts.

@@ -249,6 +249,14 @@ pub struct SinkReport {
 
 /// A dataset being written. Segments arrive in output order.
 pub trait Sink {
+    /// A merge's next input begins (`merge`: the inputs' episodes one after the other, the
+    /// first input being the one the sink was created with). A sink that keeps per-input
+    /// state (robomimic's filter keys) takes the new input's here; one that cannot combine
+    /// inputs says so.
+    fn begin_source(&mut self, source: &dyn Source) -> Result<(), DriverError> {
+        let _ = source;
+        Ok(())
+    }
     /// Writes one segment of a source episode as a new episode and returns its key.
     fn write_segment(&mut self, source: &dyn Source, segment: &Segment) -> Result<String, DriverError>;
     /// Writes all segments of one source episode, in order, and returns their keys. A driver

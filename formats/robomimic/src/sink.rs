@@ -22,11 +22,12 @@ pub struct RobomimicSink {
     file: File,
     data: Group,
     options: SinkOptions,
-    /// (output demo, source demo) in output order.
-    outputs: Vec<(String, String)>,
+    /// (output demo, input number, source demo) in output order.
+    outputs: Vec<(String, usize, String)>,
     total: i64,
     copied_whole: usize,
-    source_masks: Vec<(String, Vec<String>)>,
+    /// Each input's filter keys (several inputs in a merge).
+    source_masks: Vec<Vec<(String, Vec<String>)>>,
     source_file: File,
     source_had_total: bool,
     source_had_num_demos: bool,
@@ -73,7 +74,7 @@ impl RobomimicSink {
             outputs: Vec::new(),
             total: 0,
             copied_whole: 0,
-            source_masks: read_masks(&src.path, &src.file)?,
+            source_masks: vec![read_masks(&src.path, &src.file)?],
             source_file: src.file.clone(),
             source_had_total: attrs.iter().any(|a| a == "total"),
             source_had_num_demos: attrs.iter().any(|a| a == "num_demos"),
@@ -231,11 +232,10 @@ impl RobomimicSink {
 
     fn write_masks(&self) -> Result<(), DriverError> {
         let err = |what: &str, e: &dyn std::fmt::Display| h5_error(&self.path, what, e).key("mask");
-        if self.source_masks.is_empty() {
+        if self.source_masks.iter().all(Vec::is_empty) {
             return Ok(());
         }
-        let src_mask = self.source_file.group("mask").map_err(|e| err("opening the source /mask", &e))?;
-        if self.options.keep_episode_keys {
+        if self.options.keep_episode_keys && self.source_masks.len() == 1 {
             return self
                 .source_file
                 .group("/")
@@ -243,22 +243,41 @@ impl RobomimicSink {
                 .and_then(|root| copy_member(&root, "mask", &self.file))
                 .map_err(|e| err("copying /mask", &e));
         }
+        let src_mask = self.source_file.group("mask").ok();
         let mask = self.file.create_group("mask").map_err(|e| err("creating /mask", &e))?;
-        h5::copy_attributes(&src_mask, &mask, &[]).map_err(|e| err("copying /mask attributes", &e))?;
-        let mut by_source: HashMap<&str, Vec<&str>> = HashMap::new();
-        for (out, src) in &self.outputs {
-            by_source.entry(src.as_str()).or_default().push(out.as_str());
+        if let Some(src_mask) = &src_mask {
+            h5::copy_attributes(src_mask, &mask, &[]).map_err(|e| err("copying /mask attributes", &e))?;
         }
-        for (key, demos) in &self.source_masks {
-            let names: Vec<String> = demos
+        let mut by_source: HashMap<(usize, &str), Vec<&str>> = HashMap::new();
+        for (out, input, src) in &self.outputs {
+            by_source.entry((*input, src.as_str())).or_default().push(out.as_str());
+        }
+        // Every filter key any input has, in the order they first appear; each lists the
+        // inputs' demos in input order.
+        let mut keys: Vec<&str> = Vec::new();
+        for masks in &self.source_masks {
+            for (key, _) in masks {
+                if !keys.contains(&key.as_str()) {
+                    keys.push(key);
+                }
+            }
+        }
+        for key in keys {
+            let names: Vec<String> = self
+                .source_masks
                 .iter()
-                .flat_map(|d| by_source.get(d.as_str()).cloned().unwrap_or_default())
+                .enumerate()
+                .flat_map(|(input, masks)| {
+                    masks.iter().filter(|(k, _)| k == key).flat_map(move |(_, demos)| demos.iter().map(move |d| (input, d)))
+                })
+                .flat_map(|(input, d)| by_source.get(&(input, d.as_str())).cloned().unwrap_or_default())
                 .map(str::to_string)
                 .collect();
             h5::write_fixed_string_array(&mask, key, &names).map_err(|e| err(&format!("writing mask/{key}"), &e))?;
-            let src_ds = src_mask.dataset(key).map_err(|e| err("opening a source filter key", &e))?;
-            let out_ds = mask.dataset(key).map_err(|e| err("opening a filter key", &e))?;
-            h5::copy_attributes(&src_ds, &out_ds, &[]).map_err(|e| err("copying filter key attributes", &e))?;
+            if let Some(src_ds) = src_mask.as_ref().and_then(|m| m.dataset(key).ok()) {
+                let out_ds = mask.dataset(key).map_err(|e| err("opening a filter key", &e))?;
+                h5::copy_attributes(&src_ds, &out_ds, &[]).map_err(|e| err("copying filter key attributes", &e))?;
+            }
         }
         Ok(())
     }
@@ -273,6 +292,13 @@ fn copy_member(from: &Group, name: &str, to: &hdf5::Location) -> hdf5::Result<()
 }
 
 impl Sink for RobomimicSink {
+    /// A further input of a merge: its filter keys join the others'.
+    fn begin_source(&mut self, source: &dyn Source) -> Result<(), DriverError> {
+        let src = native(&self.path, source)?;
+        self.source_masks.push(read_masks(&src.path, &src.file)?);
+        Ok(())
+    }
+
     fn write_segment(&mut self, source: &dyn Source, segment: &Segment) -> Result<String, DriverError> {
         Ok(self.write_episode(source, std::slice::from_ref(segment))?.remove(0))
     }
@@ -307,7 +333,7 @@ impl Sink for RobomimicSink {
                 Self::annotate(&self.path, &self.options, out, name, segment)?;
             }
             self.total += segment.len() as i64;
-            self.outputs.push((name.clone(), segment.source_key.clone()));
+            self.outputs.push((name.clone(), self.source_masks.len() - 1, segment.source_key.clone()));
         }
         Ok(keys)
     }
