@@ -160,7 +160,8 @@ pub struct LeRobotSink {
     data_counter: (i64, i64),
     videos: BTreeMap<String, VideoFile>,
     video_counter: BTreeMap<String, (i64, i64)>,
-    reused: BTreeMap<PathBuf, String>,
+    /// Reused source MP4s by file identity: their output path and (chunk, file).
+    reused: BTreeMap<String, (String, i64, i64)>,
     video_info: BTreeMap<String, Value>,
     staging: PathBuf,
     report: SinkReport,

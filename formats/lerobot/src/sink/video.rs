@@ -57,6 +57,48 @@ impl LeRobotSink {
         })
     }
 
+    /// The output (chunk, file) of a reused source MP4, linked into the output the first time.
+    /// A file is known by its identity, not its path, so the same MP4 reached through two
+    /// inputs of a merge (shard outputs hard-linked from one dataset) is placed once; a
+    /// different file whose source name is taken (file-000 of a second input) gets the next
+    /// free number.
+    fn reuse_file(
+        &mut self,
+        key: &str,
+        source_file: &Path,
+        relative: &str,
+        chunk: i64,
+        file: i64,
+    ) -> Result<(i64, i64), DriverError> {
+        let id = file_identity(source_file)?;
+        if let Some((_, chunk, file)) = self.reused.get(&id) {
+            return Ok((*chunk, *file));
+        }
+        let taken = self.reused.values().any(|(r, _, _)| r == relative) || self.root.join(relative).exists();
+        let (relative, chunk, file) = if taken {
+            let counter = self.video_counter.entry(key.to_string()).or_insert((0, 0));
+            let (c, f) = *counter;
+            *counter = next_file(c, f);
+            let path = fill_template(
+                V3_VIDEO_PATH,
+                &[
+                    ("video_key", TemplateValue::Text(key.into())),
+                    ("chunk_index", TemplateValue::Int(c)),
+                    ("file_index", TemplateValue::Int(f)),
+                ],
+            )
+            .map_err(|e| DriverError::new(&self.root, e))?;
+            (path, c, f)
+        } else {
+            (relative.to_string(), chunk, file)
+        };
+        let target = self.root.join(&relative);
+        link_or_copy(source_file, &target)?;
+        self.note_video_info(key, &target)?;
+        self.reused.insert(id, (relative, chunk, file));
+        Ok((chunk, file))
+    }
+
     pub(super) fn place_video(
         &mut self,
         pending: &mut Pending,
@@ -73,12 +115,7 @@ impl LeRobotSink {
         }
         match (self.version, plan, result) {
             (_, VideoPlan::Reuse { source_file, relative, from, chunk, file }, _) => {
-                if !self.reused.contains_key(&source_file) {
-                    let target = self.root.join(&relative);
-                    link_or_copy(&source_file, &target)?;
-                    self.reused.insert(source_file.clone(), relative.clone());
-                    self.note_video_info(key, &target)?;
-                }
+                let (chunk, file) = self.reuse_file(key, &source_file, &relative, chunk, file)?;
                 pending.meta.videos.insert(
                     key.to_string(),
                     meta::VideoSpan {
@@ -256,14 +293,43 @@ pub(super) fn last_input_duration(mp4: &Path, fps: f64) -> Result<f64, DriverErr
     Ok(s.frame_count as f64 / fps)
 }
 
+/// Places `from` at `to` (a new path): a hard link where the filesystem allows, else a copy.
+/// Never onto an existing file: copying onto a hard link of the source would truncate the
+/// source itself.
 pub(super) fn link_or_copy(from: &Path, to: &Path) -> Result<(), DriverError> {
     if let Some(dir) = to.parent() {
         fs::create_dir_all(dir).map_err(|e| io_error(dir, "cannot create", e))?;
     }
-    if fs::hard_link(from, to).is_ok() {
-        return Ok(());
+    match fs::hard_link(from, to) {
+        Ok(()) => return Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+            return Err(io_error(to, &format!("cannot place {} there", from.display()), "the file exists already"))
+        }
+        Err(_) => {}
     }
-    fs::copy(from, to).map(|_| ()).map_err(|e| io_error(to, &format!("cannot copy {}", from.display()), e))
+    let mut input = File::open(from).map_err(|e| io_error(from, "cannot open", e))?;
+    let mut output = fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(to)
+        .map_err(|e| io_error(to, &format!("cannot copy {} there", from.display()), e))?;
+    std::io::copy(&mut input, &mut output).map_err(|e| io_error(to, &format!("cannot copy {}", from.display()), e))?;
+    output.sync_all().map_err(|e| io_error(to, "cannot write to disk", e))
+}
+
+/// What makes a file the same file whatever path reaches it: device and inode on Unix.
+fn file_identity(path: &Path) -> Result<String, DriverError> {
+    let meta = fs::metadata(path).map_err(|e| io_error(path, "cannot read", e))?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        Ok(format!("{}:{}", meta.dev(), meta.ino()))
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = meta;
+        fs::canonicalize(path).map(|p| p.display().to_string()).map_err(|e| io_error(path, "cannot resolve", e))
+    }
 }
 
 /// lerobot's image stats of one camera over a segment of a LeRobot source episode (rows with
