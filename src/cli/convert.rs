@@ -44,7 +44,11 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         .enumerate()
         .map(|(i, e)| if owned.contains(&i) { vec![Segment::whole(i, &e.key, e.len)] } else { vec![] })
         .collect();
-    let base = SinkOptions { keep_episode_keys: in_driver.name() == out_driver.name(), ..Default::default() };
+    let base = SinkOptions {
+        keep_episode_keys: in_driver.name() == out_driver.name(),
+        owned_episodes: args.shard.shard.map(|_| owned.clone()),
+        ..Default::default()
+    };
     let options = args.write.layout.sink_options(out_driver, base)?;
     let dest = args.write.file.destination(&args.output, "converting");
     let written = pipeline::write_plan(source.as_ref(), out_driver, &options, &plan, &dest)?;

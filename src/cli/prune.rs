@@ -135,6 +135,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         record_provenance: args.mode == Mode::Cut,
         run_settings: Some(settings.to_string()),
         reference_scores: false,
+        owned_episodes: args.shard.shard.map(|_| owned.clone()),
         ..layout
     };
     if decided.writes_nothing() && args.shard.shard.is_none() {

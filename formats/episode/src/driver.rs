@@ -212,6 +212,10 @@ pub struct SinkOptions {
     /// The output driver's own options (RLDS: name, shard size, image format, unified
     /// actions; LeRobot: version, codec, image storage), typed by that driver.
     pub format: FormatOptions,
+    /// The source episodes this output owns when it is one shard of a sharded run
+    /// (`--shard`). A recording format keeps what lies between episodes only in the shard
+    /// whose episodes it precedes, so the shards' outputs merged hold it once.
+    pub owned_episodes: Option<std::ops::Range<usize>>,
 }
 
 /// A driver's own options, carried through the pipeline without the pipeline knowing their

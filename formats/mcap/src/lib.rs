@@ -216,9 +216,26 @@ impl Source for McapSource {
 /// pruned plan, the messages of every topic whose log time falls in a removed range.
 pub struct McapSink {
     target: PathBuf,
-    /// Frame ranges the plan keeps, per source episode.
+    /// Frame ranges the plan keeps, per source episode (of the input being written).
     kept: Vec<(usize, Vec<(usize, usize)>)>,
     report: SinkReport,
+    /// The output, started at the first input's flush; a merge adds each input in turn.
+    rewriter: Option<rewrite::Rewriter>,
+    owned: Option<std::ops::Range<usize>>,
+}
+
+impl McapSink {
+    /// The log times a shard's output covers: from its first episode's start (the start of
+    /// time for shard 0) to the next shard's first episode's start (the end of time for the
+    /// last), so what lies between episodes lands in exactly one shard.
+    fn owned_times(&self, mcap: &McapSource) -> (u64, u64) {
+        let (Some(owned), Some(recording)) = (&self.owned, &mcap.mapped) else { return (0, u64::MAX) };
+        let n = recording.episodes.len();
+        let start_of = |i: usize| if i >= n { u64::MAX } else { recording.episodes[i].start_ns };
+        let from = if owned.start == 0 { 0 } else { start_of(owned.start) };
+        let to = if owned.end >= n { u64::MAX } else { start_of(owned.end) };
+        (from, to)
+    }
 }
 
 impl Sink for McapSink {
@@ -245,17 +262,26 @@ impl Sink for McapSink {
 
     fn flush(&mut self, source: &dyn Source) -> Result<(), DriverError> {
         let Some(mcap) = source.as_any().downcast_ref::<McapSource>() else { return Ok(()) };
-        let removed = mcap.removed_ranges(&self.kept);
+        let removed = mcap.removed_ranges(&std::mem::take(&mut self.kept));
+        let (from, to) = self.owned_times(mcap);
         let keep = |message: &records::MessageView| {
             let at = removed.partition_point(|(from, _)| *from <= message.log_time);
-            at == 0 || message.log_time >= removed[at - 1].1
+            (from..to).contains(&message.log_time) && (at == 0 || message.log_time >= removed[at - 1].1)
         };
-        rewrite::rewrite(&mcap.file, &mcap.summary, &self.target, &keep)
-            .map_err(|e| DriverError::new(&self.target, e.to_string()))?;
+        let fail = |e: McapError| DriverError::new(&self.target, e.to_string());
+        if self.rewriter.is_none() {
+            self.rewriter = Some(rewrite::Rewriter::create(&mcap.summary, &self.target).map_err(fail)?);
+        }
+        if let Some(rewriter) = self.rewriter.as_mut() {
+            rewriter.add(&mcap.file, &mcap.summary, &keep).map_err(fail)?;
+        }
         Ok(())
     }
 
     fn finish(self: Box<Self>) -> Result<SinkReport, DriverError> {
+        if let Some(rewriter) = self.rewriter {
+            rewriter.finish().map_err(|e| DriverError::new(&self.target, e.to_string()))?;
+        }
         Ok(self.report)
     }
 }
@@ -294,7 +320,13 @@ impl Driver for McapDriver {
             // Episodes of another format: a ROS 2 recording for viewing (export.rs).
             return Ok(Box::new(export::ExportSink::create(path, source, options)?));
         }
-        Ok(Box::new(McapSink { target: path.to_path_buf(), kept: Vec::new(), report: SinkReport::default() }))
+        Ok(Box::new(McapSink {
+            target: path.to_path_buf(),
+            kept: Vec::new(),
+            report: SinkReport::default(),
+            rewriter: None,
+            owned: options.owned_episodes.clone(),
+        }))
     }
 
     /// Leaves out messages that do not match their schema.

@@ -4,6 +4,7 @@
 //! indexes and statistics are rebuilt by the writer. A message filter makes the same code a
 //! pruned rewrite.
 
+use std::collections::HashMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
@@ -40,80 +41,142 @@ pub fn rewrite(
     target: &Path,
     keep: &dyn Fn(&MessageView) -> bool,
 ) -> Result<RewriteReport, McapError> {
-    let shown = target.display().to_string();
-    let write_error = |what: &str| {
-        let path = shown.clone();
-        let what = what.to_string();
-        move |source| McapError::Write { path: path.clone(), what: what.clone(), source }
-    };
-    let file = File::create(target).map_err(|e| McapError::WriteIo { path: shown.clone(), source: e })?;
-    let chunked = summary.chunks.count > 0;
-    let options = WriteOptions::new()
-        .profile(summary.profile.clone())
-        .library(summary.library.clone())
-        .use_chunks(chunked)
-        .compression(summary.chunks.compressions.first().and_then(|c| compression(c)))
-        .chunk_size(summary.chunks.target_chunk_size.or(Some(1 << 20)));
-    let mut writer = options.create(BufWriter::with_capacity(1 << 20, file)).map_err(write_error("cannot start"))?;
-    for schema in &summary.schemas {
-        if schema.id != 0 {
-            writer
-                .add_schema_with_id(schema.id, &schema.name, &schema.encoding, &schema.data)
-                .map_err(write_error(&format!("schema {} ({})", schema.id, schema.name)))?;
+    let mut rewriter = Rewriter::create(summary, target)?;
+    rewriter.add(source, summary, keep)?;
+    rewriter.finish()
+}
+
+/// One output recording written from one or more recordings in turn (`merge`). The first
+/// recording's ids are kept; a later one's schema or channel identical to one written reuses
+/// its id, one whose id is taken by another gets the next free id, so schemas and channels
+/// are never duplicated and a recording merged with nothing is rewritten exactly.
+pub struct Rewriter {
+    writer: mcap::Writer<BufWriter<File>>,
+    shown: String,
+    /// (name, encoding, data) of every schema written, by id.
+    schemas: HashMap<u16, (String, String, Vec<u8>)>,
+    /// (schema id, topic, message encoding, metadata) of every channel written, by id.
+    channels: HashMap<u16, (u16, String, String, std::collections::BTreeMap<String, String>)>,
+    report: RewriteReport,
+}
+
+impl Rewriter {
+    /// Starts `target` with the first recording's profile, library, chunking and compression.
+    pub fn create(summary: &FileSummary, target: &Path) -> Result<Self, McapError> {
+        let shown = target.display().to_string();
+        let file = File::create(target).map_err(|e| McapError::WriteIo { path: shown.clone(), source: e })?;
+        let chunked = summary.chunks.count > 0;
+        let options = WriteOptions::new()
+            .profile(summary.profile.clone())
+            .library(summary.library.clone())
+            .use_chunks(chunked)
+            .compression(summary.chunks.compressions.first().and_then(|c| compression(c)))
+            .chunk_size(summary.chunks.target_chunk_size.or(Some(1 << 20)));
+        let writer = options
+            .create(BufWriter::with_capacity(1 << 20, file))
+            .map_err(|source| McapError::Write { path: shown.clone(), what: "cannot start".into(), source })?;
+        Ok(Self { writer, shown, schemas: HashMap::new(), channels: HashMap::new(), report: Default::default() })
+    }
+
+    fn error(&self, what: String) -> impl Fn(mcap::McapError) -> McapError + '_ {
+        move |source| McapError::Write { path: self.shown.clone(), what: what.clone(), source }
+    }
+
+    /// The output id for a record of the input with id `id`: the id of an identical one
+    /// already written, else `id` when free, else the next free id.
+    fn place<T: PartialEq>(written: &HashMap<u16, T>, id: u16, record: &T) -> (u16, bool) {
+        if let Some((&same, _)) = written.iter().find(|(_, r)| *r == record) {
+            return (same, false);
         }
-    }
-    for channel in &summary.channels {
-        let c = &channel.channel;
-        writer
-            .add_channel_with_id(c.id, c.schema_id, &c.topic, &c.message_encoding, &c.metadata)
-            .map_err(write_error(&format!("channel {} ({})", c.id, c.topic)))?;
-    }
-    let mut report = RewriteReport {
-        channels: summary.channels.len(),
-        schemas: summary.schemas.iter().filter(|s| s.id != 0).count(),
-        ..Default::default()
-    };
-    for message in source.messages(&MessageFilter::all()) {
-        let message = message?;
-        report.messages_in += 1;
-        if !keep(&message) {
-            continue;
+        if !written.contains_key(&id) {
+            return (id, true);
         }
-        let header = MessageHeader {
-            channel_id: message.channel_id(),
-            sequence: message.sequence,
-            log_time: message.log_time,
-            publish_time: message.publish_time,
-        };
-        writer.write_to_known_channel(&header, &message.data).map_err(write_error(&format!(
-            "message on {} at log time {}",
-            message.topic(),
-            message.log_time
-        )))?;
-        report.messages_out += 1;
+        let free = (1..=u16::MAX).find(|i| !written.contains_key(i)).unwrap_or(u16::MAX);
+        (free, true)
     }
-    for metadata in &summary.metadata {
-        writer
-            .write_metadata(&mcap::records::Metadata {
-                name: metadata.name.clone(),
-                metadata: metadata.metadata.clone(),
-            })
-            .map_err(write_error(&format!("metadata {}", metadata.name)))?;
-        report.metadata += 1;
-    }
-    for attachment in &summary.attachments {
-        let data = source.attachment_data(attachment)?;
-        writer
-            .attach(&Attachment {
+
+    /// Appends `source`'s schemas, channels, kept messages, metadata and attachments.
+    pub fn add(
+        &mut self,
+        source: &McapFile,
+        summary: &FileSummary,
+        keep: &dyn Fn(&MessageView) -> bool,
+    ) -> Result<(), McapError> {
+        let mut schema_ids: HashMap<u16, u16> = HashMap::from([(0, 0)]);
+        for schema in summary.schemas.iter().filter(|s| s.id != 0) {
+            let record = (schema.name.clone(), schema.encoding.clone(), schema.data.to_vec());
+            let (id, new) = Self::place(&self.schemas, schema.id, &record);
+            if new {
+                self.writer
+                    .add_schema_with_id(id, &schema.name, &schema.encoding, &schema.data)
+                    .map_err(|source| McapError::Write {
+                        path: self.shown.clone(),
+                        what: format!("schema {} ({})", schema.id, schema.name),
+                        source,
+                    })?;
+                self.schemas.insert(id, record);
+                self.report.schemas += 1;
+            }
+            schema_ids.insert(schema.id, id);
+        }
+        let mut channel_ids: HashMap<u16, u16> = HashMap::new();
+        for channel in &summary.channels {
+            let c = &channel.channel;
+            let schema_id = schema_ids.get(&c.schema_id).copied().unwrap_or(c.schema_id);
+            let record = (schema_id, c.topic.clone(), c.message_encoding.clone(), c.metadata.clone());
+            let (id, new) = Self::place(&self.channels, c.id, &record);
+            if new {
+                self.writer
+                    .add_channel_with_id(id, schema_id, &c.topic, &c.message_encoding, &c.metadata)
+                    .map_err(|source| McapError::Write {
+                        path: self.shown.clone(),
+                        what: format!("channel {} ({})", c.id, c.topic),
+                        source,
+                    })?;
+                self.channels.insert(id, record);
+                self.report.channels += 1;
+            }
+            channel_ids.insert(c.id, id);
+        }
+        for message in source.messages(&MessageFilter::all()) {
+            let message = message?;
+            self.report.messages_in += 1;
+            if !keep(&message) {
+                continue;
+            }
+            let header = MessageHeader {
+                channel_id: channel_ids.get(&message.channel_id()).copied().unwrap_or(message.channel_id()),
+                sequence: message.sequence,
+                log_time: message.log_time,
+                publish_time: message.publish_time,
+            };
+            let what = format!("message on {} at log time {}", message.topic(), message.log_time);
+            self.writer.write_to_known_channel(&header, &message.data).map_err(self.error(what))?;
+            self.report.messages_out += 1;
+        }
+        for metadata in &summary.metadata {
+            let record = mcap::records::Metadata { name: metadata.name.clone(), metadata: metadata.metadata.clone() };
+            self.writer.write_metadata(&record).map_err(self.error(format!("metadata {}", metadata.name)))?;
+            self.report.metadata += 1;
+        }
+        for attachment in &summary.attachments {
+            let data = source.attachment_data(attachment)?;
+            let record = Attachment {
                 log_time: attachment.log_time,
                 create_time: attachment.create_time,
                 name: attachment.name.clone(),
                 media_type: attachment.media_type.clone(),
                 data: std::borrow::Cow::Borrowed(data),
-            })
-            .map_err(write_error(&format!("attachment {}", attachment.name)))?;
-        report.attachments += 1;
+            };
+            self.writer.attach(&record).map_err(self.error(format!("attachment {}", attachment.name)))?;
+            self.report.attachments += 1;
+        }
+        Ok(())
     }
-    writer.finish().map_err(write_error("cannot finish"))?;
-    Ok(report)
+
+    /// Writes the summary and the footer.
+    pub fn finish(mut self) -> Result<RewriteReport, McapError> {
+        self.writer.finish().map_err(self.error("cannot finish".into()))?;
+        Ok(self.report)
+    }
 }
