@@ -142,8 +142,7 @@ mod tests {
     fn ranges_partition_the_episodes_in_order() {
         for n in [0usize, 1, 2, 7, 100, 101] {
             for count in [1usize, 2, 3, 4, 16] {
-                let ranges: Vec<Range<usize>> =
-                    (0..count).map(|index| ShardSpec { index, count }.range(n)).collect();
+                let ranges: Vec<Range<usize>> = (0..count).map(|index| ShardSpec { index, count }.range(n)).collect();
                 assert_eq!(ranges[0].start, 0);
                 assert_eq!(ranges[count - 1].end, n);
                 for w in ranges.windows(2) {

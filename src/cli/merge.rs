@@ -63,7 +63,10 @@ pub fn first_difference(a: &DatasetInfo, b: &DatasetInfo) -> Option<String> {
             ));
         }
     }
-    b.features.iter().find(|g| !a.features.iter().any(|f| f.key == g.key)).map(|g| format!("feature {} is extra", g.key))
+    b.features
+        .iter()
+        .find(|g| !a.features.iter().any(|f| f.key == g.key))
+        .map(|g| format!("feature {} is extra", g.key))
 }
 
 pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
@@ -93,7 +96,11 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     }
     let mut keys = std::collections::HashSet::new();
     let distinct = opened.iter().flat_map(|(_, s)| s.episodes()).all(|e| keys.insert(e.key.clone()));
-    let options = SinkOptions { keep_episode_keys: distinct && !args.renumber, ..Default::default() };
+    let options = SinkOptions {
+        keep_episode_keys: distinct && !args.renumber,
+        merged_inputs: opened.len(),
+        ..Default::default()
+    };
     let sources: Vec<&dyn Source> = opened.iter().map(|(_, s)| s.as_ref()).collect();
     let dest = args.file.destination(&args.out, "merging");
     let written = pipeline::merge_sources(&sources, driver, &options, &dest)?;

@@ -198,8 +198,13 @@ fn process(args: &Args, stage_root: &Path, name: &str, weight: f64) -> Outcome {
     let file = FileOutputArgs { from: Some("rlds".into()), force: true, json: true, quiet: true, ..args.file.clone() };
     let write = WriteArgs { to: Some("rlds".into()), file, layout: args.layout.clone() };
     let result = if args.curate {
-        let scores: Vec<_> =
-            args.scores_dir.as_ref().map(|d| d.join(format!("{name}.parquet"))).filter(|p| p.exists()).into_iter().collect();
+        let scores: Vec<_> = args
+            .scores_dir
+            .as_ref()
+            .map(|d| d.join(format!("{name}.parquet")))
+            .filter(|p| p.exists())
+            .into_iter()
+            .collect();
         let prune_args = prune::Args {
             input: input.clone(),
             output: stage.clone(),
@@ -215,7 +220,12 @@ fn process(args: &Args, stage_root: &Path, name: &str, weight: f64) -> Outcome {
         };
         prune::execute(&prune_args)
     } else {
-        convert::execute(&convert::Args { input: input.clone(), output: stage.clone(), shard: Default::default(), write })
+        convert::execute(&convert::Args {
+            input: input.clone(),
+            output: stage.clone(),
+            shard: Default::default(),
+            write,
+        })
     };
     let result = result.and_then(|summary| {
         std::fs::rename(stage.join(name), stage_root.join(name))

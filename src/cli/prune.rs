@@ -211,7 +211,10 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         format!(
             "  episodes     {} in{}, {} out ({} copied whole)",
             owned.len(),
-            args.shard.shard.map(|s| format!(" (shard {s} of {} episodes)", source.episodes().len())).unwrap_or_default(),
+            args.shard
+                .shard
+                .map(|s| format!(" (shard {s} of {} episodes)", source.episodes().len()))
+                .unwrap_or_default(),
             written.report.episodes,
             written.report.episodes_copied_whole
         ),

@@ -17,12 +17,12 @@ use scizor_episode::Source;
 use super::common::{print_json, FileOutputArgs, ScoringArgs, ShardArgs, ThresholdArgs};
 use super::{CliError, CliResult};
 use crate::curation::decision::{self, DecisionSettings, OutputMode};
-use crate::curation::plan::Chunking;
 use crate::curation::partial::{self, PartialHeader};
+use crate::curation::plan::Chunking;
 use crate::curation::scores;
 use crate::curation::scoring::{self, ProgressSource, ScoringProgress};
-use crate::shard::{EpisodeSubset, ShardSpec};
 use crate::output::PendingOutput;
+use crate::shard::{EpisodeSubset, ShardSpec};
 
 #[derive(clap::Args)]
 #[command(after_help = "\

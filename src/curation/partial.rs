@@ -136,13 +136,19 @@ fn schema(header: &PartialHeader) -> Result<Arc<Schema>, Error> {
         Field::new("chunk_end", DataType::Int64, true),
         Field::new("chunk_feature", list(DataType::Float32), true),
     ];
-    let header = serde_json::to_string(header).map_err(|e| Error::Table { file: String::new(), message: e.to_string() })?;
+    let header =
+        serde_json::to_string(header).map_err(|e| Error::Table { file: String::new(), message: e.to_string() })?;
     Ok(Arc::new(Schema::new(fields).with_metadata(HashMap::from([(PARTIAL_KEY.to_string(), header)]))))
 }
 
 /// Writes the partial result of the shard `view` (its episodes, in order) from what was
 /// mapped on it; one row group batch per episode, so memory stays with an episode.
-pub fn write_partial(path: &Path, view: &dyn Source, mapped: &MappedScores, header: &PartialHeader) -> Result<(), Error> {
+pub fn write_partial(
+    path: &Path,
+    view: &dyn Source,
+    mapped: &MappedScores,
+    header: &PartialHeader,
+) -> Result<(), Error> {
     let schema = schema(header)?;
     let out = File::create(path).map_err(|e| table_error(path, format!("cannot create: {e}")))?;
     let mut writer = ArrowWriter::try_new(out, schema.clone(), None).map_err(|e| table_error(path, e.to_string()))?;
@@ -215,9 +221,8 @@ pub fn gather(paths: &[PathBuf], source: &dyn Source) -> Result<Gathered, Error>
     // (episode, start, end, feature) of every chunk, put in dataset order below.
     let mut chunks: Vec<(usize, usize, usize, Vec<f32>)> = Vec::new();
     for (file_no, path) in files.iter().enumerate() {
-        let header = read_header(path)?.ok_or_else(|| {
-            table_error(path, "not a partial result of `score --shard` (no scizor.partial metadata)")
-        })?;
+        let header = read_header(path)?
+            .ok_or_else(|| table_error(path, "not a partial result of `score --shard` (no scizor.partial metadata)"))?;
         if header.dataset_episodes != n {
             return Err(table_error(
                 path,
@@ -229,7 +234,10 @@ pub fn gather(paths: &[PathBuf], source: &dyn Source) -> Result<Gathered, Error>
             ));
         }
         if let Some((first, h)) = headers.first() {
-            if h.settings != header.settings || h.shard.count != header.shard.count || h.chunk_steps != header.chunk_steps {
+            if h.settings != header.settings
+                || h.shard.count != header.shard.count
+                || h.chunk_steps != header.chunk_steps
+            {
                 return Err(table_error(
                     path,
                     format!(
@@ -262,11 +270,8 @@ pub fn gather(paths: &[PathBuf], source: &dyn Source) -> Result<Gathered, Error>
     }
     if let Some(steps) = first.chunk_steps {
         chunks.sort_by_key(|(ep, start, _, _)| (*ep, *start));
-        let mut features = ChunkFeatures {
-            from: first.chunk_from.clone().unwrap_or_default(),
-            steps,
-            ..Default::default()
-        };
+        let mut features =
+            ChunkFeatures { from: first.chunk_from.clone().unwrap_or_default(), steps, ..Default::default() };
         for (ep, start, end, feature) in chunks {
             features.chunks.push((ep, start, end));
             features.features.push(feature);
@@ -346,9 +351,8 @@ fn read_rows(
     let mut seen: HashMap<usize, (Vec<bool>, Vec<Option<(i64, f64)>>)> = HashMap::new();
     for batch in reader {
         let batch = batch.map_err(|e| table_error(path, format!("cannot read a row group: {e}")))?;
-        let col = |name: &str| {
-            batch.column_by_name(name).ok_or_else(|| table_error(path, format!("missing column {name}")))
-        };
+        let col =
+            |name: &str| batch.column_by_name(name).ok_or_else(|| table_error(path, format!("missing column {name}")));
         let episode = col("episode")?.as_any().downcast_ref::<StringArray>().cloned();
         let frame = col("frame")?.as_any().downcast_ref::<Int64Array>().cloned();
         let f64s = |name: &str| col(name).map(|c| c.as_any().downcast_ref::<Float64Array>().cloned());
@@ -367,15 +371,18 @@ fn read_rows(
         };
         for row in 0..batch.num_rows() {
             let key = episode.value(row);
-            let &ep = index
-                .get(key)
-                .ok_or_else(|| table_error(path, format!("episode {key} is not in {}", source.info().path.display())))?;
+            let &ep = index.get(key).ok_or_else(|| {
+                table_error(path, format!("episode {key} is not in {}", source.info().path.display()))
+            })?;
             let len = source.episodes()[ep].len;
             match owner[ep] {
                 Some(other) if other != file_no => {
                     return Err(table_error(
                         path,
-                        format!("episode {key} is also in {}; partial results must not overlap", files[other].display()),
+                        format!(
+                            "episode {key} is also in {}; partial results must not overlap",
+                            files[other].display()
+                        ),
                     ))
                 }
                 _ => owner[ep] = Some(file_no),
@@ -448,7 +455,8 @@ fn read_rows(
 /// finishes its own scores (subop from every episode's probabilities together, then the
 /// dataset-wide dedup), with `settings`, which must be those the shards were scored with.
 pub fn reduce(gathered: Gathered, source: &dyn Source, settings: &ScoringSettings) -> Result<DatasetScores, Error> {
-    let said = serde_json::to_value(settings).map_err(|e| Error::Table { file: String::new(), message: e.to_string() })?;
+    let said =
+        serde_json::to_value(settings).map_err(|e| Error::Table { file: String::new(), message: e.to_string() })?;
     if let Some((path, header)) = gathered.headers.iter().find(|(_, h)| h.settings != said) {
         return Err(table_error(
             path,

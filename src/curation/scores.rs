@@ -307,7 +307,8 @@ pub fn from_sidecars(paths: &[std::path::PathBuf], source: &dyn Source) -> Resul
             ),
         });
     }
-    merged.origin = format!("{} sidecars ({} ... {})", files.len(), files[0].display(), files[files.len() - 1].display());
+    merged.origin =
+        format!("{} sidecars ({} ... {})", files.len(), files[0].display(), files[files.len() - 1].display());
     Ok(merged)
 }
 

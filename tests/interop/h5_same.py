@@ -1,7 +1,7 @@
 """Prints nothing and exits 0 when two HDF5 files hold the same groups, datasets (values,
 dtypes, shapes) and attributes; else prints the first difference and exits 1.
 
-Usage: python h5_same.py A.hdf5 B.hdf5
+Usage: python h5_same.py A.hdf5 B.hdf5 [--ignore-attribute NAME]...
 """
 import sys
 
@@ -9,10 +9,15 @@ import h5py
 import numpy as np
 
 
+IGNORED = {sys.argv[i + 1] for i, a in enumerate(sys.argv) if a == "--ignore-attribute"}
+
+
 def same_attrs(a, b, path):
-    if sorted(a.attrs.keys()) != sorted(b.attrs.keys()):
-        return f"{path}: attributes {sorted(a.attrs.keys())} against {sorted(b.attrs.keys())}"
-    for k in a.attrs.keys():
+    keys_a = sorted(k for k in a.attrs.keys() if k not in IGNORED)
+    keys_b = sorted(k for k in b.attrs.keys() if k not in IGNORED)
+    if keys_a != keys_b:
+        return f"{path}: attributes {keys_a} against {keys_b}"
+    for k in keys_a:
         x, y = a.attrs[k], b.attrs[k]
         if not np.array_equal(np.asarray(x), np.asarray(y)):
             return f"{path}: attribute {k}: {x!r} against {y!r}"

@@ -216,6 +216,9 @@ pub struct SinkOptions {
     /// (`--shard`). A recording format keeps what lies between episodes only in the shard
     /// whose episodes it precedes, so the shards' outputs merged hold it once.
     pub owned_episodes: Option<std::ops::Range<usize>>,
+    /// How many inputs this output merges (`merge`; 0 and 1 both mean one): a sink that would
+    /// mirror its one source's layout (RLDS shard files) lays several out afresh.
+    pub merged_inputs: usize,
 }
 
 /// A driver's own options, carried through the pipeline without the pipeline knowing their

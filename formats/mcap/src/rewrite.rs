@@ -72,9 +72,11 @@ impl Rewriter {
             .use_chunks(chunked)
             .compression(summary.chunks.compressions.first().and_then(|c| compression(c)))
             .chunk_size(summary.chunks.target_chunk_size.or(Some(1 << 20)));
-        let writer = options
-            .create(BufWriter::with_capacity(1 << 20, file))
-            .map_err(|source| McapError::Write { path: shown.clone(), what: "cannot start".into(), source })?;
+        let writer = options.create(BufWriter::with_capacity(1 << 20, file)).map_err(|source| McapError::Write {
+            path: shown.clone(),
+            what: "cannot start".into(),
+            source,
+        })?;
         Ok(Self { writer, shown, schemas: HashMap::new(), channels: HashMap::new(), report: Default::default() })
     }
 
@@ -107,13 +109,13 @@ impl Rewriter {
             let record = (schema.name.clone(), schema.encoding.clone(), schema.data.to_vec());
             let (id, new) = Self::place(&self.schemas, schema.id, &record);
             if new {
-                self.writer
-                    .add_schema_with_id(id, &schema.name, &schema.encoding, &schema.data)
-                    .map_err(|source| McapError::Write {
+                self.writer.add_schema_with_id(id, &schema.name, &schema.encoding, &schema.data).map_err(|source| {
+                    McapError::Write {
                         path: self.shown.clone(),
                         what: format!("schema {} ({})", schema.id, schema.name),
                         source,
-                    })?;
+                    }
+                })?;
                 self.schemas.insert(id, record);
                 self.report.schemas += 1;
             }
@@ -126,13 +128,13 @@ impl Rewriter {
             let record = (schema_id, c.topic.clone(), c.message_encoding.clone(), c.metadata.clone());
             let (id, new) = Self::place(&self.channels, c.id, &record);
             if new {
-                self.writer
-                    .add_channel_with_id(id, schema_id, &c.topic, &c.message_encoding, &c.metadata)
-                    .map_err(|source| McapError::Write {
+                self.writer.add_channel_with_id(id, schema_id, &c.topic, &c.message_encoding, &c.metadata).map_err(
+                    |source| McapError::Write {
                         path: self.shown.clone(),
                         what: format!("channel {} ({})", c.id, c.topic),
                         source,
-                    })?;
+                    },
+                )?;
                 self.channels.insert(id, record);
                 self.report.channels += 1;
             }

@@ -43,7 +43,8 @@ impl Driver for RldsDriver {
         }
         let looks_like_version =
             |dir: &Path| dir.join(FEATURES_FILE).is_file() || dir.join(DATASET_INFO_FILE).is_file();
-        if looks_like_version(path) || source::version_dirs(path).iter().any(|d| looks_like_version(d)) {
+        let holds_versions = |dir: &Path| source::version_dirs(dir).iter().any(|d| looks_like_version(d));
+        if looks_like_version(path) || holds_versions(path) || source::single_dataset_dir(path).is_some() {
             Probe::Yes
         } else {
             Probe::No

@@ -101,6 +101,9 @@ pub struct RldsSink {
     /// Suboptimality per written episode, for SCIZOR's OXE score files (`reference_scores`).
     scored: Vec<ScoredEpisode>,
     report: SinkReport,
+    /// The output split of each split of the input being written (a merge's inputs list
+    /// their splits each in their own order; splits are matched by name).
+    split_of_input: Vec<usize>,
 }
 
 fn io_error(path: &Path, what: &str, e: std::io::Error) -> DriverError {
@@ -165,8 +168,17 @@ impl RldsSink {
             Some(src) => src.dataset_info.splits.iter().map(|s| (s.name.clone(), s.template.clone())).collect(),
             None => vec![(SPLIT_FOR_FOREIGN_SOURCES.into(), DEFAULT_TEMPLATE.into())],
         };
-        let unchanged_set =
-            rlds.is_some_and(|s| s.skipped().is_empty()) && options.keep_episode_keys && own.name.is_none();
+        let split_count = templates.len();
+        // A copy of a curated dataset keeps the settings of the run that curated it.
+        let mut options = options.clone();
+        if options.run_settings.is_none() {
+            options.run_settings = rlds.and_then(|s| std::fs::read_to_string(s.root.join(RUN_SETTINGS_FILE)).ok());
+        }
+        let options = &options;
+        let unchanged_set = rlds.is_some_and(|s| s.skipped().is_empty())
+            && options.keep_episode_keys
+            && own.name.is_none()
+            && options.merged_inputs <= 1;
         let layout =
             if unchanged_set { Layout::Mirror } else { Layout::BySize(own.shard_size.unwrap_or(DEFAULT_SHARD_BYTES)) };
         let mut splits: Vec<SplitOut> =
@@ -200,6 +212,7 @@ impl RldsSink {
             assigned: Default::default(),
             scored: Vec::new(),
             report: SinkReport::default(),
+            split_of_input: (0..split_count).collect(),
         })
     }
 
@@ -261,7 +274,7 @@ impl RldsSink {
     /// and written in order, so at most a queue of episodes is in memory.
     fn write_rlds_segment(&mut self, source: &RldsSource, segment: &Segment) -> Result<String, DriverError> {
         let location = source.locations[segment.source_index];
-        let key = self.assign_key(location.split, location.shard);
+        let key = self.assign_key(self.split_of_input[location.split], location.shard);
         self.queue.push(segment.clone());
         if self.queue.len() >= (rayon::current_num_threads() * 4).max(8) {
             self.drain(source)?;
@@ -278,7 +291,7 @@ impl RldsSink {
             let (payload, copied) = payload?;
             self.report.episodes_copied_whole += usize::from(copied);
             let location = source.locations[segment.source_index];
-            self.append(location.split, location.shard, &payload)?;
+            self.append(self.split_of_input[location.split], location.shard, &payload)?;
             // The pipeline released the pages when it queued the episode; encoding read them
             // back.
             source.release_episode(segment.source_index);
@@ -707,6 +720,29 @@ fn encode_image(column: &NumericColumn, index: usize, format: &str) -> Result<By
 }
 
 impl Sink for RldsSink {
+    /// A merge's next input: its splits are matched to the output's by name, a split the
+    /// output has not seen yet added after the others.
+    fn begin_source(&mut self, source: &dyn Source) -> Result<(), DriverError> {
+        let Some(rlds) = source.as_any().downcast_ref::<RldsSource>() else { return Ok(()) };
+        self.split_of_input = rlds
+            .dataset_info
+            .splits
+            .iter()
+            .map(|split| match self.splits.iter().position(|out| out.name == split.name) {
+                Some(i) => i,
+                None => {
+                    self.splits.push(SplitOut {
+                        name: split.name.clone(),
+                        template: split.template.clone(),
+                        shards: Vec::new(),
+                    });
+                    self.splits.len() - 1
+                }
+            })
+            .collect();
+        Ok(())
+    }
+
     fn write_segment(&mut self, source: &dyn Source, segment: &Segment) -> Result<String, DriverError> {
         let key = match source.as_any().downcast_ref::<RldsSource>() {
             Some(rlds) => self.write_rlds_segment(rlds, segment)?,

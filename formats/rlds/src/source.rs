@@ -118,6 +118,10 @@ pub fn resolve_version_dir(path: &Path) -> Result<PathBuf, DriverError> {
         .collect();
     versions.sort();
     if versions.is_empty() {
+        // What scizor-convert writes: OUT/<name>/<version>, OUT holding one dataset.
+        if let Some(dataset) = single_dataset_dir(path) {
+            return resolve_version_dir(&dataset);
+        }
         // A version folder with dataset_info.json but no features.json: say what is missing.
         if let Some(dir) = version_dirs(path).into_iter().find(|d| d.join(DATASET_INFO_FILE).is_file()) {
             return resolve_version_dir(&dir);
@@ -126,6 +130,21 @@ pub fn resolve_version_dir(path: &Path) -> Result<PathBuf, DriverError> {
     versions.pop().map(|(_, dir)| dir).ok_or_else(|| {
         DriverError::new(path, "not a TFDS dataset: no features.json here and no version folder (x.y.z) holding one")
     })
+}
+
+/// The one dataset folder (`<name>` with version folders) inside `path`, when it holds exactly
+/// one: the output root `convert OUT --to rlds` writes (OUT/<name>/<version>).
+pub(crate) fn single_dataset_dir(path: &Path) -> Option<PathBuf> {
+    let entries = std::fs::read_dir(path).ok()?;
+    let found: Vec<PathBuf> = entries
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|d| d.is_dir() && version_dirs(d).iter().any(|v| v.join(FEATURES_FILE).is_file()))
+        .collect();
+    match found.as_slice() {
+        [one] => Some(one.clone()),
+        _ => None,
+    }
 }
 
 /// Subfolders named like versions (x.y.z).

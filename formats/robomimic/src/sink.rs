@@ -268,7 +268,10 @@ impl RobomimicSink {
                 .iter()
                 .enumerate()
                 .flat_map(|(input, masks)| {
-                    masks.iter().filter(|(k, _)| k == key).flat_map(move |(_, demos)| demos.iter().map(move |d| (input, d)))
+                    masks
+                        .iter()
+                        .filter(|(k, _)| k == key)
+                        .flat_map(move |(_, demos)| demos.iter().map(move |d| (input, d)))
                 })
                 .flat_map(|(input, d)| by_source.get(&(input, d.as_str())).cloned().unwrap_or_default())
                 .map(str::to_string)

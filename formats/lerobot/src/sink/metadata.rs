@@ -18,15 +18,15 @@ impl LeRobotSink {
             }
             features.insert(f.name.clone(), entry);
         }
+        if self.options.record_provenance {
+            features.insert(IS_SAMPLE.into(), json!({"dtype": "bool", "shape": [1], "names": null}));
+        }
         let base_features = self.base_info.as_ref().and_then(|i| i.get("features")).and_then(Value::as_object).cloned();
         for name in DEFAULT_FEATURES {
             let entry = base_features.as_ref().and_then(|b| b.get(name).cloned()).unwrap_or_else(
                 || json!({"dtype": if name == "timestamp" { "float32" } else { "int64" }, "shape": [1], "names": null}),
             );
             features.insert(name.to_string(), entry);
-        }
-        if self.options.record_provenance {
-            features.insert(IS_SAMPLE.into(), json!({"dtype": "bool", "shape": [1], "names": null}));
         }
         let has_video = self.features.iter().any(|f| matches!(f.storage, Storage::Video));
         info.insert("codebase_version".into(), json!(self.version.as_str()));
@@ -222,7 +222,7 @@ impl LeRobotSink {
         }
         push("meta/episodes/chunk_index", ints(&|_| 0));
         push("meta/episodes/file_index", ints(&|_| 0));
-        if self.options.record_provenance {
+        if self.options.record_provenance || rows.iter().any(|e| e.extra.contains_key(SOURCE_EPISODE)) {
             push(
                 SOURCE_EPISODE,
                 Arc::new(StringArray::from_iter_values(

@@ -17,6 +17,9 @@ impl LeRobotSink {
         let from_index = self.next_index;
         self.next_index += n as i64;
         let provenance = self.options.record_provenance.then(|| (segment.source_key.clone(), a, b));
+        // What a whole episode of a pruned LeRobot dataset says of its own source (a merge of
+        // shard outputs), carried into the episode table as it was.
+        let mut carried = None;
         let mut meta = EpisodeMeta {
             episode_index,
             tasks: Vec::new(),
@@ -38,6 +41,16 @@ impl LeRobotSink {
         if let Some(src) = source.as_any().downcast_ref::<LeRobotSource>() {
             let rows = src.episode_rows(segment.source_index)?.slice(a, n);
             let src_meta = src.episode_meta(segment.source_index).clone();
+            if segment.is_whole_episode() {
+                let extra = &src_meta.extra;
+                if let (Some(key), Some(start), Some(end)) = (
+                    extra.get(SOURCE_EPISODE).and_then(Value::as_str),
+                    extra.get(SOURCE_START).and_then(Value::as_u64),
+                    extra.get(SOURCE_END).and_then(Value::as_u64),
+                ) {
+                    carried = Some((key.to_string(), start as usize, end as usize));
+                }
+            }
             let ts_src: Vec<f64> =
                 match column_from_arrow(rows.column_by_name("timestamp").map(|c| c.as_ref()).ok_or_else(|| {
                     DriverError::new(src.root(), "no timestamp column").episode(segment.source_key.clone())
@@ -198,7 +211,15 @@ impl LeRobotSink {
                 }
             }
         }
-        // The five default columns, then provenance.
+        // Provenance, a feature of the output like the source's own (where a native copy of a
+        // pruned dataset puts it: shards merged are then the single prune's columns), then the
+        // five default columns.
+        if provenance.is_some() {
+            let mask: Vec<bool> = segment.roles.iter().map(|r| *r == FrameRole::Sample).collect();
+            let values: Vec<f64> = mask.iter().map(|&m| m as u8 as f64).collect();
+            stats_map.insert(IS_SAMPLE.to_string(), stats::numeric_stats(&values, &[1]));
+            columns.push((Field::new(IS_SAMPLE, DataType::Boolean, true), Arc::new(BooleanArray::from(mask))));
+        }
         let ts32: Vec<f32> = timestamps.iter().map(|&t| t as f32).collect();
         let frame_index: Vec<i64> = (0..n as i64).collect();
         let index: Vec<i64> = (from_index..from_index + n as i64).collect();
@@ -224,12 +245,6 @@ impl LeRobotSink {
             };
             stats_map.insert(name.to_string(), feature_stats);
             columns.push((Field::new(name, array.data_type().clone(), true), array));
-        }
-        if provenance.is_some() {
-            let mask: Vec<bool> = segment.roles.iter().map(|r| *r == FrameRole::Sample).collect();
-            let values: Vec<f64> = mask.iter().map(|&m| m as u8 as f64).collect();
-            stats_map.insert(IS_SAMPLE.to_string(), stats::numeric_stats(&values, &[1]));
-            columns.push((Field::new(IS_SAMPLE, DataType::Boolean, true), Arc::new(BooleanArray::from(mask))));
         }
         let mut tasks_here: Vec<String> = Vec::new();
         for t in &task_indices {
@@ -265,6 +280,7 @@ impl LeRobotSink {
             DriverError::new(&self.root, format!("episode columns differ from the first episode's: {e}"))
                 .episode(segment.source_key.clone())
         })?;
+        let provenance = provenance.or(carried);
         Ok(Pending { meta, batch, videos, stats: stats_map, visual_stats_needed, provenance, frames: n })
     }
 
