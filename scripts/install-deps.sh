@@ -4,7 +4,8 @@
 # (target/venv) holding the reference clients the interop tests run: h5py, numpy, pyarrow,
 # tensorflow-cpu and tensorflow-datasets (the RLDS checks), mcap and mcap-ros2-support (the MCAP
 # checks), av (PyAV, its wheel bundling FFmpeg with libdav1d and libsvtav1: the LeRobot video checks
-# of tests/interop/check_lerobot.py); and Debian's chromium, the headless
+# of tests/interop/check_lerobot.py), ray (the sharded runs on a local Ray cluster, tests/cluster.rs);
+# and Debian's chromium, the headless
 # browser the `report` tests load the HTML report in.
 # Safe to run again: it installs only what is absent.
 set -euo pipefail
@@ -15,7 +16,8 @@ cd "$(dirname "$0")/.."
 APT_PACKAGES=(libhdf5-dev pkg-config gcc g++ make python3 python3-venv chromium
     libavcodec-dev libavformat-dev libavutil-dev libswscale-dev libswresample-dev libavfilter-dev libavdevice-dev
     clang libclang-dev)
-PY_PACKAGES=(numpy==2.4.6 pyarrow==26.0.1 tensorflow-cpu==2.21.0 tensorflow-datasets==4.9.10 mcap==1.3.0 mcap-ros2-support==0.5.7 av==18.1.1)
+PY_PACKAGES=(numpy==2.4.6 pyarrow==26.0.1 tensorflow-cpu==2.21.0 tensorflow-datasets==4.9.10 mcap==1.3.0 mcap-ros2-support==0.5.7 av==18.1.1
+    ray==2.60.0)
 # tensorflow-cpu 2.21.0 declares h5py<3.15 (for Keras model files, which nothing here uses), but the
 # robomimic fixtures are written with h5py 3.16.0 (HDF5 2.0.0, testdata/README.md): pip resolves the
 # rest first and h5py 3.16.0 goes in over it (TF and TFDS were checked to work with it).

@@ -47,9 +47,9 @@ pub fn rewrite(
 }
 
 /// One output recording written from one or more recordings in turn (`merge`). The first
-/// recording's ids are kept; a later one's schema or channel identical to one written reuses
-/// its id, one whose id is taken by another gets the next free id, so schemas and channels
-/// are never duplicated and a recording merged with nothing is rewritten exactly.
+/// recording is written with its own ids, as it is; a later one's schema or channel identical
+/// to one written reuses its id, one whose id is taken by another gets the next free id, so a
+/// merge adds no duplicate and a recording merged with nothing is rewritten exactly.
 pub struct Rewriter {
     writer: mcap::Writer<BufWriter<File>>,
     shown: String,
@@ -58,6 +58,8 @@ pub struct Rewriter {
     /// (schema id, topic, message encoding, metadata) of every channel written, by id.
     channels: HashMap<u16, (u16, String, String, std::collections::BTreeMap<String, String>)>,
     report: RewriteReport,
+    /// Recordings added so far.
+    recordings: usize,
 }
 
 impl Rewriter {
@@ -77,7 +79,14 @@ impl Rewriter {
             what: "cannot start".into(),
             source,
         })?;
-        Ok(Self { writer, shown, schemas: HashMap::new(), channels: HashMap::new(), report: Default::default() })
+        Ok(Self {
+            writer,
+            shown,
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            report: Default::default(),
+            recordings: 0,
+        })
     }
 
     fn error(&self, what: String) -> impl Fn(mcap::McapError) -> McapError + '_ {
@@ -86,7 +95,11 @@ impl Rewriter {
 
     /// The output id for a record of the input with id `id`: the id of an identical one
     /// already written, else `id` when free, else the next free id.
-    fn place<T: PartialEq>(written: &HashMap<u16, T>, id: u16, record: &T) -> (u16, bool) {
+    fn place<T: PartialEq>(written: &HashMap<u16, T>, id: u16, record: &T, first: bool) -> (u16, bool) {
+        // The first recording is copied as it is, duplicates and all.
+        if first {
+            return (id, true);
+        }
         if let Some((&same, _)) = written.iter().find(|(_, r)| *r == record) {
             return (same, false);
         }
@@ -107,7 +120,7 @@ impl Rewriter {
         let mut schema_ids: HashMap<u16, u16> = HashMap::from([(0, 0)]);
         for schema in summary.schemas.iter().filter(|s| s.id != 0) {
             let record = (schema.name.clone(), schema.encoding.clone(), schema.data.to_vec());
-            let (id, new) = Self::place(&self.schemas, schema.id, &record);
+            let (id, new) = Self::place(&self.schemas, schema.id, &record, self.recordings == 0);
             if new {
                 self.writer.add_schema_with_id(id, &schema.name, &schema.encoding, &schema.data).map_err(|source| {
                     McapError::Write {
@@ -126,7 +139,7 @@ impl Rewriter {
             let c = &channel.channel;
             let schema_id = schema_ids.get(&c.schema_id).copied().unwrap_or(c.schema_id);
             let record = (schema_id, c.topic.clone(), c.message_encoding.clone(), c.metadata.clone());
-            let (id, new) = Self::place(&self.channels, c.id, &record);
+            let (id, new) = Self::place(&self.channels, c.id, &record, self.recordings == 0);
             if new {
                 self.writer.add_channel_with_id(id, schema_id, &c.topic, &c.message_encoding, &c.metadata).map_err(
                     |source| McapError::Write {
@@ -173,6 +186,7 @@ impl Rewriter {
             self.writer.attach(&record).map_err(self.error(format!("attachment {}", attachment.name)))?;
             self.report.attachments += 1;
         }
+        self.recordings += 1;
         Ok(())
     }
 

@@ -228,8 +228,14 @@ impl ProgressModel {
             let std = match (name.rsplit('.').next(), dims.len()) {
                 // Linear weights [out, in]: normal with std 1/sqrt(fan_in).
                 (Some("weight"), 2) => 1.0 / (dims[1] as f64).sqrt(),
-                // LayerNorm scales and shifts, linear biases: keep (1, 0, 0).
-                (Some("weight" | "bias"), _) => continue,
+                // LayerNorm scales: ones, as candle made them.
+                (Some("weight"), _) => continue,
+                // LayerNorm shifts and linear biases: zeros. candle's `linear` draws its bias
+                // from its own unseeded generator, which made every training run differ.
+                (Some("bias"), _) => {
+                    var.set(&Tensor::zeros(dims, DType::F32, &model.device)?)?;
+                    continue;
+                }
                 // Position embeddings and query tokens.
                 _ => 0.02,
             };
@@ -374,5 +380,33 @@ impl ProgressModel {
     /// Bin probabilities for frame pairs.
     pub fn probabilities(&self, current: &[f32], goal: &[f32], batch: usize) -> candle_core::Result<Vec<Vec<f32>>> {
         candle_nn::ops::softmax(&self.logits(current, goal, batch)?, D::Minus1)?.to_vec2()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every weight, bias and norm of a model, by name.
+    fn weights(model: &ProgressModel) -> Vec<(String, Vec<f32>)> {
+        let vars = model.vars.data().lock().unwrap();
+        let mut out: Vec<(String, Vec<f32>)> = vars
+            .iter()
+            .map(|(name, var)| (name.clone(), var.flatten_all().unwrap().to_vec1::<f32>().unwrap()))
+            .collect();
+        out.sort_by(|a, b| a.0.cmp(&b.0));
+        out
+    }
+
+    #[test]
+    fn a_seeded_model_is_the_same_model_every_time() {
+        let config = ProgressConfig::small(vec![0.0, 0.5, 1.0, 2.0, 5.0, 10000.0]);
+        let a = ProgressModel::seeded(config.clone(), 7, &Device::Cpu).unwrap();
+        let b = ProgressModel::seeded(config.clone(), 7, &Device::Cpu).unwrap();
+        let (wa, wb) = (weights(&a), weights(&b));
+        assert!(wa.iter().any(|(name, _)| name.ends_with(".bias")));
+        assert_eq!(wa, wb);
+        let c = ProgressModel::seeded(config, 8, &Device::Cpu).unwrap();
+        assert_ne!(wa, weights(&c));
     }
 }
