@@ -147,18 +147,30 @@ fn sharded_score_reduced_equals_the_single_score_bit_for_bit() {
     let mut args = vec!["score", s(&input), "--reduce", s(&parts), "--out", s(&reduced), "-q"];
     args.extend_from_slice(&scoring);
     cli(&args).ok();
-    let same = common::python_snippet(
-        "import sys, pyarrow.parquet as pq\n\
-         a, b = pq.read_table(sys.argv[1]), pq.read_table(sys.argv[2])\n\
-         assert a.schema == b.schema, (a.schema, b.schema)\n\
-         assert a.schema.metadata == b.schema.metadata\n\
-         for c in a.schema.names:\n    assert a.column(c).equals(b.column(c)), c\n\
-         assert a.column('dedup_max_sim').null_count < a.num_rows\n\
-         print(a.num_rows)\n",
-        &[s(&single), s(&reduced)],
-    );
-    assert_eq!(same.status, 0, "{}", same.stderr);
-    assert_eq!(same.stdout.trim(), "557");
+    assert_same_sidecar(&single, &reduced);
+    // k-means on a seeded sample (2 chunks per centroid), then every chunk assigned and the
+    // clusters compared in groups within 1 MB: the reduce reads the shards' features in passes.
+    let sampled: Vec<&str> =
+        scoring.iter().copied().chain(["--kmeans-points-per-centroid", "2", "--dedup-memory-mb", "1"]).collect();
+    let single_sampled = dir.path().join("single-sampled.parquet");
+    let mut args = vec!["score", s(&input), "--out", s(&single_sampled), "-q"];
+    args.extend_from_slice(&sampled);
+    cli(&args).ok();
+    let parts_sampled = dir.path().join("parts-sampled");
+    std::fs::create_dir(&parts_sampled).unwrap();
+    for k in 0..3 {
+        let part = parts_sampled.join(format!("part-{k}.parquet"));
+        let shard = format!("{k}/3");
+        let mut args = vec!["score", s(&input), "--out", s(&part), "--shard", &shard, "-q"];
+        args.extend_from_slice(&sampled);
+        cli(&args).ok();
+    }
+    let reduced_sampled = dir.path().join("reduced-sampled.parquet");
+    let mut args = vec!["score", s(&input), "--reduce", s(&parts_sampled), "--out", s(&reduced_sampled), "--json"];
+    args.extend_from_slice(&sampled);
+    let run = cli(&args).ok().json();
+    assert!(run["settings"]["scores"].as_str().unwrap().contains("k-means trained on 10"), "{run}");
+    assert_same_sidecar(&single_sampled, &reduced_sampled);
 
     // Reduce with other settings than the shards': refused, naming the setting.
     let other = cli(&[
@@ -190,6 +202,29 @@ fn sharded_score_reduced_equals_the_single_score_bit_for_bit() {
     assert_eq!(overlap.status, 1);
     assert!(overlap.stderr.contains("part-0-again.parquet") && overlap.stderr.contains("part-0.parquet"));
     assert!(!o_out.exists() && !m_out.exists());
+}
+
+/// Two sidecars with the same schema, metadata and values in every column.
+fn assert_same_sidecar(a: &Path, b: &Path) {
+    let same = common::python_snippet(
+        "import sys, numpy as np, pyarrow as pa, pyarrow.parquet as pq\n\
+         a, b = pq.read_table(sys.argv[1]), pq.read_table(sys.argv[2])\n\
+         assert a.schema == b.schema, (a.schema, b.schema)\n\
+         assert a.schema.metadata == b.schema.metadata\n\
+         for c in a.schema.names:\n\
+         \x20   x, y = a.column(c), b.column(c)\n\
+         \x20   if pa.types.is_floating(x.type):\n\
+         \x20       # NaN (a singleton cluster's similarity) equals NaN here.\n\
+         \x20       x, y = (np.array(v.to_pylist(), dtype=float) for v in (x, y))\n\
+         \x20       assert np.array_equal(x, y, equal_nan=True), c\n\
+         \x20   else:\n\
+         \x20       assert x.equals(y), c\n\
+         assert a.column('dedup_max_sim').null_count < a.num_rows\n\
+         print(a.num_rows)\n",
+        &[s(a), s(b)],
+    );
+    assert_eq!(same.status, 0, "{}", same.stderr);
+    assert_eq!(same.stdout.trim(), "557");
 }
 
 #[test]

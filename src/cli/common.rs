@@ -338,6 +338,14 @@ pub struct ScoringArgs {
     /// Weight of the video embedding in the joint feature (the 7-DoF actions get the rest)
     #[arg(long, default_value_t = 0.8)]
     pub image_weight: f64,
+    /// k-means of dedup trains on a seeded sample of at most this many chunks per cluster (as
+    /// faiss), then assigns every chunk; with no more chunks than that it trains on all
+    #[arg(long, default_value_t = 256, value_name = "N")]
+    pub kmeans_points_per_centroid: usize,
+    /// Chunk features the dedup step holds at once, in MB (the clusters are compared group by
+    /// group within it); the result does not depend on it
+    #[arg(long, default_value_t = 1024, value_name = "MB")]
+    pub dedup_memory_mb: usize,
 }
 
 impl ScoringArgs {
@@ -392,6 +400,8 @@ impl ScoringArgs {
             iterations: 100,
             seed: self.seed,
             image_weight: self.image_weight,
+            kmeans_points_per_centroid: self.kmeans_points_per_centroid,
+            dedup_memory_floats: self.dedup_memory_mb.max(1) << 18,
         };
         Ok((settings, stored))
     }

@@ -143,7 +143,7 @@ pub fn run(args: Args) -> CliResult {
             "output": path, "native_output": native, "rows": rows, "kept": kept,
             "episodes_scored": found.scored_episodes(), "settings": meta,
         }));
-    } else {
+    } else if !args.output.quiet {
         println!("{}: {rows} rows ({kept} kept at these thresholds) from {}", path.display(), found.origin);
         if let Some(native) = native {
             println!("{}: the input with the scores in the reference layout", native.display());

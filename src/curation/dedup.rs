@@ -62,6 +62,7 @@ pub fn joint_features(modalities: &[(&[Vec<f32>], f64)]) -> Result<Vec<Vec<f32>>
 }
 
 mod kernels;
+pub mod streamed;
 
 use kernels::{fast_dot, fast_dot_i8};
 

@@ -29,11 +29,12 @@ use arrow::array::{
 };
 use arrow::datatypes::{DataType, Field, Schema};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-use parquet::arrow::ArrowWriter;
+use parquet::arrow::{ArrowWriter, ProjectionMask};
 use scizor_episode::{ChunkSimilarity, Source};
 
+use super::dedup::streamed::FeatureRows;
 use super::scores::{DatasetScores, EpisodeScoreSet};
-use super::scoring::{reduce_dedup, subop_from_probs, ChunkFeatures, MappedScores, ScoringSettings};
+use super::scoring::{reduce_dedup, subop_from_probs, ChunkFeatures, Features, MappedScores, ScoringSettings};
 use crate::error::Error;
 use crate::shard::ShardSpec;
 
@@ -155,7 +156,10 @@ pub fn write_partial(
     // Chunk features by episode, each (start, end, feature).
     let mut chunks: Vec<Vec<(usize, usize, &[f32])>> = vec![Vec::new(); view.episodes().len()];
     if let Some(c) = &mapped.chunks {
-        for ((ep, start, end), feature) in c.chunks.iter().zip(&c.features) {
+        let Features::Memory(features) = &c.features else {
+            return Err(table_error(path, "a shard's chunk features are computed, not read"));
+        };
+        for ((ep, start, end), feature) in c.chunks.iter().zip(features) {
             chunks[*ep].push((*start, *end, feature));
         }
     }
@@ -208,7 +212,14 @@ pub struct Gathered {
 /// (the whole dataset). They must be partial results of one run: the same dataset and
 /// settings, every episode in exactly one of them.
 pub fn gather(paths: &[PathBuf], source: &dyn Source) -> Result<Gathered, Error> {
-    let files = expand(paths)?;
+    // In the order of the episodes they hold, so their chunks come in dataset order.
+    let mut files: Vec<(usize, PathBuf)> = Vec::new();
+    for path in expand(paths)? {
+        let first = read_header(&path)?.map_or(0, |h| h.first_episode);
+        files.push((first, path));
+    }
+    files.sort_by_key(|(first, _)| *first);
+    let files: Vec<PathBuf> = files.into_iter().map(|(_, p)| p).collect();
     let n = source.episodes().len();
     let index: HashMap<&str, usize> = source.episodes().iter().enumerate().map(|(i, e)| (e.key.as_str(), i)).collect();
     let mut mapped = MappedScores {
@@ -218,8 +229,8 @@ pub fn gather(paths: &[PathBuf], source: &dyn Source) -> Result<Gathered, Error>
     };
     let mut owner: Vec<Option<usize>> = vec![None; n];
     let mut headers: Vec<(PathBuf, PartialHeader)> = Vec::new();
-    // (episode, start, end, feature) of every chunk, put in dataset order below.
-    let mut chunks: Vec<(usize, usize, usize, Vec<f32>)> = Vec::new();
+    // (episode, start, end) of every chunk, in file order (which is dataset order, checked).
+    let mut chunks: Vec<(usize, usize, usize)> = Vec::new();
     for (file_no, path) in files.iter().enumerate() {
         let header = read_header(path)?
             .ok_or_else(|| table_error(path, "not a partial result of `score --shard` (no scizor.partial metadata)"))?;
@@ -269,17 +280,85 @@ pub fn gather(paths: &[PathBuf], source: &dyn Source) -> Result<Gathered, Error>
         });
     }
     if let Some(steps) = first.chunk_steps {
-        chunks.sort_by_key(|(ep, start, _, _)| (*ep, *start));
-        let mut features =
-            ChunkFeatures { from: first.chunk_from.clone().unwrap_or_default(), steps, ..Default::default() };
-        for (ep, start, end, feature) in chunks {
-            features.chunks.push((ep, start, end));
-            features.features.push(feature);
+        if let Some(w) = chunks.windows(2).find(|w| (w[1].0, w[1].1) <= (w[0].0, w[0].1)) {
+            let key = &source.episodes()[w[1].0].key;
+            return Err(Error::Table {
+                file: files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", "),
+                message: format!("episode {key}: the chunk at frame {} is out of order across the files", w[1].1),
+            });
         }
-        mapped.chunks = Some(features);
+        let rows = PartialRows { files: files.clone(), count: chunks.len() };
+        mapped.chunks = Some(ChunkFeatures {
+            from: first.chunk_from.clone().unwrap_or_default(),
+            steps,
+            chunks,
+            features: Features::Partials(rows),
+        });
     }
     mapped.origin = first.origin.clone();
     Ok(Gathered { mapped, headers })
+}
+
+/// The chunk features of the shards' partial results, read from the files in passes (the
+/// reduce step never holds them all): row i is the i-th chunk of the files taken in order.
+#[derive(Debug)]
+pub struct PartialRows {
+    files: Vec<PathBuf>,
+    count: usize,
+}
+
+impl FeatureRows for PartialRows {
+    fn len(&self) -> usize {
+        self.count
+    }
+
+    fn scan(&self, wanted: &dyn Fn(usize) -> bool, f: &mut dyn FnMut(usize, &[f32])) -> Result<(), Error> {
+        let mut i = 0;
+        for path in &self.files {
+            let file = File::open(path).map_err(|e| table_error(path, format!("cannot open: {e}")))?;
+            let builder = ParquetRecordBatchReaderBuilder::try_new(file)
+                .map_err(|e| table_error(path, format!("not a Parquet file: {e}")))?;
+            let column = builder
+                .schema()
+                .index_of("chunk_feature")
+                .map_err(|_| table_error(path, "missing column chunk_feature"))?;
+            let mask = ProjectionMask::roots(builder.parquet_schema(), [column]);
+            let reader =
+                builder.with_projection(mask).build().map_err(|e| table_error(path, format!("cannot read: {e}")))?;
+            for batch in reader {
+                let batch = batch.map_err(|e| table_error(path, format!("cannot read a row group: {e}")))?;
+                let lists = batch
+                    .column(0)
+                    .as_any()
+                    .downcast_ref::<ListArray>()
+                    .ok_or_else(|| table_error(path, "chunk_feature is not a list"))?;
+                for row in 0..lists.len() {
+                    if lists.is_null(row) {
+                        continue;
+                    }
+                    if i >= self.count {
+                        return Err(table_error(path, "more chunk features than when the files were first read"));
+                    }
+                    if wanted(i) {
+                        let v = lists.value(row);
+                        let v = v
+                            .as_any()
+                            .downcast_ref::<Float32Array>()
+                            .ok_or_else(|| table_error(path, "chunk_feature is not a list of float32"))?;
+                        f(i, v.values());
+                    }
+                    i += 1;
+                }
+            }
+        }
+        if i != self.count {
+            return Err(Error::Table {
+                file: self.files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", "),
+                message: format!("{i} chunk features, {} when the files were first read", self.count),
+            });
+        }
+        Ok(())
+    }
 }
 
 /// The first key (dotted path) where two settings objects differ.
@@ -341,7 +420,7 @@ fn read_rows(
     files: &[PathBuf],
     owner: &mut [Option<usize>],
     mapped: &mut MappedScores,
-    chunks: &mut Vec<(usize, usize, usize, Vec<f32>)>,
+    chunks: &mut Vec<(usize, usize, usize)>,
 ) -> Result<(), Error> {
     let file = File::open(path).map_err(|e| table_error(path, format!("cannot open: {e}")))?;
     let reader = ParquetRecordBatchReaderBuilder::try_new(file)
@@ -416,9 +495,7 @@ fn read_rows(
                 if end <= f as i64 || end as usize > len {
                     return Err(table_error(path, format!("episode {key}: chunk at frame {f} ends at {end}")));
                 }
-                let v = feature.value(row);
-                let v = v.as_any().downcast_ref::<Float32Array>().ok_or_else(|| table_error(path, "chunk_feature"))?;
-                chunks.push((ep, f, end as usize, v.values().to_vec()));
+                chunks.push((ep, f, end as usize));
             }
         }
     }

@@ -8,6 +8,7 @@ use scizor_episode::ChunkSimilarity;
 use scizor_episode::{ActionConvention, Column, EpisodeEntry, Source};
 
 use super::dedup;
+use super::dedup::streamed::{DedupLimits, FeatureRows};
 use super::external;
 use super::progress::dinov2::{self, Dinov2};
 use super::progress::frames::{self, resize};
@@ -82,6 +83,11 @@ pub struct ScoringSettings {
     pub seed: u64,
     /// Weight of the video embedding in the joint feature; the actions get the rest.
     pub image_weight: f64,
+    /// k-means trains on at most this many chunks per centroid (faiss's default, 256).
+    pub kmeans_points_per_centroid: usize,
+    /// Chunk features the dedup step holds at once, in floats; no effect on the result.
+    #[serde(skip)]
+    pub dedup_memory_floats: usize,
 }
 
 fn error(source: &dyn Source, message: String) -> Error {
@@ -235,7 +241,7 @@ pub struct MappedScores {
 }
 
 /// The joint (video + actions) feature of every dedup chunk, in dataset order.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Debug, Default)]
 pub struct ChunkFeatures {
     /// What the video part was computed from, for the summary.
     pub from: String,
@@ -244,7 +250,30 @@ pub struct ChunkFeatures {
     /// (episode index, start, end) of every chunk.
     pub chunks: Vec<(usize, usize, usize)>,
     /// One unit-length feature per chunk.
-    pub features: Vec<Vec<f32>>,
+    pub features: Features,
+}
+
+/// Where the chunk features are: computed here, or in the shards' partial results on disk
+/// (the reduce step reads them in passes, never all at once).
+#[derive(Debug)]
+pub enum Features {
+    Memory(Vec<Vec<f32>>),
+    Partials(super::partial::PartialRows),
+}
+
+impl Default for Features {
+    fn default() -> Self {
+        Features::Memory(Vec::new())
+    }
+}
+
+impl Features {
+    pub fn rows(&self) -> &dyn FeatureRows {
+        match self {
+            Features::Memory(rows) => rows,
+            Features::Partials(rows) => rows,
+        }
+    }
 }
 
 /// Scores the dataset from the inputs named in `settings`; `report` follows the encoding of
@@ -290,13 +319,17 @@ pub fn reduce_dedup(
     chunks: &ChunkFeatures,
     settings: &ScoringSettings,
 ) -> Result<String, Error> {
-    let features = &chunks.features;
+    let rows = chunks.features.rows();
     let k = match settings.clusters {
-        0 => ((features.len() as f64).sqrt().round() as usize).max(1),
+        0 => ((rows.len() as f64).sqrt().round() as usize).max(1),
         k => k,
     };
-    let clusters = dedup::spherical_kmeans(features, k, settings.iterations, settings.seed);
-    let sims = dedup::max_similarity_to_earlier(features, &clusters, settings.seed);
+    let limits = DedupLimits {
+        points_per_centroid: settings.kmeans_points_per_centroid,
+        budget_floats: settings.dedup_memory_floats,
+    };
+    let found = dedup::streamed::dedup_rows(rows, k, settings.iterations, settings.seed, limits)?;
+    let sims = &found.similarities;
     let id = |c: usize| {
         let (ep, s, e) = chunks.chunks[c];
         format!("{}-{s}-{e}", episodes[ep].key)
@@ -306,12 +339,16 @@ pub fn reduce_dedup(
         episode.dedup_chunks.push(ChunkSimilarity { start: *start, end: *end, max_sim: sims[c].max_sim });
         episode.dedup_most_similar.push(sims[c].most_similar.map(id));
     }
+    let sample = match found.sample {
+        s if s == chunks.chunks.len() => String::new(),
+        s => format!(", k-means trained on {s}"),
+    };
     Ok(format!(
-        "dedup from {} ({} chunks of {} steps, {} clusters)",
+        "dedup from {} ({} chunks of {} steps, {} clusters{sample})",
         chunks.from,
         chunks.chunks.len(),
         chunks.steps,
-        clusters.centroids.len()
+        found.clusters
     ))
 }
 
@@ -497,7 +534,7 @@ pub fn map_scores(
         let w = settings.image_weight;
         let features =
             dedup::joint_features(&[(&images, w), (&acts, 1.0 - w)]).map_err(|e| error(source, e.to_string()))?;
-        mapped.chunks = Some(ChunkFeatures { from: path, steps, chunks, features });
+        mapped.chunks = Some(ChunkFeatures { from: path, steps, chunks, features: Features::Memory(features) });
     }
     Ok(mapped)
 }

@@ -1,0 +1,100 @@
+#!/usr/bin/env bash
+# Sharding: one score + prune run in one process against the same run as 4 shards + reduce +
+# merge (the processes one after another, their CPU time summed) and on a local Ray with 4
+# workers (wall time, Ray's start-up included), same data, same machine, one run. Then the
+# memory of the reduce step at the bench size and at 10x (the bench dataset merged with
+# itself ten times). Results: bench/out/shard_results.md.
+#
+# Usage: bench/run_shard_bench.sh [DEMOS]   (default 150: the single run takes > 3 min here)
+source "$(dirname "$0")/prologue.sh"
+OUT=bench/out/shard
+mkdir -p "$OUT"
+DEMOS=${1:-150}
+DATA=$OUT/demos-$DEMOS.hdf5
+[ -f "$DATA" ] || "$PY" bench/generate_defects.py --demos "$DEMOS" --out "$DATA" --labels "$OUT/labels-$DEMOS.parquet"
+BIN=$PWD/$BIN
+SCORING=(--builtin-embeddings --train-steps 2000)
+LOG=$OUT/times.txt
+: > "$LOG"
+
+# One line per process: step, wall s, user s, sys s, max RSS KB.
+timed() {   # name, command...
+    local name=$1
+    shift
+    /usr/bin/time -f "$name %e %U %S %M" -a -o "$LOG" "$@" > /dev/null
+}
+rm -rf "$OUT"/single* "$OUT"/sharded* "$OUT"/ray* "$OUT"/model "$OUT"/parts "$OUT"/partials
+timed train "$BIN" score "$DATA" --train-only --save-model "$OUT/model" "${SCORING[@]}" -q
+
+# Single process: score (with the model trained once, above), then prune.
+timed single-score "$BIN" score "$DATA" --model "$OUT/model" "${SCORING[@]}" --out "$OUT/single-scores.parquet" -q
+timed single-prune "$BIN" prune "$DATA" "$OUT/single.hdf5" --scores "$OUT/single-scores.parquet" -q
+
+# 4 shards, one after another: map, reduce, map, merge.
+mkdir -p "$OUT/partials" "$OUT/parts"
+for k in 0 1 2 3; do
+    timed shard-score "$BIN" score "$DATA" --model "$OUT/model" "${SCORING[@]}" --shard "$k/4" \
+        --out "$OUT/partials/part-$k.parquet" -q
+done
+timed reduce "$BIN" score "$DATA" --model "$OUT/model" "${SCORING[@]}" --reduce "$OUT/partials" \
+    --out "$OUT/sharded-scores.parquet" -q
+for k in 0 1 2 3; do
+    timed shard-prune "$BIN" prune "$DATA" "$OUT/parts/part-$k.hdf5" --scores "$OUT/sharded-scores.parquet" \
+        --shard "$k/4" -q
+done
+timed merge "$BIN" merge "$OUT"/parts/part-{0,1,2,3}.hdf5 --out "$OUT/sharded.hdf5" -q
+"$PY" tests/interop/h5_same.py "$OUT/single.hdf5" "$OUT/sharded.hdf5" --ignore-attribute scizor_settings \
+    && same="equal" || same="DIFFERENT"
+
+# Ray, 4 workers, a local instance started and stopped by the launcher (start-up included).
+export RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 RAY_USAGE_STATS_ENABLED=0
+timed ray "$PY" scripts/scizor-ray prune "$DATA" "$OUT/ray.hdf5" --workers 4 --bin "$BIN" --json \
+    --model "$OUT/model" "${SCORING[@]}"
+
+# The reduce step at 10x: the bench dataset merged with itself ten times, scored in 4 shards.
+BIG=$OUT/demos-x10.hdf5
+[ -f "$BIG" ] || "$BIN" merge $(for _ in $(seq 10); do echo "$DATA"; done) --out "$BIG" -q
+rm -rf "$OUT/partials-x10" && mkdir -p "$OUT/partials-x10"
+for k in 0 1 2 3; do
+    "$BIN" score "$BIG" --model "$OUT/model" "${SCORING[@]}" --shard "$k/4" --out "$OUT/partials-x10/part-$k.parquet" -q
+done
+timed reduce-x10 "$BIN" score "$BIG" --model "$OUT/model" "${SCORING[@]}" --reduce "$OUT/partials-x10" \
+    --out "$OUT/x10-scores.parquet" -q
+timed reduce-x10-64mb "$BIN" score "$BIG" --model "$OUT/model" "${SCORING[@]}" --reduce "$OUT/partials-x10" \
+    --out "$OUT/x10-scores-64mb.parquet" --dedup-memory-mb 64 -q --force
+timed reduce-x10-sampled "$BIN" score "$BIG" --model "$OUT/model" "${SCORING[@]}" --kmeans-points-per-centroid 64 \
+    --reduce "$OUT/partials-x10" --out "$OUT/x10-scores-sampled.parquet" --dedup-memory-mb 64 -q --force || true
+
+"$PY" - "$LOG" "$DATA" "$BIG" "$same" <<'EOF' | tee bench/out/shard_results.md
+import collections, os, platform, subprocess, sys, datetime
+import pyarrow.parquet as pq
+log, data, big, same = sys.argv[1:5]
+rows = collections.defaultdict(list)
+for line in open(log):
+    name, wall, user, sys_, rss = line.split()
+    rows[name].append((float(wall), float(user) + float(sys_), int(rss)))
+def tot(*names):
+    w = sum(r[0] for n in names for r in rows[n]); c = sum(r[1] for n in names for r in rows[n])
+    m = max((r[2] for n in names for r in rows[n]), default=0)
+    return w, c, m
+cpu = subprocess.run(["sh", "-c", "grep -m1 'model name' /proc/cpuinfo | cut -d: -f2"], capture_output=True, text=True).stdout.strip()
+print(f"Command: bench/run_shard_bench.sh; machine: {os.cpu_count()} cores, {cpu}; {datetime.date.today()}")
+n_eps = len(set(pq.read_table(os.path.join(os.path.dirname(log), "single-scores.parquet"), columns=["episode"]).column(0).to_pylist()))
+print(f"Data: {data} ({n_eps} demos, generate_defects.py), built-in model trained once ({tot('train')[0]:.0f} s, in both)")
+print()
+print("| run | wall s | CPU s (user+sys) | max RSS MB |")
+print("|---|---|---|---|")
+s = tot("single-score", "single-prune"); h = tot("shard-score", "reduce", "shard-prune", "merge"); r = tot("ray")
+print(f"| single process: score + prune | {s[0]:.1f} | {s[1]:.1f} | {s[2]/1024:.0f} |")
+print(f"| 4 shards + reduce + merge, one after another | {h[0]:.1f} | {h[1]:.1f} ({h[1]/s[1]:.2f}x) | {h[2]/1024:.0f} |")
+print(f"| Ray, 4 workers, local start-up included | {r[0]:.1f} ({r[0]/s[0]:.2f}x) | (driver only) | |")
+print()
+print(f"Sharded output against the single one: {same} (h5_same.py, the settings attribute aside).")
+print()
+print("| reduce step | wall s | max RSS MB |")
+print("|---|---|---|")
+for name, label in [("reduce", "bench size"), ("reduce-x10", "10x, default limits"), ("reduce-x10-64mb", "10x, --dedup-memory-mb 64"), ("reduce-x10-sampled", "10x, k-means sample 64 per centroid, 64 MB")]:
+    if rows[name]:
+        w, _, m = tot(name)
+        print(f"| {label} | {w:.1f} | {m/1024:.0f} |")
+EOF
