@@ -411,6 +411,10 @@ fn hidden(path: &Path) -> bool {
     path.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with('.'))
 }
 
+/// Per episode of one file: which frames had a row, and the dataset's own dedup (chunk number,
+/// similarity) per frame.
+type SeenFrames = (Vec<bool>, Vec<Option<(i64, f64)>>);
+
 #[allow(clippy::too_many_arguments)] // the reader fills four accumulators of `gather` at once
 fn read_rows(
     path: &Path,
@@ -427,7 +431,7 @@ fn read_rows(
         .and_then(|b| b.build())
         .map_err(|e| table_error(path, format!("cannot read: {e}")))?;
     // Per episode of this file: frames seen, stored dedup per frame.
-    let mut seen: HashMap<usize, (Vec<bool>, Vec<Option<(i64, f64)>>)> = HashMap::new();
+    let mut seen: HashMap<usize, SeenFrames> = HashMap::new();
     for batch in reader {
         let batch = batch.map_err(|e| table_error(path, format!("cannot read a row group: {e}")))?;
         let col =
