@@ -128,16 +128,7 @@ fn sharded_score_reduced_equals_the_single_score_bit_for_bit() {
     let mut args = vec!["score", s(&input), "--out", s(&single), "-q"];
     args.extend_from_slice(&scoring);
     cli(&args).ok();
-    let parts = dir.path().join("parts");
-    std::fs::create_dir(&parts).unwrap();
-    for k in 0..3 {
-        let part = parts.join(format!("part-{k}.parquet"));
-        let shard = format!("{k}/3");
-        let mut args = vec!["score", s(&input), "--out", s(&part), "--shard", &shard, "--json"];
-        args.extend_from_slice(&scoring);
-        let run = cli(&args).ok().json();
-        assert_eq!(run["needs_reduce"], true, "{run}");
-    }
+    let parts = score_shards(&input, &dir.path().join("parts"), 3, &scoring);
     // A partial result whose dedup is dataset-wide cannot be pruned with directly.
     let early = cli(&["prune", s(&input), s(&dir.path().join("x.hdf5")), "--scores", s(&parts)]);
     assert_eq!(early.status, 1);
@@ -156,15 +147,7 @@ fn sharded_score_reduced_equals_the_single_score_bit_for_bit() {
     let mut args = vec!["score", s(&input), "--out", s(&single_sampled), "-q"];
     args.extend_from_slice(&sampled);
     cli(&args).ok();
-    let parts_sampled = dir.path().join("parts-sampled");
-    std::fs::create_dir(&parts_sampled).unwrap();
-    for k in 0..3 {
-        let part = parts_sampled.join(format!("part-{k}.parquet"));
-        let shard = format!("{k}/3");
-        let mut args = vec!["score", s(&input), "--out", s(&part), "--shard", &shard, "-q"];
-        args.extend_from_slice(&sampled);
-        cli(&args).ok();
-    }
+    let parts_sampled = score_shards(&input, &dir.path().join("parts-sampled"), 3, &sampled);
     let reduced_sampled = dir.path().join("reduced-sampled.parquet");
     let mut args = vec!["score", s(&input), "--reduce", s(&parts_sampled), "--out", s(&reduced_sampled), "--json"];
     args.extend_from_slice(&sampled);
@@ -202,6 +185,20 @@ fn sharded_score_reduced_equals_the_single_score_bit_for_bit() {
     assert_eq!(overlap.status, 1);
     assert!(overlap.stderr.contains("part-0-again.parquet") && overlap.stderr.contains("part-0.parquet"));
     assert!(!o_out.exists() && !m_out.exists());
+}
+
+/// `score --shard K/N` for every K into `folder`, each a partial result that needs the reduce.
+fn score_shards(input: &Path, folder: &Path, shards: usize, scoring: &[&str]) -> PathBuf {
+    std::fs::create_dir(folder).unwrap();
+    for k in 0..shards {
+        let part = folder.join(format!("part-{k}.parquet"));
+        let shard = format!("{k}/{shards}");
+        let mut args = vec!["score", s(input), "--out", s(&part), "--shard", &shard, "--json"];
+        args.extend_from_slice(scoring);
+        let run = cli(&args).ok().json();
+        assert_eq!(run["needs_reduce"], true, "{run}");
+    }
+    folder.to_path_buf()
 }
 
 /// Two sidecars with the same schema, metadata and values in every column.

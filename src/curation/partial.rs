@@ -24,10 +24,10 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use arrow::array::{
-    Array, ArrayRef, Float32Array, Float32Builder, Float64Array, Float64Builder, Int64Array, ListArray, ListBuilder,
-    RecordBatch, StringArray,
+    Array, ArrayRef, Float32Array, Float64Array, Int64Array, ListArray, ListBuilder, PrimitiveBuilder, RecordBatch,
+    StringArray,
 };
-use arrow::datatypes::{DataType, Field, Schema};
+use arrow::datatypes::{ArrowPrimitiveType, DataType, Field, Float32Type, Float64Type, Schema};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::{ArrowWriter, ProjectionMask};
 use scizor_episode::{ChunkSimilarity, Source};
@@ -96,22 +96,9 @@ pub fn read_header(path: &Path) -> Result<Option<PartialHeader>, Error> {
         .map_err(|e| table_error(path, format!("the {PARTIAL_KEY} metadata cannot be read: {e}")))
 }
 
-fn list_f64(values: impl Iterator<Item = Option<Vec<f64>>>) -> ArrayRef {
-    let mut b = ListBuilder::new(Float64Builder::new());
-    for v in values {
-        match v {
-            Some(v) => {
-                b.values().append_slice(&v);
-                b.append(true);
-            }
-            None => b.append(false),
-        }
-    }
-    Arc::new(b.finish())
-}
-
-fn list_f32(values: impl Iterator<Item = Option<Vec<f32>>>) -> ArrayRef {
-    let mut b = ListBuilder::new(Float32Builder::new());
+/// A list column of `T` values, null where there is no list.
+fn list_of<T: ArrowPrimitiveType>(values: impl Iterator<Item = Option<Vec<T::Native>>>) -> ArrayRef {
+    let mut b = ListBuilder::new(PrimitiveBuilder::<T>::new());
     for v in values {
         match v {
             Some(v) => {
@@ -183,11 +170,11 @@ pub fn write_partial(
             Arc::new(Int64Array::from_iter_values(0..len as i64)),
             Arc::new(Float64Array::from_iter(per_frame(&s.subop, len))),
             Arc::new(Float64Array::from_iter(per_frame(&s.window, len))),
-            list_f64((0..len).map(|f| probs.as_ref().map(|p| p[f].clone()))),
+            list_of::<Float64Type>((0..len).map(|f| probs.as_ref().map(|p| p[f].clone()))),
             Arc::new(Float64Array::from_iter(stored_chunk.iter().map(|c| c.map(|c| s.dedup_chunks[c].max_sim)))),
             Arc::new(Int64Array::from_iter(stored_chunk.iter().map(|c| c.map(|c| c as i64)))),
             Arc::new(Int64Array::from(chunk_end)),
-            list_f32(chunk_feature.into_iter()),
+            list_of::<Float32Type>(chunk_feature.into_iter()),
         ];
         let batch = RecordBatch::try_new(schema.clone(), columns).map_err(|e| table_error(path, e.to_string()))?;
         writer.write(&batch).map_err(|e| table_error(path, e.to_string()))?;
