@@ -153,14 +153,22 @@ def merge_step(binary, part, shards, target, options):
     return Step("merge", ["merge"] + inputs + ["--out", target, "--json", "-q"] + opts, target)
 
 
+def ran_and_skipped(result):
+    items = result if isinstance(result, list) else [result]
+    skipped = sum(1 for r in items if isinstance(r, dict) and r.get("skipped"))
+    return {"ran": len(items) - skipped, "skipped": skipped}
+
+
 def summary(results, started, retries, target):
     """One summary of a run from the steps' --json outputs."""
     final = results.get("merge") or results.get("reduce") or {}
+    final = final if isinstance(final, dict) else {}
     out = {
         "output": target,
         "elapsed_s": round(time.time() - started, 3),
         "retries": retries,
-        "steps": {name: (len(r) if isinstance(r, list) else 1) for name, r in results.items()},
+        # Per step: tasks run, and tasks skipped because their output existed (--resume).
+        "steps": {name: ran_and_skipped(r) for name, r in results.items()},
     }
     for key in ("episodes_out", "steps", "bytes_out", "rows", "kept"):
         if key in final:
@@ -168,7 +176,7 @@ def summary(results, started, retries, target):
     shards = results.get("prune") or results.get("convert") or []
     if isinstance(shards, list) and shards:
         out["episodes_in"] = sum(r.get("episodes_in", 0) for r in shards)
-        if all("transitions_kept" in r for r in shards):
+        if shards and all("transitions_kept" in r for r in shards):
             out["transitions_in"] = sum(r["transitions_in"] for r in shards)
             out["transitions_kept"] = sum(r["transitions_kept"] for r in shards)
     return out

@@ -18,8 +18,12 @@ fn ray_with_a_killed_worker_prunes_exactly_as_one_process() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "ray_kill.py failed:\n{stdout}\n{stderr}");
-    let report: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap_or_default())
-        .unwrap_or_else(|e| panic!("no JSON ({e}):\n{stdout}"));
+    let lines: Vec<&str> = stdout.lines().filter(|l| l.starts_with('{')).collect();
+    let [first, last] = lines[..] else { panic!("two JSON lines expected:\n{stdout}") };
+    let report: serde_json::Value = serde_json::from_str(first).unwrap();
+    let resumed: serde_json::Value = serde_json::from_str(last).unwrap();
+    assert_eq!(resumed["resumed_same"], true, "{resumed}");
+    assert_eq!(resumed["resumed_steps"]["prune"], serde_json::json!({"ran": 1, "skipped": 3}), "{resumed}");
     assert!(report["retries"].as_u64().unwrap() >= 1, "{report}");
     assert_eq!(report["same"], true, "{report}");
     assert_eq!(report["sidecar_same"], true, "{report}");

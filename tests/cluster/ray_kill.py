@@ -103,6 +103,19 @@ def main():
                           "transitions_kept": report.get("transitions_kept")}))
         if same.returncode != 0 or not sidecar_same or report["retries"] < 1:
             sys.exit(1)
+        # --resume: a lost shard output and the final output are all that runs again.
+        os.remove(os.path.join(target + ".scizor-work", "parts", "part-00002"))
+        os.remove(target)
+        resumed = json.loads(subprocess.run(
+            [PY, os.path.join(ROOT, "scripts", "scizor-ray"), "prune", INPUT, target, "--workers", "2", "--shards", "4",
+             "--address", f"127.0.0.1:{PORT}", "--bin", BIN, "--json", "--resume"] + SCORING,
+            capture_output=True, text=True, env=ENV, timeout=600, check=True).stdout)
+        again = subprocess.run([PY, os.path.join(ROOT, "tests", "interop", "h5_same.py"), expected, target,
+                                "--ignore-attribute", "scizor_settings"], capture_output=True, text=True)
+        print(json.dumps({"resumed_steps": resumed["steps"], "resumed_same": again.returncode == 0}))
+        ran = {name: s["ran"] for name, s in resumed["steps"].items()}
+        if again.returncode != 0 or ran != {"train": 0, "score": 0, "reduce": 0, "prune": 1, "merge": 1}:
+            sys.exit(1)
     finally:
         subprocess.run([RAY, "stop", "--force"], capture_output=True, env=ENV, timeout=120)
 
