@@ -280,10 +280,11 @@ fn lerobot_v30_shards_pruned_and_merged_equal_one_prune_and_leave_the_input_inta
     let v3 = dir.path().join("v3");
     cli(&["convert", s(&fixture("lerobot/v21_g1")), s(&v3), "--skip-corrupt", "-q"]).ok();
     let before = tree_hashes(&v3);
-    let (single, merged) = prune_single_and_sharded(dir.path(), &v3, "lerobot", 2, &[]);
+    let (single, merged) = prune_single_and_sharded(dir.path(), &v3, "lerobot", 4, &[]);
     let same = interop("lerobot_same.py", &[s(&single), s(&merged)]);
     assert_eq!(same.status, 0, "{}{}", same.stdout, same.stderr);
-    // Shard outputs link the one source MP4; merging them placed it once and wrote nothing
+    // Four shards of three episodes: one is empty. Shard outputs link the one source MP4;
+    // merging them placed it once and wrote nothing
     // onto it (a copy onto a hard link of itself used to truncate the input's video).
     assert_eq!(tree_hashes(&v3), before);
     let single_mp4s = tree_hashes(&single).into_iter().filter(|(p, _)| p.ends_with(".mp4")).count();
@@ -295,7 +296,7 @@ fn lerobot_v30_shards_pruned_and_merged_equal_one_prune_and_leave_the_input_inta
 fn rlds_shards_pruned_and_merged_are_byte_identical_to_one_prune() {
     let dir = tempfile::tempdir().unwrap();
     let input = fixture("rlds/octo_bridge_debug/bridge_dataset/1.0.0");
-    let (single, merged) = prune_single_and_sharded(dir.path(), &input, "rlds", 3, &[]);
+    let (single, merged) = prune_single_and_sharded(dir.path(), &input, "rlds", 4, &[]);
     // The shards are output roots (OUT/<name>/<version>), read as they are.
     let a = tree_hashes(&single);
     assert!(a.len() >= 4, "{a:?}");
@@ -308,7 +309,7 @@ fn mcap_shards_pruned_and_merged_hold_the_messages_of_one_prune_once() {
     let mapping = dir.path().join("sensors.toml");
     std::fs::write(&mapping, MCAP_MAPPING).unwrap();
     let input = fixture(MCAP);
-    let (single, merged) = prune_single_and_sharded(dir.path(), &input, "rec.mcap", 3, &["--mapping", s(&mapping)]);
+    let (single, merged) = prune_single_and_sharded(dir.path(), &input, "rec.mcap", 4, &["--mapping", s(&mapping)]);
     let same = interop("mcap_same.py", &[s(&single), s(&merged)]);
     assert_eq!(same.status, 0, "{}{}", same.stdout, same.stderr);
     let part = dir.path().join("part-1-rec.mcap");

@@ -231,10 +231,14 @@ impl McapSink {
     fn owned_times(&self, mcap: &McapSource) -> (u64, u64) {
         let (Some(owned), Some(recording)) = (&self.owned, &mcap.mapped) else { return (0, u64::MAX) };
         let n = recording.episodes.len();
-        let start_of = |i: usize| if i >= n { u64::MAX } else { recording.episodes[i].start_ns };
-        let from = if owned.start == 0 { 0 } else { start_of(owned.start) };
-        let to = if owned.end >= n { u64::MAX } else { start_of(owned.end) };
-        (from, to)
+        // Where shard boundaries fall: before episode i (0 for the first, the end of time
+        // after the last), so an empty shard [i, i) covers nothing.
+        let boundary = |i: usize| match i {
+            0 => 0,
+            i if i >= n => u64::MAX,
+            i => recording.episodes[i].start_ns,
+        };
+        (boundary(owned.start), boundary(owned.end))
     }
 }
 
