@@ -56,11 +56,24 @@ fn seeded_scores(input: &Path, extra: &[&str], out: &Path) {
 /// Runs `prune` once and as `shards` shards, merges the shards in order, and returns
 /// (single output, merged output).
 fn prune_single_and_sharded(dir: &Path, input: &Path, name: &str, shards: usize, extra: &[&str]) -> (PathBuf, PathBuf) {
+    prune_single_and_sharded_as(dir, input, name, shards, extra, &[])
+}
+
+/// As `prune_single_and_sharded`, with `output` options for the prunes only.
+fn prune_single_and_sharded_as(
+    dir: &Path,
+    input: &Path,
+    name: &str,
+    shards: usize,
+    extra: &[&str],
+    output: &[&str],
+) -> (PathBuf, PathBuf) {
     let scores = dir.join(format!("{name}.scores.parquet"));
     seeded_scores(input, extra, &scores);
     let single = dir.join(format!("single-{name}"));
     let mut args = vec!["prune", s(input), s(&single), "--scores", s(&scores), "--subop-remove", "0.3", "-q"];
     args.extend_from_slice(extra);
+    args.extend_from_slice(output);
     cli(&args).ok();
     let mut parts = Vec::new();
     for k in 0..shards {
@@ -69,6 +82,7 @@ fn prune_single_and_sharded(dir: &Path, input: &Path, name: &str, shards: usize,
         let mut args =
             vec!["prune", s(input), s(&part), "--scores", s(&scores), "--subop-remove", "0.3", "--shard", &shard, "-q"];
         args.extend_from_slice(extra);
+        args.extend_from_slice(output);
         cli(&args).ok();
         parts.push(part);
     }
@@ -257,6 +271,14 @@ fn shard_sidecars_thresholded_together_prune_like_the_whole_sidecar() {
     .ok()
     .json();
     assert_eq!(one["subop_threshold"], together["subop_threshold"]);
+    // A shard's report: its own episodes, at the whole dataset's thresholds.
+    let html = dir.path().join("shard.html");
+    let report = cli(&["report", s(&input), "--scores", s(&whole), "--shard", "1/2", "--out", s(&html), "--json"])
+        .ok()
+        .json();
+    assert_eq!(report["episodes_in"], 6, "{report}");
+    assert_eq!(report["subop_threshold"], one["subop_threshold"]);
+    assert!(report["transitions_in"].as_u64().unwrap() < one["transitions_in"].as_u64().unwrap());
     assert_eq!(one["transitions_kept"], together["transitions_kept"]);
     // The settings attribute names where the scores came from; everything else is equal.
     let (one, together) = (dir.path().join("one.hdf5"), dir.path().join("together.hdf5"));
@@ -290,6 +312,28 @@ fn lerobot_v30_shards_pruned_and_merged_equal_one_prune_and_leave_the_input_inta
     let single_mp4s = tree_hashes(&single).into_iter().filter(|(p, _)| p.ends_with(".mp4")).count();
     let merged_mp4s = tree_hashes(&merged).into_iter().filter(|(p, _)| p.ends_with(".mp4")).count();
     assert_eq!((single_mp4s, merged_mp4s), (1, 1));
+}
+
+#[test]
+fn lerobot_v21_shards_pruned_and_merged_are_byte_identical_to_one_prune() {
+    let dir = tempfile::tempdir().unwrap();
+    let v21 = dir.path().join("v21");
+    cli(&[
+        "convert",
+        s(&testdata("robomimic_small.hdf5")),
+        s(&v21),
+        "--to",
+        "lerobot",
+        "--lerobot-version",
+        "v2.1",
+        "-q",
+    ])
+    .ok();
+    let (single, merged) = prune_single_and_sharded_as(dir.path(), &v21, "v21", 4, &[], &["--lerobot-version", "v2.1"]);
+    let files = tree_hashes(&single);
+    assert!(files.iter().any(|(p, _)| p.ends_with("episodes.jsonl")), "{files:?}");
+    // merge keeps the inputs' version (v2.1), per-episode MP4s linked, metadata rewritten.
+    assert_eq!(files, tree_hashes(&merged));
 }
 
 #[test]

@@ -99,6 +99,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let options = SinkOptions {
         keep_episode_keys: distinct && !args.renumber,
         merged_inputs: opened.len(),
+        keep_source_version: true,
         ..Default::default()
     };
     let sources: Vec<&dyn Source> = opened.iter().map(|(_, s)| s.as_ref()).collect();

@@ -219,6 +219,9 @@ pub struct SinkOptions {
     /// How many inputs this output merges (`merge`; 0 and 1 both mean one): a sink that would
     /// mirror its one source's layout (RLDS shard files) lays several out afresh.
     pub merged_inputs: usize,
+    /// Write the source's own version of the format where the format has several and none was
+    /// asked for (`merge` of LeRobot v2.1 datasets stays v2.1; `convert` migrates to the newest).
+    pub keep_source_version: bool,
 }
 
 /// A driver's own options, carried through the pipeline without the pipeline knowing their

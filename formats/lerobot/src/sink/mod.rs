@@ -175,7 +175,10 @@ fn io_error(path: &Path, what: &str, e: impl std::fmt::Display) -> DriverError {
 impl LeRobotSink {
     pub fn create(path: &Path, source: &dyn Source, options: &SinkOptions) -> Result<LeRobotSink, DriverError> {
         let own: LeRobotWriteOptions = options.format.get();
+        let lerobot = source.as_any().downcast_ref::<LeRobotSource>();
+        let kept = lerobot.filter(|_| options.keep_source_version).map(|s| s.info.version);
         let version = match own.lerobot_version.as_deref() {
+            None if kept.is_some_and(|v| v != Version::V30) => Version::V21,
             None | Some("v3.0") | Some("3.0") | Some("v3") => Version::V30,
             Some("v2.1") | Some("2.1") => Version::V21,
             Some(other) => {
@@ -194,7 +197,6 @@ impl LeRobotSink {
             Some(codec) => EncoderSettings::for_codec(codec),
             None => EncoderSettings::default(),
         };
-        let lerobot = source.as_any().downcast_ref::<LeRobotSource>();
         let fps = match lerobot {
             Some(s) => s.info.fps,
             None => {
