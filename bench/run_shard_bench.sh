@@ -2,17 +2,23 @@
 # Sharding: one score + prune run in one process against the same run as 4 shards + reduce +
 # merge (the processes one after another, their CPU time summed) and on a local Ray with 4
 # workers (wall time, Ray's start-up included), same data, same machine, one run. Then the
-# memory of the reduce step at the bench size and at 10x (the bench dataset merged with
-# itself ten times). Results: bench/out/shard_results.md.
+# memory of the reduce step at the bench size and at 10x. Results: bench/out/shard_results.md.
 #
-# Usage: bench/run_shard_bench.sh [DEMOS]   (default 150: the single run takes > 3 min here)
+# Data: 150 rendered demos (bench/generate_defects.py) merged with themselves 7 times (1050
+# demos, 190k frames: the single run takes > 3 min here); the 10x reduce reads the partial
+# results of that dataset merged 10 times, made from the bench's own partial results
+# (bench/replicate_partials.py: the map step computes every episode from itself alone).
+#
+# Usage: bench/run_shard_bench.sh [COPIES]   (default 7)
 source "$(dirname "$0")/prologue.sh"
 OUT=bench/out/shard
 mkdir -p "$OUT"
-DEMOS=${1:-150}
-DATA=$OUT/demos-$DEMOS.hdf5
-[ -f "$DATA" ] || "$PY" bench/generate_defects.py --demos "$DEMOS" --out "$DATA" --labels "$OUT/labels-$DEMOS.parquet"
+COPIES=${1:-7}
+BASE=$OUT/demos-150.hdf5
+[ -f "$BASE" ] || "$PY" bench/generate_defects.py --demos 150 --out "$BASE" --labels "$OUT/labels-150.parquet"
 BIN=$PWD/$BIN
+DATA=$OUT/demos-x$COPIES.hdf5
+[ -f "$DATA" ] || "$BIN" merge $(for _ in $(seq "$COPIES"); do echo "$BASE"; done) --out "$DATA" -q
 SCORING=(--builtin-embeddings --train-steps 2000)
 LOG=$OUT/times.txt
 : > "$LOG"
@@ -23,8 +29,8 @@ timed() {   # name, command...
     shift
     /usr/bin/time -f "$name %e %U %S %M" -a -o "$LOG" "$@" > /dev/null
 }
-rm -rf "$OUT"/single* "$OUT"/sharded* "$OUT"/ray* "$OUT"/model "$OUT"/parts "$OUT"/partials
-timed train "$BIN" score "$DATA" --train-only --save-model "$OUT/model" "${SCORING[@]}" -q
+rm -rf "$OUT"/single* "$OUT"/sharded* "$OUT"/ray* "$OUT"/model "$OUT"/parts "$OUT"/partials "$OUT"/x10-*
+timed train "$BIN" score "$DATA" --train-only --save-model "$OUT/model" --train-episodes 150 "${SCORING[@]}" -q
 
 # Single process: score (with the model trained once, above), then prune.
 timed single-score "$BIN" score "$DATA" --model "$OUT/model" "${SCORING[@]}" --out "$OUT/single-scores.parquet" -q
@@ -51,19 +57,20 @@ export RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 RAY_USAGE_STATS_ENABLED=0
 timed ray "$PY" scripts/scizor-ray prune "$DATA" "$OUT/ray.hdf5" --workers 4 --bin "$BIN" --json \
     --model "$OUT/model" "${SCORING[@]}"
 
-# The reduce step at 10x: the bench dataset merged with itself ten times, scored in 4 shards.
-BIG=$OUT/demos-x10.hdf5
+# The reduce step at 10x: the bench dataset merged 10 times, its shards' partial results
+# replicated from the bench's.
+BIG=$OUT/demos-x$((COPIES * 10)).hdf5
 [ -f "$BIG" ] || "$BIN" merge $(for _ in $(seq 10); do echo "$DATA"; done) --out "$BIG" -q
-rm -rf "$OUT/partials-x10" && mkdir -p "$OUT/partials-x10"
-for k in 0 1 2 3; do
-    "$BIN" score "$BIG" --model "$OUT/model" "${SCORING[@]}" --shard "$k/4" --out "$OUT/partials-x10/part-$k.parquet" -q
-done
+rm -rf "$OUT/partials-x10"
+"$PY" bench/replicate_partials.py "$OUT/partials" 10 4 "$OUT/partials-x10" > /dev/null
 timed reduce-x10 "$BIN" score "$BIG" --model "$OUT/model" "${SCORING[@]}" --reduce "$OUT/partials-x10" \
     --out "$OUT/x10-scores.parquet" -q
 timed reduce-x10-64mb "$BIN" score "$BIG" --model "$OUT/model" "${SCORING[@]}" --reduce "$OUT/partials-x10" \
-    --out "$OUT/x10-scores-64mb.parquet" --dedup-memory-mb 64 -q --force
+    --out "$OUT/x10-scores-64mb.parquet" --dedup-memory-mb 64 -q
 timed reduce-x10-sampled "$BIN" score "$BIG" --model "$OUT/model" "${SCORING[@]}" --kmeans-points-per-centroid 64 \
-    --reduce "$OUT/partials-x10" --out "$OUT/x10-scores-sampled.parquet" --dedup-memory-mb 64 -q --force || true
+    --reduce "$OUT/partials-x10" --out "$OUT/x10-scores-sampled.parquet" --dedup-memory-mb 64 -q
+ls -l "$OUT"/partials/*.parquet "$OUT"/partials-x10/*.parquet "$OUT"/single-scores.parquet "$OUT"/x10-scores.parquet \
+    | awk '{print $5, $9}' > "$OUT/sizes.txt"
 
 "$PY" - "$LOG" "$DATA" "$BIG" "$same" <<'EOF' | tee bench/out/shard_results.md
 import collections, os, platform, subprocess, sys, datetime
@@ -91,10 +98,17 @@ print(f"| Ray, 4 workers, local start-up included | {r[0]:.1f} ({r[0]/s[0]:.2f}x
 print()
 print(f"Sharded output against the single one: {same} (h5_same.py, the settings attribute aside).")
 print()
-print("| reduce step | wall s | max RSS MB |")
+print("| reduce step (score --reduce) | wall s | max RSS MB |")
 print("|---|---|---|")
-for name, label in [("reduce", "bench size"), ("reduce-x10", "10x, default limits"), ("reduce-x10-64mb", "10x, --dedup-memory-mb 64"), ("reduce-x10-sampled", "10x, k-means sample 64 per centroid, 64 MB")]:
+def chunks_of(path):
+    t = pq.read_table(path, columns=["episode", "dedup_chunk"])
+    return t.num_rows, len(set(zip(t.column(0).to_pylist(), t.column(1).to_pylist())))
+base_rows, base_chunks = chunks_of(os.path.join(os.path.dirname(log), "single-scores.parquet"))
+big_rows, big_chunks = chunks_of(os.path.join(os.path.dirname(log), "x10-scores.parquet"))
+for name, label, (r_, c_) in [("reduce", "bench size", (base_rows, base_chunks)), ("reduce-x10", "10x, default limits", (big_rows, big_chunks)), ("reduce-x10-64mb", "10x, --dedup-memory-mb 64", (big_rows, big_chunks)), ("reduce-x10-sampled", "10x, --kmeans-points-per-centroid 64, 64 MB", (big_rows, big_chunks))]:
     if rows[name]:
         w, _, m = tot(name)
-        print(f"| {label} | {w:.1f} | {m/1024:.0f} |")
+        print(f"| {label}: {r_} frames, {c_} chunks | {w:.1f} | {m/1024:.0f} |")
+print()
+print("Files (bytes): " + "; ".join(line.strip() for line in open(os.path.join(os.path.dirname(log), "sizes.txt"))))
 EOF
