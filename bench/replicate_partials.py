@@ -4,7 +4,10 @@ computes each episode from that episode alone, so the repeated dataset's partial
 the one copy's rows with the keys shifted. Used by bench/run_shard_bench.sh to measure the
 reduce step at 10x without scoring 10x the episodes again.
 
-Usage: python replicate_partials.py PARTIALS_DIR REPEATS SHARDS OUT_DIR
+Usage: python replicate_partials.py PARTIALS_DIR REPEATS SHARDS OUT_DIR [SETTING=VALUE ...]
+
+SETTING=VALUE (a JSON value) changes a scoring setting the header records, for a reduce-step
+setting the map step does not use (kmeans_points_per_centroid: the features are the same).
 """
 import glob
 import json
@@ -16,6 +19,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 src, repeats, shards, out = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+overrides = dict((k, json.loads(v)) for k, v in (a.split("=", 1) for a in sys.argv[5:]))
 files = sorted(glob.glob(os.path.join(src, "*.parquet")))
 tables = [pq.read_table(f) for f in files]
 headers = [json.loads(t.schema.metadata[b"scizor.partial"]) for t in tables]
@@ -41,6 +45,7 @@ for k in range(shards):
         parts.append(part.set_column(0, "episode", names))
     table = pa.concat_tables(parts)
     header = dict(headers[0], shard={"index": k, "count": shards}, dataset_episodes=total, first_episode=lo, end_episode=hi)
+    header["settings"] = dict(header["settings"], **overrides)
     meta = dict(one.schema.metadata)
     meta[b"scizor.partial"] = json.dumps(header).encode()
     pq.write_table(table.replace_schema_metadata(meta), os.path.join(out, f"part-{k}.parquet"))

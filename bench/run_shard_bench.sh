@@ -49,13 +49,15 @@ for k in 0 1 2 3; do
         --shard "$k/4" -q
 done
 timed merge "$BIN" merge "$OUT"/parts/part-{0,1,2,3}.hdf5 --out "$OUT/sharded.hdf5" -q
-"$PY" tests/interop/h5_same.py "$OUT/single.hdf5" "$OUT/sharded.hdf5" --ignore-attribute scizor_settings \
-    && same="equal" || same="DIFFERENT"
+same=$("$PY" tests/interop/h5_same.py "$OUT/single.hdf5" "$OUT/sharded.hdf5" --ignore-attribute scizor_settings \
+    && echo equal || echo DIFFERENT)
 
 # Ray, 4 workers, a local instance started and stopped by the launcher (start-up included).
 export RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 RAY_USAGE_STATS_ENABLED=0
 timed ray "$PY" scripts/scizor-ray prune "$DATA" "$OUT/ray.hdf5" --workers 4 --bin "$BIN" --json \
     --model "$OUT/model" "${SCORING[@]}"
+ray_same=$("$PY" tests/interop/h5_same.py "$OUT/single.hdf5" "$OUT/ray.hdf5" --ignore-attribute scizor_settings \
+    && echo equal || echo DIFFERENT)
 
 # The reduce step at 10x: the bench dataset merged 10 times, its shards' partial results
 # replicated from the bench's.
@@ -67,17 +69,22 @@ timed reduce-x10 "$BIN" score "$BIG" --model "$OUT/model" "${SCORING[@]}" --redu
     --out "$OUT/x10-scores.parquet" -q
 timed reduce-x10-64mb "$BIN" score "$BIG" --model "$OUT/model" "${SCORING[@]}" --reduce "$OUT/partials-x10" \
     --out "$OUT/x10-scores-64mb.parquet" --dedup-memory-mb 64 -q
+# k-means on a sample (64 chunks per centroid): a reduce-step setting the partial results record.
+rm -rf "$OUT/partials-x10-64"
+"$PY" bench/replicate_partials.py "$OUT/partials" 10 4 "$OUT/partials-x10-64" kmeans_points_per_centroid=64 > /dev/null
 timed reduce-x10-sampled "$BIN" score "$BIG" --model "$OUT/model" "${SCORING[@]}" --kmeans-points-per-centroid 64 \
-    --reduce "$OUT/partials-x10" --out "$OUT/x10-scores-sampled.parquet" --dedup-memory-mb 64 -q
+    --reduce "$OUT/partials-x10-64" --out "$OUT/x10-scores-sampled.parquet" --dedup-memory-mb 64 -q
 ls -l "$OUT"/partials/*.parquet "$OUT"/partials-x10/*.parquet "$OUT"/single-scores.parquet "$OUT"/x10-scores.parquet \
     | awk '{print $5, $9}' > "$OUT/sizes.txt"
 
-"$PY" - "$LOG" "$DATA" "$BIG" "$same" <<'EOF' | tee bench/out/shard_results.md
+"$PY" - "$LOG" "$DATA" "$BIG" "$same" "$ray_same" <<'EOF' | tee bench/out/shard_results.md
 import collections, os, platform, subprocess, sys, datetime
 import pyarrow.parquet as pq
-log, data, big, same = sys.argv[1:5]
+log, data, big, same, ray_same = sys.argv[1:6]
 rows = collections.defaultdict(list)
 for line in open(log):
+    if len(line.split()) != 5:  # /usr/bin/time's note on a failed command
+        continue
     name, wall, user, sys_, rss = line.split()
     rows[name].append((float(wall), float(user) + float(sys_), int(rss)))
 def tot(*names):
@@ -96,7 +103,7 @@ print(f"| single process: score + prune | {s[0]:.1f} | {s[1]:.1f} | {s[2]/1024:.
 print(f"| 4 shards + reduce + merge, one after another | {h[0]:.1f} | {h[1]:.1f} ({h[1]/s[1]:.2f}x) | {h[2]/1024:.0f} |")
 print(f"| Ray, 4 workers, local start-up included | {r[0]:.1f} ({r[0]/s[0]:.2f}x) | (driver only) | |")
 print()
-print(f"Sharded output against the single one: {same} (h5_same.py, the settings attribute aside).")
+print(f"Output against the single run's (h5_same.py, the settings attribute aside, which names each run's sidecar): 4 shards {same}, Ray {ray_same}.")
 print()
 print("| reduce step (score --reduce) | wall s | max RSS MB |")
 print("|---|---|---|")
