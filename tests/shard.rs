@@ -273,9 +273,8 @@ fn shard_sidecars_thresholded_together_prune_like_the_whole_sidecar() {
     assert_eq!(one["subop_threshold"], together["subop_threshold"]);
     // A shard's report: its own episodes, at the whole dataset's thresholds.
     let html = dir.path().join("shard.html");
-    let report = cli(&["report", s(&input), "--scores", s(&whole), "--shard", "1/2", "--out", s(&html), "--json"])
-        .ok()
-        .json();
+    let report =
+        cli(&["report", s(&input), "--scores", s(&whole), "--shard", "1/2", "--out", s(&html), "--json"]).ok().json();
     assert_eq!(report["episodes_in"], 6, "{report}");
     assert_eq!(report["subop_threshold"], one["subop_threshold"]);
     assert!(report["transitions_in"].as_u64().unwrap() < one["transitions_in"].as_u64().unwrap());
