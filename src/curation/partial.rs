@@ -200,13 +200,15 @@ pub struct Gathered {
 /// settings, every episode in exactly one of them.
 pub fn gather(paths: &[PathBuf], source: &dyn Source) -> Result<Gathered, Error> {
     // In the order of the episodes they hold, so their chunks come in dataset order.
-    let mut files: Vec<(usize, PathBuf)> = Vec::new();
+    let mut found: Vec<(PartialHeader, PathBuf)> = Vec::new();
     for path in expand(paths)? {
-        let first = read_header(&path)?.map_or(0, |h| h.first_episode);
-        files.push((first, path));
+        let header = read_header(&path)?.ok_or_else(|| {
+            table_error(&path, "not a partial result of `score --shard` (no scizor.partial metadata)")
+        })?;
+        found.push((header, path));
     }
-    files.sort_by_key(|(first, _)| *first);
-    let files: Vec<PathBuf> = files.into_iter().map(|(_, p)| p).collect();
+    found.sort_by_key(|(header, _)| header.first_episode);
+    let files: Vec<PathBuf> = found.iter().map(|(_, p)| p.clone()).collect();
     let n = source.episodes().len();
     let index: HashMap<&str, usize> = source.episodes().iter().enumerate().map(|(i, e)| (e.key.as_str(), i)).collect();
     let mut mapped = MappedScores {
@@ -218,9 +220,8 @@ pub fn gather(paths: &[PathBuf], source: &dyn Source) -> Result<Gathered, Error>
     let mut headers: Vec<(PathBuf, PartialHeader)> = Vec::new();
     // (episode, start, end) of every chunk, in file order (which is dataset order, checked).
     let mut chunks: Vec<(usize, usize, usize)> = Vec::new();
-    for (file_no, path) in files.iter().enumerate() {
-        let header = read_header(path)?
-            .ok_or_else(|| table_error(path, "not a partial result of `score --shard` (no scizor.partial metadata)"))?;
+    for (file_no, (header, path)) in found.into_iter().enumerate() {
+        let path = &path;
         if header.dataset_episodes != n {
             return Err(table_error(
                 path,
