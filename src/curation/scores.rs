@@ -339,60 +339,65 @@ pub fn write_sidecar(
     keep: Option<&[Vec<bool>]>,
     metadata: Vec<(String, String)>,
 ) -> Result<(), Error> {
-    let mut episode = Vec::new();
-    let mut frame = Vec::new();
-    let mut subop: Vec<Option<f64>> = Vec::new();
-    let mut dedup: Vec<Option<f64>> = Vec::new();
-    let mut chunk: Vec<Option<i64>> = Vec::new();
-    let mut keep_col: Vec<Option<bool>> = Vec::new();
-    let mut window: Vec<Option<f64>> = Vec::new();
-    let mut similar: Vec<Option<String>> = Vec::new();
-    for (i, entry) in source.episodes().iter().enumerate() {
-        let s = &scores.episodes[i];
-        let mut frame_chunk = vec![None; entry.len];
-        for (c, ch) in s.dedup_chunks.iter().enumerate() {
-            let end = ch.end.min(entry.len);
-            frame_chunk[ch.start.min(end)..end].fill(Some(c));
-        }
-        for (f, c) in frame_chunk.iter().enumerate() {
-            episode.push(entry.key.clone());
-            frame.push(f as i64);
-            subop.push(s.subop.as_ref().map(|v| v[f]));
-            window.push(s.window.as_ref().map(|v| v[f]));
-            dedup.push(c.map(|c| s.dedup_chunks[c].max_sim));
-            chunk.push(c.map(|c| c as i64));
-            similar.push(c.and_then(|c| s.dedup_most_similar.get(c).cloned().flatten()));
-            keep_col.push(keep.map(|k| k[i][f]));
-        }
-    }
-    let mut fields = vec![Field::new("episode", DataType::Utf8, false), Field::new("frame", DataType::Int64, false)];
-    let mut columns: Vec<ArrayRef> = vec![Arc::new(StringArray::from(episode)), Arc::new(Int64Array::from(frame))];
-    fields.push(Field::new("subop_score", DataType::Float64, true));
-    columns.push(Arc::new(Float64Array::from(subop)));
-    fields.push(Field::new("dedup_max_sim", DataType::Float64, true));
-    columns.push(Arc::new(Float64Array::from(dedup)));
-    fields.push(Field::new("dedup_chunk", DataType::Int64, true));
-    columns.push(Arc::new(Int64Array::from(chunk)));
-    if window.iter().any(Option::is_some) {
+    // The columns every row has, decided before the first row is written.
+    let has_window = scores.episodes.iter().any(|e| e.window.is_some());
+    let has_similar = scores.episodes.iter().any(|e| e.dedup_most_similar.iter().any(Option::is_some));
+    let mut fields = vec![
+        Field::new("episode", DataType::Utf8, false),
+        Field::new("frame", DataType::Int64, false),
+        Field::new("subop_score", DataType::Float64, true),
+        Field::new("dedup_max_sim", DataType::Float64, true),
+        Field::new("dedup_chunk", DataType::Int64, true),
+    ];
+    if has_window {
         fields.push(Field::new("window_score", DataType::Float64, true));
-        columns.push(Arc::new(Float64Array::from(window)));
     }
-    if similar.iter().any(Option::is_some) {
+    if has_similar {
         fields.push(Field::new("dedup_most_similar", DataType::Utf8, true));
-        columns.push(Arc::new(StringArray::from(similar)));
     }
     if keep.is_some() {
         fields.push(Field::new("keep", DataType::Boolean, true));
-        columns.push(Arc::new(BooleanArray::from(keep_col)));
     }
     // Schema metadata: pyarrow shows it as `table.schema.metadata`, and the Parquet writer
     // also stores it in the file's key-value metadata.
     let schema = Arc::new(Schema::new(fields).with_metadata(metadata.into_iter().collect::<HashMap<String, String>>()));
-    let batch = RecordBatch::try_new(schema.clone(), columns).map_err(|e| table_error(path, e.to_string()))?;
     let out = File::create(path).map_err(|e| table_error(path, format!("cannot create: {e}")))?;
-    let mut writer = ArrowWriter::try_new(out, schema, None).map_err(|e| table_error(path, e.to_string()))?;
-    writer.write(&batch).map_err(|e| table_error(path, e.to_string()))?;
-    writer.close().map_err(|e| table_error(path, e.to_string()))?;
+    let mut writer = ArrowWriter::try_new(out, schema.clone(), None).map_err(|e| table_error(path, e.to_string()))?;
+    // One batch per episode: the writer encodes as it goes, so what is held is the encoded
+    // row group, not every row's values.
+    for (i, entry) in source.episodes().iter().enumerate() {
+        let (s, len) = (&scores.episodes[i], entry.len);
+        if len == 0 {
+            continue;
+        }
+        let mut frame_chunk = vec![None; len];
+        for (c, ch) in s.dedup_chunks.iter().enumerate() {
+            let end = ch.end.min(len);
+            frame_chunk[ch.start.min(end)..end].fill(Some(c));
+        }
+        let per_frame = |v: &Option<Vec<f64>>| Float64Array::from_iter((0..len).map(|f| v.as_ref().map(|v| v[f])));
+        let mut columns: Vec<ArrayRef> = vec![
+            Arc::new(StringArray::from_iter_values(std::iter::repeat_n(entry.key.as_str(), len))),
+            Arc::new(Int64Array::from_iter_values(0..len as i64)),
+            Arc::new(per_frame(&s.subop)),
+            Arc::new(Float64Array::from_iter(frame_chunk.iter().map(|c| c.map(|c| s.dedup_chunks[c].max_sim)))),
+            Arc::new(Int64Array::from_iter(frame_chunk.iter().map(|c| c.map(|c| c as i64)))),
+        ];
+        if has_window {
+            columns.push(Arc::new(per_frame(&s.window)));
+        }
+        if has_similar {
+            let similar = frame_chunk.iter().map(|c| c.and_then(|c| s.dedup_most_similar.get(c).cloned().flatten()));
+            columns.push(Arc::new(StringArray::from_iter(similar)));
+        }
+        if let Some(keep) = keep {
+            columns.push(Arc::new(BooleanArray::from_iter((0..len).map(|f| Some(keep[i][f])))));
+        }
+        let batch = RecordBatch::try_new(schema.clone(), columns).map_err(|e| table_error(path, e.to_string()))?;
+        writer.write(&batch).map_err(|e| table_error(path, e.to_string()))?;
+    }
+    let file = writer.into_inner().map_err(|e| table_error(path, e.to_string()))?;
+    file.sync_all().map_err(|e| table_error(path, format!("cannot write to disk: {e}")))?;
     Ok(())
 }
 
