@@ -47,7 +47,6 @@ class Step:
 @dataclass
 class Plan:
     steps: list = field(default_factory=list)
-    final: str = ""
 
 
 def flags_of(binary, command):
@@ -103,7 +102,7 @@ def without(options, flags_with_value, flags_alone=()):
 def plan(binary, command, source, target, shards, work, options, train_episodes=None):
     """The steps of a sharded `command` of `source` into `target`, with intermediate results
     under `work`."""
-    p = Plan(final=target)
+    p = Plan()
     parts = os.path.join(work, "parts")
     if command == "convert":
         accepted = flags_of(binary, "convert")

@@ -95,11 +95,6 @@ impl<'a> EpisodeSubset<'a> {
         }
         Self::new(inner, all)
     }
-
-    /// The inner source's index of the view's episode `i`.
-    pub fn inner_index(&self, i: usize) -> usize {
-        self.indices[i]
-    }
 }
 
 impl Source for EpisodeSubset<'_> {
