@@ -20,6 +20,9 @@ pub enum Error {
     NoParent(String),
     #[error("{path}: {message}")]
     Io { path: String, message: String },
+    /// A panic caught at the episode boundary (`panic_boundary`): a bug met on what a file holds.
+    #[error("{input}: episode {episode}: the reader failed on what the file holds ({message}); the file is likely damaged, and this is a bug in scizor-convert: please report it")]
+    Panicked { input: String, episode: String, message: String },
     #[error("nothing to write: no inputs")]
     NoInputs,
 

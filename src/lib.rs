@@ -11,8 +11,10 @@ pub mod error;
 /// Lives in the episode crate so drivers can form the 7-DoF action too (MCAP from poses).
 pub use scizor_episode::normalize;
 pub mod output;
+pub mod panic_boundary;
 pub mod pipeline;
 pub mod progress;
 pub mod registry;
 pub mod report;
 pub mod shard;
+pub mod supervise;

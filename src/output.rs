@@ -12,7 +12,7 @@ use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
 
 /// The marker between a target's name and the writing process's id in a temporary output's
 /// name: `.OUT.scizor-tmp-PID`.
-const TEMP_MARKER: &str = ".scizor-tmp-";
+pub(crate) const TEMP_MARKER: &str = ".scizor-tmp-";
 
 /// The temporary outputs of the running command, innermost last (`oxe` writes each dataset's
 /// temporary folder inside its own), for the signal thread: an interrupted run (Ctrl-C,
@@ -46,16 +46,18 @@ fn start_signal_thread() {
 fn watch(temp: &Path) {
     start_signal_thread();
     PENDING.lock().unwrap_or_else(|e| e.into_inner()).push(temp.to_path_buf());
+    crate::supervise::temp_created(temp);
 }
 
 fn unwatch(temp: &Path) {
     PENDING.lock().unwrap_or_else(|e| e.into_inner()).retain(|p| p != temp);
+    crate::supervise::temp_gone(temp);
 }
 
 /// Removes a temporary output that other threads may still be writing into: it is first
 /// renamed away, so files those threads create by path afterwards fail instead of
 /// repopulating the folder being removed.
-fn discard(temp: &Path) {
+pub(crate) fn discard(temp: &Path) {
     let mut doomed = temp.as_os_str().to_owned();
     doomed.push(".removing");
     let doomed = PathBuf::from(doomed);
@@ -137,13 +139,23 @@ impl PendingOutput {
         &self.target
     }
 
-    /// Moves the finished output into place.
+    /// Moves the finished output into place, once every byte of it is on disk: a full disk or
+    /// a failing device shows up as this command's error (fsync reports what a buffered write
+    /// could not), never as a complete-looking output that lacks its data.
     pub fn commit(mut self) -> Result<PathBuf, Error> {
+        sync_tree(&self.temp).map_err(|e| Error::Io {
+            path: self.target.display().to_string(),
+            message: format!("cannot write the output to disk: {e}"),
+        })?;
         if self.target.is_dir() {
             std::fs::remove_dir_all(&self.target).map_err(|e| self.io_error(e))?;
         }
         std::fs::rename(&self.temp, &self.target).map_err(|e| self.io_error(e))?;
         unwatch(&self.temp);
+        // The rename itself lives in the folder's entry list.
+        if let Some(parent) = self.target.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::File::open(parent).and_then(|d| d.sync_all()).map_err(|e| self.io_error(e))?;
+        }
         self.committed = true;
         Ok(self.target.clone())
     }
@@ -154,6 +166,19 @@ impl PendingOutput {
             message: format!("cannot move the output into place: {e}"),
         }
     }
+}
+
+/// fsync of every file and folder under `path` (a file alone, or a folder output).
+fn sync_tree(path: &Path) -> std::io::Result<()> {
+    let meta = std::fs::symlink_metadata(path)?;
+    if meta.is_dir() {
+        for entry in std::fs::read_dir(path)? {
+            sync_tree(&entry?.path())?;
+        }
+    } else if !meta.is_file() {
+        return Ok(()); // A link (LeRobot's reused videos may be hard links; a symlink has no data here).
+    }
+    std::fs::File::open(path)?.sync_all()
 }
 
 fn remove_path(path: &Path) {

@@ -69,11 +69,17 @@ fn write_inputs(
     let Some((first, _)) = inputs.first() else { return Err(Error::NoInputs) };
     let paths: Vec<&Path> = inputs.iter().map(|(s, _)| s.info().path.as_path()).collect();
     let pending = PendingOutput::prepare(target, &paths, force)?;
+    let temp_text = pending.temp_path().display().to_string();
+    let target_text = target.display().to_string();
     let shown = |mut e: DriverError| {
-        // Errors about the output name the target, not the temporary file behind it.
-        if e.location.file == pending.temp_path() {
-            e.location.file = target.to_path_buf();
+        // Errors about the output name the target, not the temporary file behind it, and once.
+        if let Ok(inside) = e.location.file.strip_prefix(pending.temp_path()) {
+            if let Some(rest) = e.message.strip_prefix(&format!("{}: ", e.location.file.display())) {
+                e.message = rest.to_string();
+            }
+            e.location.file = if inside.as_os_str().is_empty() { target.to_path_buf() } else { target.join(inside) };
         }
+        e.message = e.message.replace(&temp_text, &target_text);
         e
     };
     let mut sink = driver.create(pending.temp_path(), *first, options).map_err(shown)?;
@@ -84,9 +90,19 @@ fn write_inputs(
             sink.begin_source(*source).map_err(shown)?;
         }
         for segments in plan.iter() {
-            if !segments.is_empty() {
-                keys.extend(sink.write_episode(*source, segments).map_err(shown)?);
-                source.release_episode(segments[0].source_index);
+            if let Some(first) = segments.first() {
+                let key = &source.episodes()[first.source_index].key;
+                crate::supervise::reading_episode(key);
+                let written =
+                    crate::panic_boundary::catch(|| sink.write_episode(*source, segments)).map_err(|message| {
+                        Error::Panicked {
+                            input: source.info().path.display().to_string(),
+                            episode: key.clone(),
+                            message,
+                        }
+                    })?;
+                keys.extend(written.map_err(shown)?);
+                source.release_episode(first.source_index);
             }
             bar.inc(1);
         }

@@ -81,13 +81,16 @@ pub fn by_name(name: &str) -> Result<&'static dyn Driver, Error> {
 
 /// The driver for an existing input: `--from` if given, else the best probe.
 pub fn for_input(path: &Path, from: Option<&str>) -> Result<&'static dyn Driver, Error> {
-    if let Some(name) = from {
-        return by_name(name);
-    }
-    if !path.exists() {
-        return Err(Error::Missing(path.display().to_string()));
-    }
-    best(path, Probe::Yes).ok_or_else(|| Error::Unrecognised(path.display().to_string(), names().join(", ")))
+    let driver = match from {
+        Some(name) => by_name(name)?,
+        None if !path.exists() => return Err(Error::Missing(path.display().to_string())),
+        None => {
+            best(path, Probe::Yes).ok_or_else(|| Error::Unrecognised(path.display().to_string(), names().join(", ")))?
+        }
+    };
+    // What the supervisor names if native code dies from here on.
+    crate::supervise::reading_input(path, driver.name());
+    Ok(driver)
 }
 
 /// The driver for an output: `--to` if given, else what the name suggests, else the

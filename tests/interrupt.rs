@@ -18,15 +18,15 @@ fn temp_entries(dir: &Path) -> Vec<String> {
     listing(dir).into_iter().filter(|n| n.contains(".scizor-tmp-")).collect()
 }
 
-/// Starts the slow conversion, waits (at most 60 s) until its temporary output exists, sends
-/// `signal`, and returns the exit code.
-fn interrupted_convert(dir: &Path, signal: libc::c_int) -> i32 {
+/// Starts the slow conversion and waits (at most 60 s) until its temporary output exists and
+/// the work is under way.
+fn start_slow_convert(dir: &Path) -> std::process::Child {
     let input = fixture(SLOW_INPUT);
     let out = dir.join("out");
     let mut child = Command::new(env!("CARGO_BIN_EXE_scizor-convert"))
         .args(["convert", s(&input), s(&out), "--to", "rlds", "--skip-corrupt", "--quiet"])
         .stdout(Stdio::null())
-        .stderr(Stdio::null())
+        .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let started = Instant::now();
@@ -39,16 +39,78 @@ fn interrupted_convert(dir: &Path, signal: libc::c_int) -> i32 {
     }
     std::thread::sleep(Duration::from_millis(300));
     assert!(child.try_wait().unwrap().is_none(), "the conversion ended before it could be interrupted");
-    // SAFETY: the pid is our own child's, which has not been reaped yet.
-    assert_eq!(unsafe { libc::kill(child.id() as libc::pid_t, signal) }, 0);
+    child
+}
+
+/// Waits (at most 30 s) for `child` to exit; its exit code and stderr.
+fn exit_of(mut child: std::process::Child) -> (i32, String) {
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
         if let Some(status) = child.try_wait().unwrap() {
-            return status.code().unwrap_or_else(|| panic!("killed by the signal instead of exiting: {status:?}"));
+            let mut stderr = String::new();
+            std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+            let code = status.code().unwrap_or_else(|| panic!("killed by the signal instead of exiting: {status:?}"));
+            return (code, stderr);
         }
         assert!(Instant::now() < deadline, "the interrupted conversion did not exit within 30 s");
         std::thread::sleep(Duration::from_millis(10));
     }
+}
+
+/// Starts the slow conversion, sends `signal` once it is under way, and returns the exit code.
+fn interrupted_convert(dir: &Path, signal: libc::c_int) -> i32 {
+    let child = start_slow_convert(dir);
+    // SAFETY: the pid is our own child's, which has not been reaped yet.
+    assert_eq!(unsafe { libc::kill(child.id() as libc::pid_t, signal) }, 0);
+    exit_of(child).0
+}
+
+/// The work process the command's supervisor started (the command's only child).
+fn work_process(supervisor: u32) -> libc::pid_t {
+    let children = std::fs::read_to_string(format!("/proc/{supervisor}/task/{supervisor}/children")).unwrap();
+    let pids: Vec<libc::pid_t> = children.split_whitespace().map(|p| p.parse().unwrap()).collect();
+    assert_eq!(pids.len(), 1, "the supervisor should have one work process, has {pids:?}");
+    pids[0]
+}
+
+#[test]
+fn native_code_dying_mid_write_leaves_nothing_and_a_clear_error() {
+    // What libhdf5's "double free or corruption" or a segfault in a decoder does to the
+    // process that reads: the signal, delivered to the work process as the library would raise it.
+    for (signal, said) in [(libc::SIGABRT, "aborted"), (libc::SIGSEGV, "segmentation fault")] {
+        let dir = tempfile::tempdir().unwrap();
+        let child = start_slow_convert(dir.path());
+        let worker = work_process(child.id());
+        // SAFETY: signalling the work process of our own child, which is running.
+        assert_eq!(unsafe { libc::kill(worker, signal) }, 0);
+        let (code, stderr) = exit_of(child);
+        assert_eq!(code, 1, "{stderr}");
+        let input = fixture(SLOW_INPUT);
+        assert!(stderr.contains(&format!("error: {}: ", input.display())), "{stderr}");
+        assert!(stderr.contains(said) && stderr.contains("while reading episode "), "{stderr}");
+        assert!(stderr.trim_end().ends_with("nothing was written"), "{stderr}");
+        assert_eq!(listing(dir.path()), Vec::<String>::new(), "the dead work process's output was left behind");
+    }
+}
+
+#[test]
+fn a_supervisor_killed_outright_takes_its_work_process_and_output_with_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = start_slow_convert(dir.path());
+    let worker = work_process(child.id());
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    // Running, or dead but not yet reaped by whoever inherited it (a zombie holds nothing).
+    let running = |pid: libc::pid_t| {
+        std::fs::read_to_string(format!("/proc/{pid}/stat"))
+            .is_ok_and(|stat| stat.rsplit_once(") ").is_some_and(|(_, rest)| !rest.starts_with('Z')))
+    };
+    while running(worker) {
+        assert!(Instant::now() < deadline, "the work process outlived its supervisor by 30 s");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert_eq!(listing(dir.path()), Vec::<String>::new(), "the orphaned work left its output behind");
 }
 
 #[test]

@@ -92,8 +92,20 @@ impl<E: std::error::Error> From<E> for CliError {
 
 pub type CliResult = Result<ExitCode, CliError>;
 
+/// The command line, run under the supervisor (`supervise`): a command that native code kills
+/// still cleans up and reports, and a panic becomes an error (`panic_boundary`), exit 1.
 pub fn main() -> ExitCode {
-    let cli = Cli::parse();
+    crate::supervise::run(|| {
+        crate::panic_boundary::install_hook();
+        let cli = Cli::parse();
+        crate::panic_boundary::catch(|| run(cli)).unwrap_or_else(|message| {
+            eprintln!("error: {}", crate::supervise::panic_message(&message));
+            ExitCode::FAILURE
+        })
+    })
+}
+
+fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
         Command::Info(args) => info::run(args),
         Command::Validate(args) => validate::run(args),

@@ -104,6 +104,7 @@ fn chunk_actions(all: &[Vec<f64>], start: usize, end: usize) -> Result<Vec<f32>,
 fn dedup_actions(source: &dyn Source, index: usize) -> Result<Vec<Vec<f64>>, Error> {
     let info =
         source.info().action.clone().ok_or_else(|| error(source, "the dataset declares no action feature".into()))?;
+    crate::supervise::reading_episode(&source.episodes()[index].key);
     let episode = source.read_columns(index, &[info.key.as_str()])?;
     let key = &source.episodes()[index].key;
     let Some(Column::Numeric(col)) = episode.steps.get(&info.key) else {

@@ -89,7 +89,14 @@ pub fn plan(
         if known.contains(&topic) {
             Ok(())
         } else {
-            Err(format!("topic {topic} is not in the recording (topics: {})", known.join(", ")))
+            // A damaged recording may have lost the channel: say so, naming the recording.
+            let damage =
+                file.index_status().err().map(|why| format!("; its summary is unusable: {why}")).unwrap_or_default();
+            Err(format!(
+                "topic {topic} is not in the recording {} (topics: {}){damage}",
+                file.path().display(),
+                known.join(", ")
+            ))
         }
     };
     let mut times: HashMap<&str, Vec<u64>> = HashMap::new();

@@ -38,7 +38,7 @@ pub enum McapError {
     UnknownChannel { path: PathBuf, offset: u64, channel_id: u16, sequence: u32 },
 
     // Writing a file (`rewrite`).
-    #[error("{path}: {what}: {source}")]
+    #[error("{path}: {what}: {}", write_detail(source))]
     Write { path: String, what: String, source: mcap::McapError },
     #[error("{path}: {source}")]
     WriteIo { path: String, source: std::io::Error },
@@ -105,5 +105,14 @@ impl McapError {
     /// was cut off), as opposed to corrupt content.
     pub fn is_truncation(&self) -> bool {
         matches!(self, McapError::Truncated { .. })
+    }
+}
+
+/// The mcap crate's I/O error says only "I/O error from writing"; the OS's reason (No space left
+/// on device, File too large) is its source.
+fn write_detail(error: &mcap::McapError) -> String {
+    match error {
+        mcap::McapError::Io(io) => format!("{error}: {io}"),
+        other => other.to_string(),
     }
 }

@@ -319,7 +319,11 @@ impl Sink for RobomimicSink {
             };
             if segment.is_whole_episode() {
                 let (_, src_group) = src.demo_group(segment.source_index)?;
-                src_group.copy_to(&self.data, &name).map_err(|e| self.error(&name, "copying the demo", e))?;
+                // H5Ocopy fails on what it reads far more often than on what it writes: a
+                // damaged input is named, with its demo.
+                src_group.copy_to(&self.data, &name).map_err(|e| {
+                    h5_error(&src.path, "copying the demo to the output", e).episode(segment.source_key.clone())
+                })?;
                 self.copied_whole += 1;
                 let out = self.data.group(&name).map_err(|e| self.error(&name, "opening the copied demo", e))?;
                 written.push((segment, out, name.clone()));

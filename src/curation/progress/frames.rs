@@ -79,6 +79,7 @@ pub fn map_camera_frames<T: Send>(
     frames: Option<&[usize]>,
     each: impl Fn(&[u8], [usize; 3]) -> Result<T, String> + Sync,
 ) -> Result<Vec<T>, DriverError> {
+    crate::supervise::reading_episode(&source.episodes()[index].key);
     let episode = source.read_columns(index, &[camera])?;
     let key = &source.episodes()[index].key;
     let fail = |message: String| DriverError::new(&source.info().path, message).episode(key.clone()).key(camera);

@@ -94,6 +94,7 @@ pub fn read_states(source: &dyn Source, keys: &[String]) -> Result<Vec<Vec<Vec<f
     let mut width: Option<usize> = None;
     (0..source.episodes().len())
         .map(|index| {
+            crate::supervise::reading_episode(&source.episodes()[index].key);
             let episode = source.read_columns(index, &names)?;
             let episode_key = &source.episodes()[index].key;
             let mut rows: Vec<Vec<f32>> = Vec::new();

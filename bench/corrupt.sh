@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# The corruption campaign at scale: N seeded mutants per format (robomimic, RLDS, LeRobot, MCAP),
+# each read by info, validate, convert and prune, on a release build.
+#   bench/corrupt.sh N SEED        e.g. bench/corrupt.sh 300 1
+# Prints one tally per format and writes them to bench/out/corrupt-N-SEED.jsonl (one JSON object
+# per format: exits, crashes, hangs, unnamed errors, outputs left, inputs changed); exit 1 if any
+# mutant failed, naming each. docs/reliability.md quotes the latest runs.
+set -euo pipefail
+N=${1:?usage: bench/corrupt.sh N SEED}
+SEED=${2:?usage: bench/corrupt.sh N SEED}
+cd "$(dirname "$0")/.."
+scripts/install-deps.sh >/dev/null
+mkdir -p bench/out
+REPORT=bench/out/corrupt-$N-$SEED.jsonl
+rm -f "$REPORT"
+echo "corruption campaign: $N mutants per format, seed $SEED, $(nproc) cores, $(date -u +%F)"
+SCIZOR_CORRUPT_N=$N SCIZOR_CORRUPT_SEED=$SEED SCIZOR_CORRUPT_REPORT=$PWD/$REPORT SCIZOR_CORRUPT_TIMEOUT_S=60 \
+    cargo test --release --quiet --test corruption -- --nocapture --test-threads "$(nproc)"
+echo "tallies in $REPORT"
