@@ -77,7 +77,9 @@ fn work_process(supervisor: u32) -> libc::pid_t {
 fn native_code_dying_mid_write_leaves_nothing_and_a_clear_error() {
     // What libhdf5's "double free or corruption" or a segfault in a decoder does to the
     // process that reads: the signal, delivered to the work process as the library would raise it.
-    for (signal, said) in [(libc::SIGABRT, "aborted"), (libc::SIGSEGV, "segmentation fault")] {
+    // (Not SIGSEGV sent by kill: Rust's stack-overflow handler returns from a SIGSEGV that no
+    // instruction raised, and the process runs on; a real fault faults again and dies.)
+    for (signal, said) in [(libc::SIGABRT, "aborted"), (libc::SIGILL, "illegal instruction")] {
         let dir = tempfile::tempdir().unwrap();
         let child = start_slow_convert(dir.path());
         let worker = work_process(child.id());
