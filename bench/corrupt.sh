@@ -5,6 +5,7 @@
 # Prints one tally per format and writes them to bench/out/corrupt-N-SEED.jsonl (one JSON object
 # per format: exits, crashes, hangs, unnamed errors, outputs left, inputs changed); exit 1 if any
 # mutant failed, naming each. docs/reliability.md quotes the latest runs.
+# PROFILE=debug runs the test build's binary instead of a release build (no second build).
 set -euo pipefail
 N=${1:?usage: bench/corrupt.sh N SEED}
 SEED=${2:?usage: bench/corrupt.sh N SEED}
@@ -14,6 +15,10 @@ mkdir -p bench/out
 REPORT=bench/out/corrupt-$N-$SEED.jsonl
 rm -f "$REPORT"
 echo "corruption campaign: $N mutants per format, seed $SEED, $(nproc) cores, $(date -u +%F)"
-SCIZOR_CORRUPT_N=$N SCIZOR_CORRUPT_SEED=$SEED SCIZOR_CORRUPT_REPORT=$PWD/$REPORT SCIZOR_CORRUPT_TIMEOUT_S=60 \
-    cargo test --release --quiet --test corruption -- --nocapture --test-threads "$(nproc)"
+if ! SCIZOR_CORRUPT_N=$N SCIZOR_CORRUPT_SEED=$SEED SCIZOR_CORRUPT_REPORT=$PWD/$REPORT SCIZOR_CORRUPT_TIMEOUT_S=60 \
+    cargo test $([ "${PROFILE:-release}" = release ] && echo --release) --quiet --test corruption -- \
+    --nocapture --test-threads "$(nproc)"; then
+    echo "some mutants failed (listed above); tallies in $REPORT" >&2
+    exit 1
+fi
 echo "tallies in $REPORT"

@@ -549,3 +549,27 @@ print(len(got))
     )
     .ok();
 }
+
+#[test]
+fn a_channel_whose_schema_record_is_damaged_is_an_input_error() {
+    // Found by the corruption campaign (bench/corrupt.sh 300 1, mcap mutant 189): zeroing 8
+    // bytes of the summary's Schema record left channel 3 pointing at no schema, and the
+    // rewrite failed inside the writer with an error that named the output.
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("damaged.mcap");
+    let mut bytes = std::fs::read(fixture(RERUN)).unwrap();
+    bytes[1_400_417..1_400_425].fill(0);
+    std::fs::write(&input, &bytes).unwrap();
+    let out = dir.path().join("out.mcap");
+    let run = cli(&["convert", s(&input), s(&out), "--quiet"]);
+    assert_eq!(run.status, 1, "{}", run.stderr);
+    assert!(
+        run.stderr.contains(&format!(
+            "error: {}: channel 3 (/events/write_split) references schema 3, which the recording does not define",
+            input.display()
+        )),
+        "{}",
+        run.stderr
+    );
+    assert_eq!(common::listing(dir.path()), vec!["damaged.mcap".to_string()]);
+}

@@ -37,8 +37,19 @@ pub fn open_input(
     }
     let options = OpenOptions { skip_corrupt, format: formats.for_driver(driver)? };
     let source = driver.open_with(path, &options)?;
-    for skipped in source.skipped() {
+    // A dataset with many damaged episodes names the first few; validate lists them all.
+    const SHOWN: usize = 10;
+    let skipped = source.skipped();
+    for skipped in skipped.iter().take(SHOWN) {
         eprintln!("warning: skipped corrupt episode {}: {}", skipped.key, skipped.reason);
+    }
+    if skipped.len() > SHOWN {
+        eprintln!(
+            "warning: skipped {} more corrupt episodes ({} in all; `scizor-convert validate {}` lists every one)",
+            skipped.len() - SHOWN,
+            skipped.len(),
+            path.display()
+        );
     }
     Ok((driver, source))
 }

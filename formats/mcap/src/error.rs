@@ -36,6 +36,9 @@ pub enum McapError {
     /// A message on a channel id that no Channel record (before it) defines.
     #[error("{}: byte {offset}: message (sequence {sequence}) on unknown channel {channel_id}", path.display())]
     UnknownChannel { path: PathBuf, offset: u64, channel_id: u16, sequence: u32 },
+    /// A channel naming a schema id that no Schema record defines (a damaged record, often).
+    #[error("{}: channel {channel_id} ({topic}) references schema {schema_id}, which the recording does not define (a damaged Schema or Channel record)", path.display())]
+    UnknownSchema { path: PathBuf, channel_id: u16, topic: String, schema_id: u16 },
 
     // Writing a file (`rewrite`).
     #[error("{path}: {what}: {}", write_detail(source))]
@@ -75,6 +78,20 @@ pub enum McapError {
 }
 
 impl McapError {
+    /// As a driver error: located at the file the error names (the input, for a damaged
+    /// record met while writing), else at `fallback`; the file is said once.
+    pub fn located(self, fallback: &Path) -> scizor_episode::DriverError {
+        let text = self.to_string();
+        match self.path() {
+            Some(path) => {
+                let prefix = format!("{}: ", path.display());
+                let message = text.strip_prefix(&prefix).unwrap_or(&text).to_string();
+                scizor_episode::DriverError::new(path, message)
+            }
+            None => scizor_episode::DriverError::new(fallback, text),
+        }
+    }
+
     /// The byte offset in the file the error refers to, if any.
     pub fn offset(&self) -> Option<u64> {
         match self {
@@ -96,7 +113,8 @@ impl McapError {
             | McapError::Truncated { path, .. }
             | McapError::Malformed { path, .. }
             | McapError::Record { path, .. }
-            | McapError::UnknownChannel { path, .. } => Some(path),
+            | McapError::UnknownChannel { path, .. }
+            | McapError::UnknownSchema { path, .. } => Some(path),
             _ => None,
         }
     }

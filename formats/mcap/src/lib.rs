@@ -50,7 +50,7 @@ const NO_MAPPING: &str =
 
 impl McapSource {
     pub fn open(path: &Path, options: &OpenOptions) -> Result<Self, DriverError> {
-        let error = |e: McapError| DriverError::new(path, e.to_string());
+        let error = |e: McapError| e.located(path);
         let file = McapFile::open(path).map_err(error)?;
         let summary = file.summary().map_err(error)?;
         let topics = summary.topic_infos();
@@ -272,7 +272,7 @@ impl Sink for McapSink {
             let at = removed.partition_point(|(from, _)| *from <= message.log_time);
             (from..to).contains(&message.log_time) && (at == 0 || message.log_time >= removed[at - 1].1)
         };
-        let fail = |e: McapError| DriverError::new(&self.target, e.to_string());
+        let fail = |e: McapError| e.located(&self.target);
         if self.rewriter.is_none() {
             self.rewriter = Some(rewrite::Rewriter::create(&mcap.summary, &self.target).map_err(fail)?);
         }
@@ -284,7 +284,7 @@ impl Sink for McapSink {
 
     fn finish(self: Box<Self>) -> Result<SinkReport, DriverError> {
         if let Some(rewriter) = self.rewriter {
-            rewriter.finish().map_err(|e| DriverError::new(&self.target, e.to_string()))?;
+            rewriter.finish().map_err(|e| e.located(&self.target))?;
         }
         Ok(self.report)
     }

@@ -1377,6 +1377,9 @@ impl MessageCursor<'_> {
 /// Largest chunk decompressed into the cursor's own buffer; bigger (or unknown compression)
 /// goes through the crate's streaming chunk reader.
 const CURSOR_MAX_CHUNK: u64 = 1 << 32;
+/// How far a chunk's compressed bytes are trusted to expand before its buffer is reserved
+/// whole (zstd on robot data: 3-20x; on runs of zeros far more, which then streams).
+const PLAUSIBLE_RATIO: usize = 256;
 
 enum CursorChunk<'a> {
     /// Records framed in place: in the map (`base` = file offset of `bytes`) or, for
@@ -1525,13 +1528,22 @@ impl<'a> IndexedCursor<'a> {
         let bad =
             |detail: String| file.malformed(at, format!("chunk with compression {:?}: {detail}", header.compression));
         self.buf.clear();
-        self.buf.reserve(size);
-        if header.compression == "zstd" {
+        // The header's size is only a claim: memory is reserved up front only as far as the
+        // compressed bytes could plausibly expand; a larger claim decompresses as a stream, so
+        // only bytes that really come out are allocated (a zeroed or flipped length cannot ask
+        // for gigabytes).
+        let plausible = data.len().saturating_mul(PLAUSIBLE_RATIO).saturating_add(1 << 20);
+        self.buf.reserve(size.min(plausible));
+        if header.compression == "zstd" && size <= plausible {
             if self.zstd.is_none() {
                 self.zstd = Some(zstd::bulk::Decompressor::new().map_err(|e| bad(format!("zstd decoder: {e}")))?);
             }
             let dec = self.zstd.as_mut().unwrap();
             dec.decompress_to_buffer(data, &mut self.buf).map_err(|e| bad(format!("decompressing: {e}")))?;
+        } else if header.compression == "zstd" {
+            use std::io::Read;
+            let decoder = zstd::stream::read::Decoder::new(data).map_err(|e| bad(format!("zstd decoder: {e}")))?;
+            decoder.take(size as u64 + 1).read_to_end(&mut self.buf).map_err(|e| bad(format!("decompressing: {e}")))?;
         } else {
             use std::io::Read;
             let decoder = lz4::Decoder::new(data).map_err(|e| bad(format!("lz4 decoder: {e}")))?;

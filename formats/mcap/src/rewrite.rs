@@ -137,7 +137,14 @@ impl Rewriter {
         let mut channel_ids: HashMap<u16, u16> = HashMap::new();
         for channel in &summary.channels {
             let c = &channel.channel;
-            let schema_id = schema_ids.get(&c.schema_id).copied().unwrap_or(c.schema_id);
+            let Some(&schema_id) = schema_ids.get(&c.schema_id) else {
+                return Err(McapError::UnknownSchema {
+                    path: source.path().to_path_buf(),
+                    channel_id: c.id,
+                    topic: c.topic.clone(),
+                    schema_id: c.schema_id,
+                });
+            };
             let record = (schema_id, c.topic.clone(), c.message_encoding.clone(), c.metadata.clone());
             let (id, new) = Self::place(&self.channels, c.id, &record, self.recordings == 0);
             if new {

@@ -18,7 +18,9 @@ use std::path::Path;
 
 use scizor_episode::{Driver, DriverError, Probe, Sink, SinkOptions, Source, Violation};
 
-pub use layout::{demo_number, PER_CHUNK_NAMES, PER_EPISODE_NAMES, REMOVAL_REASON, SAMPLE_MASK};
+pub use layout::{
+    control_frequency, demo_number, must_be_per_step, PER_CHUNK_NAMES, PER_EPISODE_NAMES, REMOVAL_REASON, SAMPLE_MASK,
+};
 pub use neutral::{robomimic_key, robomimic_name, NeutralSink};
 pub use sink::RobomimicSink;
 pub use source::RobomimicSource;

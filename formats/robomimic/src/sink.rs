@@ -48,22 +48,26 @@ impl RobomimicSink {
     pub fn create(path: &Path, source: &dyn Source, options: &SinkOptions) -> Result<Self, DriverError> {
         let src = native(path, source)?;
         let fail = |what: &str, e: &dyn std::fmt::Display| h5_error(path, what, e);
+        // A copy reads the input as much as it writes the output, and fails on a damaged input
+        // far more often: its errors name both.
+        let from = src.path.display().to_string();
+        let copy_fail = |what: &str, e: &dyn std::fmt::Display| h5_error(path, &format!("{what} from {from}"), e);
         let file = File::create(path).map_err(|e| fail("cannot create the output", &e))?;
-        h5::copy_attributes(&src.file, &file, &[]).map_err(|e| fail("copying file attributes", &e))?;
+        h5::copy_attributes(&src.file, &file, &[]).map_err(|e| copy_fail("copying file attributes", &e))?;
         for name in src.file.member_names().map_err(|e| fail("listing the source root", &e))? {
             if name != "data" && name != "mask" {
                 src.file
                     .group("/")
                     .and_then(|root| root.loc_type_by_name(&name).map(|_| root))
                     .and_then(|root| copy_member(&root, &name, &file))
-                    .map_err(|e| fail(&format!("copying /{name}"), &e))?;
+                    .map_err(|e| copy_fail(&format!("copying /{name}"), &e))?;
             }
         }
-        let src_data = src.file.group("data").map_err(|e| fail("opening /data", &e))?;
+        let src_data = src.file.group("data").map_err(|e| h5_error(&src.path, "opening /data", e))?;
         let data = file.create_group("data").map_err(|e| fail("creating /data", &e))?;
-        h5::copy_attributes(&src_data, &data, &[]).map_err(|e| fail("copying /data attributes", &e))?;
+        h5::copy_attributes(&src_data, &data, &[]).map_err(|e| copy_fail("copying /data attributes", &e))?;
         for name in &src.data_extras {
-            copy_member(&src_data, name, &data).map_err(|e| fail(&format!("copying /data/{name}"), &e))?;
+            copy_member(&src_data, name, &data).map_err(|e| copy_fail(&format!("copying /data/{name}"), &e))?;
         }
         let attrs = src_data.attr_names().unwrap_or_default();
         Ok(Self {
@@ -93,14 +97,17 @@ impl RobomimicSink {
         let Some((first, _, _)) = segments.first() else { return Ok(()) };
         let (src_demo, src_group) = src.demo_group(first.source_index)?;
         let (members, groups) = src.members(first.source_index)?;
+        let from = src.path.display();
         for (_, out, name) in segments {
             h5::copy_attributes(&src_group, out, PROVENANCE_ATTRS)
-                .map_err(|e| self.error(name, "copying demo attributes", e))?;
+                .map_err(|e| self.error(name, &format!("copying demo attributes from {from}"), e))?;
             for path in &groups {
                 let g = out.create_group(path).map_err(|e| self.error(name, &format!("creating group {path}"), e))?;
-                let sg = src_group.group(path).map_err(|e| self.error(name, &format!("opening group {path}"), e))?;
+                let sg = src_group.group(path).map_err(|e| {
+                    h5_error(&src.path, &format!("opening group {path}"), e).episode(src_demo.name.clone())
+                })?;
                 h5::copy_attributes(&sg, &g, &[])
-                    .map_err(|e| self.error(name, &format!("copying attributes of {path}"), e))?;
+                    .map_err(|e| self.error(name, &format!("copying attributes of {path} from {from}"), e))?;
             }
         }
         for m in &members {
@@ -241,7 +248,7 @@ impl RobomimicSink {
                 .group("/")
                 .and_then(|root| root.loc_type_by_name("mask").map(|_| root))
                 .and_then(|root| copy_member(&root, "mask", &self.file))
-                .map_err(|e| err("copying /mask", &e));
+                .map_err(|e| err(&format!("copying /mask from {}", self.source_file.filename()), &e));
         }
         let src_mask = self.source_file.group("mask").ok();
         let mask = self.file.create_group("mask").map_err(|e| err("creating /mask", &e))?;
@@ -322,7 +329,8 @@ impl Sink for RobomimicSink {
                 // H5Ocopy fails on what it reads far more often than on what it writes: a
                 // damaged input is named, with its demo.
                 src_group.copy_to(&self.data, &name).map_err(|e| {
-                    h5_error(&src.path, "copying the demo to the output", e).episode(segment.source_key.clone())
+                    let what = format!("copying {} from {}", segment.source_key, src.path.display());
+                    self.error(&name, &what, e)
                 })?;
                 self.copied_whole += 1;
                 let out = self.data.group(&name).map_err(|e| self.error(&name, "opening the copied demo", e))?;
