@@ -73,8 +73,14 @@ enum Outcome {
     Hung,
 }
 
+/// The binary under test: this build's, or SCIZOR_BIN (a copy, so a long campaign is not
+/// disturbed by rebuilds).
+fn binary() -> PathBuf {
+    std::env::var_os("SCIZOR_BIN").map(PathBuf::from).unwrap_or_else(|| env!("CARGO_BIN_EXE_scizor-convert").into())
+}
+
 fn run_bounded(args: &[String], limit: Duration) -> (Outcome, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_scizor-convert"))
+    let mut child = Command::new(binary())
         .args(args)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
