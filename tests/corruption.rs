@@ -172,6 +172,14 @@ fn copy_tree(from: &Path, to: &Path) {
 fn campaign(format: &str, subjects: Vec<Subject>) {
     let count = setting("SCIZOR_CORRUPT_N", 50);
     let seed = setting("SCIZOR_CORRUPT_SEED", 20261223);
+    let cases: Vec<(u64, u64)> = (0..count).map(|index| (seed, index)).collect();
+    run_cases(format, &subjects, &cases, &seed.to_string());
+}
+
+/// Runs mutant `index` of `seed` for each of `cases` (mutant i damages subject i mod len) and
+/// asserts no failure.
+fn run_cases(format: &str, subjects: &[Subject], cases: &[(u64, u64)], seeds: &str) {
+    let count = cases.len() as u64;
     let limit = Duration::from_secs(setting("SCIZOR_CORRUPT_TIMEOUT_S", 120));
     let work = tempfile::tempdir().unwrap();
     let sidecars: Vec<PathBuf> = subjects
@@ -187,7 +195,7 @@ fn campaign(format: &str, subjects: Vec<Subject>) {
     let mut failures = Vec::new();
     let mut kinds: BTreeMap<&str, u64> = BTreeMap::new();
     let started = Instant::now();
-    for index in 0..count {
+    for &(seed, index) in cases {
         let which = index as usize % subjects.len();
         let subject = &subjects[which];
         let mut rng = Rng::new(seed ^ (index.wrapping_mul(0x2545_F491_4F6C_DD1D)) ^ format.len() as u64);
@@ -282,7 +290,7 @@ fn campaign(format: &str, subjects: Vec<Subject>) {
         }
         std::fs::remove_dir_all(&case).ok();
     }
-    report(format, count, seed, started.elapsed(), &tallies, &kinds, &failures);
+    report(format, count, seeds, started.elapsed(), &tallies, &kinds, &failures);
     assert!(failures.is_empty(), "{} failure(s):\n{}", failures.len(), failures.join("\n"));
 }
 
@@ -295,7 +303,7 @@ fn names_the_file(stderr: &str, input: &Path, mutation: &Mutation) -> bool {
 fn report(
     format: &str,
     count: u64,
-    seed: u64,
+    seed: &str,
     elapsed: Duration,
     tallies: &BTreeMap<&str, Tally>,
     kinds: &BTreeMap<&str, u64>,
@@ -328,53 +336,75 @@ fn report(
     }
 }
 
+fn robomimic_subjects() -> Vec<Subject> {
+    ["robomimic_libero_small.hdf5", "robomimic_mimicgen_small.hdf5"]
+        .into_iter()
+        .map(|name| Subject { path: testdata(name), out_name: "out.hdf5", flags: vec![] })
+        .collect()
+}
+
+fn rlds_subjects() -> Vec<Subject> {
+    vec![Subject { path: fixture("rlds/octo_bridge_debug/bridge_dataset/1.0.0"), out_name: "out", flags: vec![] }]
+}
+
+/// v3.0 metadata, v2.1 with its MP4s, and v3.0 with MP4s made from the v2.1 fixture (the v3.0
+/// fixture ships without videos, so only its metadata can be read whole); the folder holding
+/// the made one lives as long as the returned guard.
+fn lerobot_subjects() -> (tempfile::TempDir, Vec<Subject>) {
+    let made = tempfile::tempdir().unwrap();
+    let v30 = made.path().join("g1_v30");
+    cli(&["convert", s(&fixture("lerobot/v21_g1")), s(&v30), "--skip-corrupt", "--quiet"]).ok();
+    let subjects = vec![
+        Subject { path: fixture("lerobot/v30_rerun"), out_name: "out", flags: vec![] },
+        Subject { path: v30, out_name: "out", flags: vec![] },
+        Subject { path: fixture("lerobot/v21_g1"), out_name: "out", flags: vec!["--skip-corrupt".into()] },
+    ];
+    (made, subjects)
+}
+
+/// A ROS 2 recording with zstd chunks, read through a topic mapping (kept in the guard).
+fn mcap_subjects() -> (tempfile::TempDir, Vec<Subject>) {
+    let mapping_dir = tempfile::tempdir().unwrap();
+    let mapping = mapping_dir.path().join("sensors.toml");
+    std::fs::write(&mapping, SENSORS_MAPPING).unwrap();
+    let subjects = vec![Subject {
+        path: fixture("mcap/rerun/rosbag2_2025_09_10-13_03_56_0.mcap"),
+        out_name: "out.mcap",
+        flags: vec!["--mapping".into(), s(&mapping).into()],
+    }];
+    (mapping_dir, subjects)
+}
+
 #[test]
 fn damaged_robomimic_files_never_crash() {
-    campaign(
-        "robomimic",
-        vec![
-            Subject { path: testdata("robomimic_libero_small.hdf5"), out_name: "out.hdf5", flags: vec![] },
-            Subject { path: testdata("robomimic_mimicgen_small.hdf5"), out_name: "out.hdf5", flags: vec![] },
-        ],
-    );
+    campaign("robomimic", robomimic_subjects());
 }
 
 #[test]
 fn damaged_rlds_datasets_never_crash() {
-    campaign(
-        "rlds",
-        vec![Subject { path: fixture("rlds/octo_bridge_debug/bridge_dataset/1.0.0"), out_name: "out", flags: vec![] }],
-    );
+    campaign("rlds", rlds_subjects());
 }
 
 #[test]
 fn damaged_lerobot_datasets_never_crash() {
-    // v3.0 with its MP4s, made from the v2.1 fixture (the v3.0 fixture ships without videos,
-    // so only its metadata can be read whole).
-    let made = tempfile::tempdir().unwrap();
-    let v30 = made.path().join("g1_v30");
-    cli(&["convert", s(&fixture("lerobot/v21_g1")), s(&v30), "--skip-corrupt", "--quiet"]).ok();
-    campaign(
-        "lerobot",
-        vec![
-            Subject { path: fixture("lerobot/v30_rerun"), out_name: "out", flags: vec![] },
-            Subject { path: v30.clone(), out_name: "out", flags: vec![] },
-            Subject { path: fixture("lerobot/v21_g1"), out_name: "out", flags: vec!["--skip-corrupt".into()] },
-        ],
-    );
+    let (_made, subjects) = lerobot_subjects();
+    campaign("lerobot", subjects);
 }
 
 #[test]
 fn damaged_mcap_recordings_never_crash() {
-    let mapping_dir = tempfile::tempdir().unwrap();
-    let mapping = mapping_dir.path().join("sensors.toml");
-    std::fs::write(&mapping, SENSORS_MAPPING).unwrap();
-    campaign(
-        "mcap",
-        vec![Subject {
-            path: fixture("mcap/rerun/rosbag2_2025_09_10-13_03_56_0.mcap"),
-            out_name: "out.mcap",
-            flags: vec!["--mapping".into(), s(&mapping).into()],
-        }],
-    );
+    let (_mapping, subjects) = mcap_subjects();
+    campaign("mcap", subjects);
+}
+
+/// Mutants (seed, number) that once failed, each a regression test of its fix: robomimic
+/// copies whose libhdf5 errors named only the output (seeds 7 and 1), MCAP errors that named
+/// neither the recording (a truncated summary, seed 20261223) nor the input (a channel left
+/// without its schema, seed 1).
+#[test]
+fn mutants_that_once_failed_stay_fixed() {
+    let robomimic = [(7, 13), (7, 16), (7, 17), (7, 19), (7, 26), (7, 44), (1, 58), (1, 78), (1, 152), (1, 255)];
+    run_cases("robomimic", &robomimic_subjects(), &robomimic, "regressions");
+    let (_mapping, mcap) = mcap_subjects();
+    run_cases("mcap", &mcap, &[(20261223, 3), (20261223, 9), (1, 189)], "regressions");
 }
