@@ -200,12 +200,17 @@ impl Drop for PendingOutput {
 
 /// Total size of a file or folder, for byte counts in summaries.
 pub fn size_on_disk(path: &Path) -> u64 {
+    file_sizes(path).iter().sum()
+}
+
+/// The size of each file in a file or folder output.
+pub(crate) fn file_sizes(path: &Path) -> Vec<u64> {
     match std::fs::metadata(path) {
-        Ok(m) if m.is_file() => m.len(),
-        Ok(m) if m.is_dir() => {
-            std::fs::read_dir(path).map(|entries| entries.flatten().map(|e| size_on_disk(&e.path())).sum()).unwrap_or(0)
-        }
-        _ => 0,
+        Ok(m) if m.is_file() => vec![m.len()],
+        Ok(m) if m.is_dir() => std::fs::read_dir(path)
+            .map(|entries| entries.flatten().flat_map(|e| file_sizes(&e.path())).collect())
+            .unwrap_or_default(),
+        _ => vec![],
     }
 }
 

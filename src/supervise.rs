@@ -189,7 +189,8 @@ fn write_failure(temp: &Path, signal: i32) -> Option<String> {
     if have_limit && limit.rlim_cur != libc::RLIM_INFINITY {
         // A failed write leaves the file short of the limit by up to one write (the chunk
         // engine writes blocks of up to 32 MB).
-        let at_limit = largest_file(temp).saturating_add(64 << 20) >= limit.rlim_cur;
+        let at_limit =
+            crate::output::file_sizes(temp).into_iter().max().unwrap_or(0).saturating_add(64 << 20) >= limit.rlim_cur;
         if at_limit || signal == libc::SIGXFSZ {
             return Some(format!(
                 "{}: File too large: the output reached the file size limit (`ulimit -f` {} KiB)",
@@ -212,16 +213,6 @@ fn write_failure(temp: &Path, signal: i32) -> Option<String> {
         }
     }
     None
-}
-
-fn largest_file(path: &Path) -> u64 {
-    match std::fs::symlink_metadata(path) {
-        Ok(m) if m.is_dir() => std::fs::read_dir(path)
-            .map(|entries| entries.flatten().map(|e| largest_file(&e.path())).max().unwrap_or(0))
-            .unwrap_or(0),
-        Ok(m) => m.len(),
-        Err(_) => 0,
-    }
 }
 
 /// A panic that no episode boundary caught, told with what was being read.

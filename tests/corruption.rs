@@ -20,18 +20,8 @@ use std::time::{Duration, Instant};
 
 use arrow::array::{Float64Array, Int64Array, RecordBatch, StringArray};
 use arrow::datatypes::{DataType, Field, Schema};
-use common::{cli, fixture, s, testdata};
+use common::{cli, fixture, s, testdata, SENSORS_MAPPING};
 use mutate::{mutate, tree_digest, Mutation, Rng};
-
-const SENSORS_MAPPING: &str = r#"
-[time]
-reference_topic = "/battery_state"
-max_age_ms = 150
-[features]
-"observation/voltage" = { topic = "/battery_state", field = "voltage" }
-"observation/pressure" = { topic = "/fluid_pressure", field = "fluid_pressure" }
-"observation/illuminance" = { topic = "/illuminance", field = "illuminance" }
-"#;
 
 fn setting(name: &str, default: u64) -> u64 {
     std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)

@@ -44,20 +44,11 @@ impl Drop for SmallDisk {
 
 fn digest(path: &Path) -> Vec<u8> {
     use sha2::{Digest, Sha256};
-    let mut files = Vec::new();
-    let mut stack = vec![path.to_path_buf()];
-    while let Some(p) = stack.pop() {
-        if p.is_dir() {
-            stack.extend(std::fs::read_dir(&p).unwrap().flatten().map(|e| e.path()));
-        } else {
-            files.push(p);
-        }
-    }
-    files.sort();
+    let files = if path.is_dir() { common::files_under(path) } else { vec![(path.to_path_buf(), String::new())] };
     let mut hasher = Sha256::new();
-    for f in files {
-        hasher.update(f.to_string_lossy().as_bytes());
-        hasher.update(std::fs::read(&f).unwrap());
+    for (file, relative) in files {
+        hasher.update(relative.as_bytes());
+        hasher.update(std::fs::read(&file).unwrap());
     }
     hasher.finalize().to_vec()
 }

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{cli, fixture, s, Run};
+use common::{cli, fixture, s, Run, SENSORS_MAPPING};
 use serde_json::json;
 
 /// tests/interop/check_mcap.py (python mcap, mcap_ros2).
@@ -99,16 +99,6 @@ fn what_needs_a_topic_mapping_is_refused_clearly() {
     assert!(run.stderr.contains("needs a topic mapping"), "{}", run.stderr);
     assert!(!dir.path().join("x.hdf5").exists());
 }
-
-const SENSORS_MAPPING: &str = r#"
-[time]
-reference_topic = "/battery_state"
-max_age_ms = 150
-[features]
-"observation/voltage" = { topic = "/battery_state", field = "voltage" }
-"observation/pressure" = { topic = "/fluid_pressure", field = "fluid_pressure" }
-"observation/illuminance" = { topic = "/illuminance", field = "illuminance" }
-"#;
 
 const RERUN: &str = "mcap/rerun/rosbag2_2025_09_10-13_03_56_0.mcap";
 

@@ -27,20 +27,7 @@ fn sha256(path: &Path) -> String {
 
 /// Every file under `root` with its hash, relative paths sorted.
 fn tree_hashes(root: &Path) -> Vec<(String, String)> {
-    let mut out = Vec::new();
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(dir) = stack.pop() {
-        for entry in std::fs::read_dir(&dir).unwrap().flatten() {
-            let path = entry.path();
-            if path.is_dir() {
-                stack.push(path);
-            } else {
-                out.push((path.strip_prefix(root).unwrap().display().to_string(), sha256(&path)));
-            }
-        }
-    }
-    out.sort();
-    out
+    common::files_under(root).into_iter().map(|(path, relative)| (relative, sha256(&path))).collect()
 }
 
 /// A sidecar for `input` with seeded scores for every frame (tests/interop/make_scores.py).

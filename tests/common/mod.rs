@@ -113,3 +113,34 @@ pub fn listing(dir: &Path) -> Vec<String> {
     names.sort();
     names
 }
+
+/// Every file under the folder `root`, with its path relative to `root`, sorted by that path.
+pub fn files_under(root: &Path) -> Vec<(PathBuf, String)> {
+    let mut out = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap().flatten() {
+            let path = entry.path();
+            if path.is_dir() {
+                stack.push(path);
+            } else {
+                let relative = path.strip_prefix(root).unwrap().to_string_lossy().into_owned();
+                out.push((path, relative));
+            }
+        }
+    }
+    out.sort_by(|a, b| a.1.cmp(&b.1));
+    out
+}
+
+/// A topic mapping of the ROS 2 sensor recording (fixtures/mcap/rerun): three numeric topics
+/// aligned to /battery_state.
+pub const SENSORS_MAPPING: &str = r#"
+[time]
+reference_topic = "/battery_state"
+max_age_ms = 150
+[features]
+"observation/voltage" = { topic = "/battery_state", field = "voltage" }
+"observation/pressure" = { topic = "/fluid_pressure", field = "fluid_pressure" }
+"observation/illuminance" = { topic = "/illuminance", field = "illuminance" }
+"#;

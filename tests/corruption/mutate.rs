@@ -9,20 +9,21 @@
 
 use std::path::{Path, PathBuf};
 
-/// SplitMix64: a tiny, well-mixed generator, so a mutant depends on nothing but its seed.
-pub struct Rng(u64);
+use scizor_convert::curation::dedup::SplitMix64;
+
+use crate::common::files_under;
+
+/// The dedup k-means' SplitMix64 (one generator in the project), so a mutant depends on
+/// nothing but its seed; offsets are drawn modulo, which the regression cases are numbered by.
+pub struct Rng(SplitMix64);
 
 impl Rng {
     pub fn new(seed: u64) -> Self {
-        Rng(seed)
+        Rng(SplitMix64::new(seed))
     }
 
     pub fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
 
     /// Uniform in 0..n (n > 0).
@@ -273,26 +274,12 @@ fn collect_pointers(value: &serde_json::Value, at: String, out: &mut Vec<String>
     out.push(at);
 }
 
-/// The files of a dataset, with their names relative to its root, sorted.
+/// The files of a dataset (a file alone, or a folder's), with their names relative to its root.
 pub fn files_of(root: &Path) -> Vec<(PathBuf, String)> {
     if root.is_file() {
         return vec![(root.to_path_buf(), root.file_name().unwrap().to_string_lossy().into_owned())];
     }
-    let mut out = Vec::new();
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(dir) = stack.pop() {
-        for entry in std::fs::read_dir(&dir).unwrap().flatten() {
-            let path = entry.path();
-            if path.is_dir() {
-                stack.push(path);
-            } else {
-                let relative = path.strip_prefix(root).unwrap().to_string_lossy().into_owned();
-                out.push((path, relative));
-            }
-        }
-    }
-    out.sort_by(|a, b| a.1.cmp(&b.1));
-    out
+    files_under(root)
 }
 
 /// A digest of every file's name and bytes under `root`, to prove an input was not touched.
