@@ -45,6 +45,9 @@ struct Tally {
     crashes: u64,
     /// Panics caught and reported as errors: safe for the user, still a bug to fix.
     panics: u64,
+    /// Native code (libhdf5, FFmpeg) killed by a signal, contained by the supervisor: exit 1,
+    /// nothing left. Not a failure of ours; counted so the figures say how often it happens.
+    contained: u64,
     hangs: u64,
     unnamed_errors: u64,
     outputs_left: u64,
@@ -232,6 +235,9 @@ fn run_cases(format: &str, subjects: &[Subject], cases: &[(u64, u64)], seeds: &s
                 }
                 Outcome::Exited(1) => {
                     tally.exit_error += 1;
+                    if stderr.contains("(the file is likely corrupt); nothing was written") {
+                        tally.contained += 1;
+                    }
                     if !names_the_file(&stderr, &input, &mutation) {
                         tally.unnamed_errors += 1;
                         problems.push("the error names no file".to_string());
@@ -306,8 +312,8 @@ fn report(
     );
     for (command, t) in tallies {
         text.push_str(&format!(
-            "  {command:<8} runs {:>4}  exit0 {:>4}  exit1 {:>4}  crashes {}  panics {}  hangs {}  unnamed {}  left {}  changed {}\n",
-            t.runs, t.exit_ok, t.exit_error, t.crashes, t.panics, t.hangs, t.unnamed_errors, t.outputs_left, t.inputs_changed
+            "  {command:<8} runs {:>4}  exit0 {:>4}  exit1 {:>4}  crashes {}  panics {}  contained {}  hangs {}  unnamed {}  left {}  changed {}\n",
+            t.runs, t.exit_ok, t.exit_error, t.crashes, t.panics, t.contained, t.hangs, t.unnamed_errors, t.outputs_left, t.inputs_changed
         ));
     }
     eprint!("{text}");
@@ -316,7 +322,7 @@ fn report(
             "format": format, "mutants": count, "seed": seed, "seconds": elapsed.as_secs_f64(),
             "mutations": kinds, "failures": failures,
             "commands": tallies.iter().map(|(c, t)| (c.to_string(), serde_json::json!({
-                "runs": t.runs, "exit_0": t.exit_ok, "exit_1": t.exit_error, "crashes": t.crashes, "panics": t.panics,
+                "runs": t.runs, "exit_0": t.exit_ok, "exit_1": t.exit_error, "crashes": t.crashes, "panics": t.panics, "native_crashes_contained": t.contained,
                 "hangs": t.hangs, "unnamed_errors": t.unnamed_errors, "outputs_left": t.outputs_left,
                 "inputs_changed": t.inputs_changed, "failures": t.failures(),
             }))).collect::<serde_json::Map<_, _>>(),
