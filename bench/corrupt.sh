@@ -18,7 +18,9 @@ echo "corruption campaign: $N mutants per format, seed $SEED, $(nproc) cores, $(
 if ! SCIZOR_CORRUPT_N=$N SCIZOR_CORRUPT_SEED=$SEED SCIZOR_CORRUPT_REPORT=$PWD/$REPORT SCIZOR_CORRUPT_TIMEOUT_S=60 \
     cargo test $([ "${PROFILE:-release}" = release ] && echo --release) --quiet --test corruption -- \
     --nocapture --test-threads "$(nproc)"; then
+    python3 bench/corrupt_table.py "$REPORT"
     echo "some mutants failed (listed above); tallies in $REPORT" >&2
     exit 1
 fi
+python3 bench/corrupt_table.py "$REPORT"
 echo "tallies in $REPORT"

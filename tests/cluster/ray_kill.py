@@ -6,6 +6,7 @@ Usage: python ray_kill.py BIN INPUT.hdf5 WORKDIR
 """
 import json
 import os
+import secrets
 import signal
 import subprocess
 import sys
@@ -16,9 +17,11 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
 PY = sys.executable
 PORT = "6391"  # outside Ray's default worker port range 10002-19999
-# `ray start` (2.60) turns token authentication on and writes the token to ~/.ray/auth_token;
-# a driver connects with RAY_AUTH_MODE=token (its default is off).
-ENV = dict(os.environ, RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER="0", RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_MODE="token")
+# Ray 2.60 authenticates with a token: the cluster and every driver get this run's own
+# (RAY_AUTH_TOKEN), so nothing depends on a ~/.ray/auth_token left on the machine by an earlier
+# `ray start` (with RAY_AUTH_MODE=token and no token, `ray start` refuses to start).
+ENV = dict(os.environ, RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER="0", RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_MODE="token",
+           RAY_AUTH_TOKEN=secrets.token_hex(32))
 RAY = os.path.join(os.path.dirname(PY), "ray")
 SCORING = ["--train-steps", "30", "--builtin-embeddings", "--subop-remove", "0.3"]
 
@@ -41,20 +44,35 @@ def single_process(out):
 
 
 def shard_children():
-    """(pid, parent pid) of every scizor-convert running a shard of the score map step."""
+    """(pid, Ray worker pid) of every scizor-convert running a shard of the score map step. A
+    command runs as a supervising process (whose parent is the worker) and its work process
+    (whose parent is the supervisor): either one leads to the worker."""
     found = []
     for pid in os.listdir("/proc"):
         if not pid.isdigit():
             continue
         try:
-            cmdline = open(f"/proc/{pid}/cmdline", "rb").read().split(b"\0")
-            stat = open(f"/proc/{pid}/stat").read()
-        except OSError:
-            continue
-        args = [a.decode(errors="replace") for a in cmdline]
-        if args and args[0] == BIN and "--shard" in args and "score" in args:
-            found.append((int(pid), int(stat.rsplit(")", 1)[1].split()[1])))
+            args = [a.decode(errors="replace") for a in open(f"/proc/{pid}/cmdline", "rb").read().split(b"\0")]
+            if not (args and args[0] == BIN and "--shard" in args and "score" in args):
+                continue
+            parent = parent_of(int(pid))
+            if cmdline_of(parent).split("\0")[0] == BIN:
+                parent = parent_of(parent)
+            # Only ever a Ray worker ("ray::run_logged" while it runs the task) is killed.
+            if parent <= 1 or not ("ray::" in cmdline_of(parent) or "default_worker" in cmdline_of(parent)):
+                continue
+        except (OSError, ValueError, IndexError):
+            continue  # the process ended while it was being looked at
+        found.append((int(pid), parent))
     return found
+
+
+def cmdline_of(pid):
+    return open(f"/proc/{pid}/cmdline", "rb").read().decode(errors="replace")
+
+
+def parent_of(pid):
+    return int(open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[1])
 
 
 def main():
@@ -70,14 +88,15 @@ def main():
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
         killed = None
         deadline = time.time() + 300
-        # Bounded: poll every 10 ms for at most 300 s, kill one worker once.
+        # Bounded: poll every 2 ms for at most 300 s, kill one worker once (a shard's score step
+        # lasts well under a second).
         while killed is None and launcher.poll() is None and time.time() < deadline:
             children = shard_children()
             if children:
                 child, worker = children[0]
                 os.kill(worker, signal.SIGKILL)
                 killed = {"worker": worker, "child": child}
-            time.sleep(0.01)
+            time.sleep(0.002)
         out, err = launcher.communicate(timeout=600)
         if launcher.returncode != 0:
             raise SystemExit(f"scizor-ray failed ({launcher.returncode}):\n{err}")
