@@ -184,9 +184,10 @@ fn run_cases(format: &str, subjects: &[Subject], cases: &[(u64, u64)], seeds: &s
             write_sidecar(subject, &dir)
         })
         .collect();
-    let mut tallies: BTreeMap<&str, Tally> = BTreeMap::new();
+    let mut tallies: BTreeMap<&'static str, Tally> = BTreeMap::new();
     let mut failures = Vec::new();
-    let mut kinds: BTreeMap<&str, u64> = BTreeMap::new();
+    let mut kinds: BTreeMap<&'static str, u64> = BTreeMap::new();
+    let mut contained_examples: Vec<String> = Vec::new();
     let started = Instant::now();
     for &(seed, index) in cases {
         let which = index as usize % subjects.len();
@@ -237,6 +238,11 @@ fn run_cases(format: &str, subjects: &[Subject], cases: &[(u64, u64)], seeds: &s
                     tally.exit_error += 1;
                     if stderr.contains("(the file is likely corrupt); nothing was written") {
                         tally.contained += 1;
+                        if contained_examples.len() < 3 {
+                            let said = stderr.trim().lines().last().unwrap_or("").to_string();
+                            contained_examples
+                                .push(format!("mutant {index} ({} {}) {name}: {said}", mutation.file, mutation.kind));
+                        }
                     }
                     if !names_the_file(&stderr, &input, &mutation) {
                         tally.unnamed_errors += 1;
@@ -286,7 +292,11 @@ fn run_cases(format: &str, subjects: &[Subject], cases: &[(u64, u64)], seeds: &s
         }
         std::fs::remove_dir_all(&case).ok();
     }
-    report(format, count, seeds, started.elapsed(), &tallies, &kinds, &failures);
+    for example in &contained_examples {
+        eprintln!("{format}: native crash contained: {example}");
+    }
+    let seen = Seen { tallies: &tallies, kinds: &kinds, failures: &failures, contained_examples: &contained_examples };
+    report(format, count, seeds, started.elapsed(), &seen);
     assert!(failures.is_empty(), "{} failure(s):\n{}", failures.len(), failures.join("\n"));
 }
 
@@ -296,15 +306,16 @@ fn names_the_file(stderr: &str, input: &Path, mutation: &Mutation) -> bool {
     stderr.contains(s(input)) || file_name.is_some_and(|n| stderr.contains(&n))
 }
 
-fn report(
-    format: &str,
-    count: u64,
-    seed: &str,
-    elapsed: Duration,
-    tallies: &BTreeMap<&str, Tally>,
-    kinds: &BTreeMap<&str, u64>,
-    failures: &[String],
-) {
+/// What a campaign saw, for the report.
+struct Seen<'a> {
+    tallies: &'a BTreeMap<&'static str, Tally>,
+    kinds: &'a BTreeMap<&'static str, u64>,
+    failures: &'a [String],
+    contained_examples: &'a [String],
+}
+
+fn report(format: &str, count: u64, seed: &str, elapsed: Duration, seen: &Seen) {
+    let Seen { tallies, kinds, failures, contained_examples } = *seen;
     let mut text = format!(
         "{format}: {count} mutants, seed {seed}, {:.0} s, {} failure(s); mutations {kinds:?}\n",
         elapsed.as_secs_f64(),
@@ -320,7 +331,7 @@ fn report(
     if let Ok(path) = std::env::var("SCIZOR_CORRUPT_REPORT") {
         let row = serde_json::json!({
             "format": format, "mutants": count, "seed": seed, "seconds": elapsed.as_secs_f64(),
-            "mutations": kinds, "failures": failures,
+            "mutations": kinds, "failures": failures, "contained_examples": contained_examples,
             "commands": tallies.iter().map(|(c, t)| (c.to_string(), serde_json::json!({
                 "runs": t.runs, "exit_0": t.exit_ok, "exit_1": t.exit_error, "crashes": t.crashes, "panics": t.panics, "native_crashes_contained": t.contained,
                 "hangs": t.hangs, "unnamed_errors": t.unnamed_errors, "outputs_left": t.outputs_left,
