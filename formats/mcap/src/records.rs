@@ -819,6 +819,7 @@ impl<'a> ChunkRecords<'a> {
             }
             Ok(ChunkRecords::Plain { file, chunk_offset, base: file.offset_of(data), buf: data, pos: 0 })
         } else {
+            check_claimed_size(file, chunk_offset, &header, data)?;
             let compression = header.compression.clone();
             let reader = mcap::read::ChunkReader::new(header, data).map_err(|source| McapError::Record {
                 path: file.path.clone(),
@@ -1566,6 +1567,35 @@ impl<'a> IndexedCursor<'a> {
     }
 }
 
+/// Refuses a compressed chunk whose header claims more bytes than its data decompresses to,
+/// before the mcap crate's chunk reader allocates the claim whole: a flipped or zeroed length
+/// once asked it for exabytes, and a failed allocation aborts the process (found by the
+/// `mcap_file` fuzz target). A claim the compressed bytes could plausibly hold is left to the
+/// reader, which checks it; a larger one is decompressed as a stream and counted first.
+fn check_claimed_size(file: &McapFile, chunk_offset: u64, header: &ChunkHeader, data: &[u8]) -> Result<(), McapError> {
+    use std::io::Read;
+    let claim = header.uncompressed_size;
+    let plausible = (data.len() as u64).saturating_mul(PLAUSIBLE_RATIO as u64).saturating_add(1 << 20);
+    if claim <= plausible {
+        return Ok(());
+    }
+    let bad = |detail: String| {
+        file.malformed(chunk_offset, format!("chunk with compression {:?}: {detail}", header.compression))
+    };
+    let produced = match header.compression.as_str() {
+        "zstd" => zstd::stream::read::Decoder::new(data)
+            .and_then(|d| std::io::copy(&mut d.take(claim.saturating_add(1)), &mut std::io::sink())),
+        "lz4" => lz4::Decoder::new(data)
+            .and_then(|d| std::io::copy(&mut d.take(claim.saturating_add(1)), &mut std::io::sink())),
+        _ => return Ok(()), // The reader refuses compressions it does not know.
+    }
+    .map_err(|e| bad(format!("decompressing: {e}")))?;
+    if produced != claim {
+        return Err(bad(format!("decompresses to {produced} bytes, header says uncompressed_size {claim}")));
+    }
+    Ok(())
+}
+
 /// Frames and parses the record at `*pos` of a chunk's bytes (as [`ChunkRecords`] does) and
 /// advances `*pos`. `base`: the file offset of `bytes`, `None` for decompressed bytes (whose
 /// records are reported at the chunk's offset).
@@ -1691,6 +1721,63 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A recording of one zstd chunk whose header claims `claim` uncompressed bytes.
+    fn chunk_claiming(claim: u64) -> tempfile::NamedTempFile {
+        let mut bytes = Vec::new();
+        {
+            let mut writer = mcap::WriteOptions::new()
+                .compression(Some(mcap::Compression::Zstd))
+                .create(std::io::Cursor::new(&mut bytes))
+                .unwrap();
+            let channel = writer.add_channel(0, "/t", "json", &Default::default()).unwrap();
+            for i in 0..10u64 {
+                let header = mcap::records::MessageHeader {
+                    channel_id: channel,
+                    sequence: i as u32,
+                    log_time: i,
+                    publish_time: i,
+                };
+                writer.write_to_known_channel(&header, b"{\"x\": 1}").unwrap();
+            }
+            writer.finish().unwrap();
+        }
+        // The first chunk's header (walking the records after the magic): opcode, length, start
+        // and end times, then uncompressed_size.
+        let mut at = 8;
+        while bytes[at] != op::CHUNK {
+            let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+            at += 9 + len;
+        }
+        bytes[at + 9 + 16..at + 9 + 24].copy_from_slice(&claim.to_le_bytes());
+        let file = tempfile::NamedTempFile::new().unwrap();
+        std::fs::write(file.path(), &bytes).unwrap();
+        file
+    }
+
+    #[test]
+    fn a_chunk_claiming_exabytes_is_an_error_not_an_allocation() {
+        // Found by the mcap_file fuzz target: the claim reached the mcap crate's chunk reader,
+        // whose allocation of it aborted the process.
+        let claim = 0x6e69_2f73_6563_616f;
+        let recording = chunk_claiming(claim);
+        let file = McapFile::open(recording.path()).unwrap();
+        let failed = file.records().find_map(Result::err).expect("the records view reports the chunk");
+        assert!(failed.to_string().contains(&format!("header says uncompressed_size {claim}")), "{failed}");
+        let mut cursor = file.message_cursor(&MessageFilter::all());
+        let mut error = None;
+        for _ in 0..100 {
+            match cursor.next() {
+                Some(Ok(_)) => {}
+                Some(Err(e)) => {
+                    error = Some(e);
+                    break;
+                }
+                None => break,
+            }
+        }
+        assert!(error.is_some_and(|e| e.to_string().contains("uncompressed_size")), "the cursor reports the chunk");
     }
 
     #[test]
