@@ -16,8 +16,9 @@
 //!
 //! Record framing (opcode, length, bounds) is done here over the mapped bytes, so that every
 //! error names the file and a byte offset, and records outside compressed chunks borrow from
-//! the map. Record bodies are parsed with [`mcap::parse_record`]; compressed chunks are decoded
-//! with [`mcap::read::ChunkReader`] (the crate's zstd and lz4 decoders, CRC checked).
+//! the map. Record bodies are parsed with [`mcap::parse_record`]; compressed chunks are
+//! decompressed here (zstd, lz4; size and CRC checked, memory reserved only as far as the
+//! compressed bytes could expand) and their records framed like the file's.
 
 use std::borrow::Cow;
 use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
@@ -791,8 +792,9 @@ pub(crate) fn crc32(data: &[u8]) -> u32 {
 enum ChunkRecords<'a> {
     /// Uncompressed: records framed here, borrowing from the map.
     Plain { file: &'a McapFile, chunk_offset: u64, buf: &'a [u8], base: u64, pos: usize },
-    /// Compressed: the crate's chunk reader (owned records).
-    Compressed { file: &'a McapFile, chunk_offset: u64, reader: Box<mcap::read::ChunkReader<'a>> },
+    /// Compressed: decompressed here ([`decompress_chunk`]), records framed here too, yielded
+    /// owned.
+    Decompressed { file: &'a McapFile, chunk_offset: u64, buf: Vec<u8>, pos: usize },
 }
 
 impl<'a> ChunkRecords<'a> {
@@ -819,21 +821,15 @@ impl<'a> ChunkRecords<'a> {
             }
             Ok(ChunkRecords::Plain { file, chunk_offset, base: file.offset_of(data), buf: data, pos: 0 })
         } else {
-            check_claimed_size(file, chunk_offset, &header, data)?;
-            let compression = header.compression.clone();
-            let reader = mcap::read::ChunkReader::new(header, data).map_err(|source| McapError::Record {
-                path: file.path.clone(),
-                offset: chunk_offset,
-                what: format!("chunk with compression {compression:?}"),
-                source,
-            })?;
-            Ok(ChunkRecords::Compressed { file, chunk_offset, reader: Box::new(reader) })
+            let mut buf = Vec::new();
+            decompress_chunk(file, chunk_offset, &header, data, &mut buf, &mut None)?;
+            Ok(ChunkRecords::Decompressed { file, chunk_offset, buf, pos: 0 })
         }
     }
 
     fn chunk_offset(&self) -> u64 {
         match self {
-            ChunkRecords::Plain { chunk_offset, .. } | ChunkRecords::Compressed { chunk_offset, .. } => *chunk_offset,
+            ChunkRecords::Plain { chunk_offset, .. } | ChunkRecords::Decompressed { chunk_offset, .. } => *chunk_offset,
         }
     }
 }
@@ -865,17 +861,29 @@ impl<'a> Iterator for ChunkRecords<'a> {
                     }
                 }
             }
-            ChunkRecords::Compressed { file, chunk_offset, reader } => match reader.next()? {
-                Ok(r) => (*file, *chunk_offset, *chunk_offset, r),
-                Err(source) => {
-                    return Some(Err(McapError::Record {
-                        path: file.path.clone(),
-                        offset: *chunk_offset,
-                        what: "reading compressed chunk".into(),
-                        source,
-                    }))
+            ChunkRecords::Decompressed { file, chunk_offset, buf, pos } => {
+                if *pos >= buf.len() {
+                    return None;
                 }
-            },
+                // Records inside a compressed chunk are reported at the chunk's offset.
+                let (opcode, body, next) = match frame(buf, *pos) {
+                    Ok(f) => f,
+                    Err(FrameFault::Short(d) | FrameFault::Bad(d)) => {
+                        *pos = buf.len();
+                        return Some(Err(
+                            file.malformed(*chunk_offset, format!("in chunk at byte {chunk_offset}: {d}"))
+                        ));
+                    }
+                };
+                *pos = next;
+                match file.parse(opcode, body, *chunk_offset) {
+                    Ok(r) => (*file, *chunk_offset, *chunk_offset, r.into_owned()),
+                    Err(e) => {
+                        *pos = buf.len();
+                        return Some(Err(e));
+                    }
+                }
+            }
         };
         if let Record::Chunk { .. } = record {
             return Some(Err(file.malformed(offset, format!("Chunk record inside the chunk at byte {chunk_offset}"))));
@@ -1525,73 +1533,62 @@ impl<'a> IndexedCursor<'a> {
             });
             return Ok(());
         }
-        let size = header.uncompressed_size as usize;
-        let bad =
-            |detail: String| file.malformed(at, format!("chunk with compression {:?}: {detail}", header.compression));
-        self.buf.clear();
-        // The header's size is only a claim: memory is reserved up front only as far as the
-        // compressed bytes could plausibly expand; a larger claim decompresses as a stream, so
-        // only bytes that really come out are allocated (a zeroed or flipped length cannot ask
-        // for gigabytes).
-        let plausible = data.len().saturating_mul(PLAUSIBLE_RATIO).saturating_add(1 << 20);
-        self.buf.reserve(size.min(plausible));
-        if header.compression == "zstd" && size <= plausible {
-            if self.zstd.is_none() {
-                self.zstd = Some(zstd::bulk::Decompressor::new().map_err(|e| bad(format!("zstd decoder: {e}")))?);
-            }
-            let dec = self.zstd.as_mut().unwrap();
-            dec.decompress_to_buffer(data, &mut self.buf).map_err(|e| bad(format!("decompressing: {e}")))?;
-        } else if header.compression == "zstd" {
-            use std::io::Read;
-            let decoder = zstd::stream::read::Decoder::new(data).map_err(|e| bad(format!("zstd decoder: {e}")))?;
-            decoder.take(size as u64 + 1).read_to_end(&mut self.buf).map_err(|e| bad(format!("decompressing: {e}")))?;
-        } else {
-            use std::io::Read;
-            let decoder = lz4::Decoder::new(data).map_err(|e| bad(format!("lz4 decoder: {e}")))?;
-            decoder.take(size as u64 + 1).read_to_end(&mut self.buf).map_err(|e| bad(format!("decompressing: {e}")))?;
-        }
-        if self.buf.len() != size {
-            return Err(bad(format!("decompressed to {} bytes, header says uncompressed_size {size}", self.buf.len())));
-        }
-        if header.uncompressed_crc != 0 {
-            let crc = crc32(&self.buf);
-            if crc != header.uncompressed_crc {
-                return Err(file.malformed(
-                    at,
-                    format!("chunk CRC mismatch: stored {:08x}, computed {crc:08x}", header.uncompressed_crc),
-                ));
-            }
-        }
+        decompress_chunk(file, at, &header, data, &mut self.buf, &mut self.zstd)?;
         self.current = Some(CursorChunk::InPlace { chunk_offset: at, map_bytes: None, pos: 0 });
         Ok(())
     }
 }
 
-/// Refuses a compressed chunk whose header claims more bytes than its data decompresses to,
-/// before the mcap crate's chunk reader allocates the claim whole: a flipped or zeroed length
-/// once asked it for exabytes, and a failed allocation aborts the process (found by the
-/// `mcap_file` fuzz target). A claim the compressed bytes could plausibly hold is left to the
-/// reader, which checks it; a larger one is decompressed as a stream and counted first.
-fn check_claimed_size(file: &McapFile, chunk_offset: u64, header: &ChunkHeader, data: &[u8]) -> Result<(), McapError> {
+/// Decompresses a zstd or lz4 chunk's records into `out` (cleared first), checking its size
+/// and CRC. The header's uncompressed_size is only a claim: memory is reserved up front only as
+/// far as the compressed bytes could plausibly expand, and a larger claim decompresses as a
+/// stream, so only bytes that really come out are allocated. (The mcap crate's chunk reader,
+/// used before, reserved what a damaged length asked, exabytes once, and a failed allocation
+/// aborts the process: found by the `mcap_file` fuzz target.)
+fn decompress_chunk(
+    file: &McapFile,
+    at: u64,
+    header: &ChunkHeader,
+    data: &[u8],
+    out: &mut Vec<u8>,
+    zstd: &mut Option<zstd::bulk::Decompressor<'static>>,
+) -> Result<(), McapError> {
     use std::io::Read;
-    let claim = header.uncompressed_size;
-    let plausible = (data.len() as u64).saturating_mul(PLAUSIBLE_RATIO as u64).saturating_add(1 << 20);
-    if claim <= plausible {
-        return Ok(());
+    let bad = |detail: String| file.malformed(at, format!("chunk with compression {:?}: {detail}", header.compression));
+    let size = usize::try_from(header.uncompressed_size).unwrap_or(usize::MAX);
+    out.clear();
+    let plausible = data.len().saturating_mul(PLAUSIBLE_RATIO).saturating_add(1 << 20);
+    out.reserve(size.min(plausible));
+    let limit = (size as u64).saturating_add(1);
+    match header.compression.as_str() {
+        "zstd" if size <= plausible => {
+            if zstd.is_none() {
+                *zstd = Some(zstd::bulk::Decompressor::new().map_err(|e| bad(format!("zstd decoder: {e}")))?);
+            }
+            let dec = zstd.as_mut().expect("set above");
+            dec.decompress_to_buffer(data, out).map_err(|e| bad(format!("decompressing: {e}")))?;
+        }
+        "zstd" => {
+            let decoder = zstd::stream::read::Decoder::new(data).map_err(|e| bad(format!("zstd decoder: {e}")))?;
+            decoder.take(limit).read_to_end(out).map_err(|e| bad(format!("decompressing: {e}")))?;
+        }
+        "lz4" => {
+            let decoder = lz4::Decoder::new(data).map_err(|e| bad(format!("lz4 decoder: {e}")))?;
+            decoder.take(limit).read_to_end(out).map_err(|e| bad(format!("decompressing: {e}")))?;
+        }
+        other => return Err(bad(format!("unsupported compression {other:?} (MCAP defines zstd and lz4)"))),
     }
-    let bad = |detail: String| {
-        file.malformed(chunk_offset, format!("chunk with compression {:?}: {detail}", header.compression))
-    };
-    let produced = match header.compression.as_str() {
-        "zstd" => zstd::stream::read::Decoder::new(data)
-            .and_then(|d| std::io::copy(&mut d.take(claim.saturating_add(1)), &mut std::io::sink())),
-        "lz4" => lz4::Decoder::new(data)
-            .and_then(|d| std::io::copy(&mut d.take(claim.saturating_add(1)), &mut std::io::sink())),
-        _ => return Ok(()), // The reader refuses compressions it does not know.
+    if out.len() != size {
+        return Err(bad(format!("decompressed to {} bytes, header says uncompressed_size {size}", out.len())));
     }
-    .map_err(|e| bad(format!("decompressing: {e}")))?;
-    if produced != claim {
-        return Err(bad(format!("decompresses to {produced} bytes, header says uncompressed_size {claim}")));
+    if header.uncompressed_crc != 0 {
+        let crc = crc32(out);
+        if crc != header.uncompressed_crc {
+            return Err(file.malformed(
+                at,
+                format!("chunk CRC mismatch: stored {:08x}, computed {crc:08x}", header.uncompressed_crc),
+            ));
+        }
     }
     Ok(())
 }
