@@ -1778,6 +1778,35 @@ mod tests {
     }
 
     #[test]
+    fn a_record_inside_a_chunk_claiming_exabytes_is_an_error_not_an_allocation() {
+        // The crash the mcap_file fuzz target found: inside a sound zstd chunk, a Message
+        // record whose length field says 0x6e692f736563616f bytes.
+        let mut inner = vec![op::MESSAGE];
+        inner.extend_from_slice(&0x6e69_2f73_6563_616fu64.to_le_bytes());
+        inner.extend_from_slice(&[7u8; 16]);
+        let compressed = zstd::bulk::compress(&inner, 3).unwrap();
+        let string = |s: &str| [&(s.len() as u32).to_le_bytes()[..], s.as_bytes()].concat();
+        let record = |opcode: u8, body: &[u8]| [&[opcode][..], &(body.len() as u64).to_le_bytes(), body].concat();
+        let header = [string("ros2"), string("test")].concat();
+        let chunk = [
+            &0u64.to_le_bytes()[..],
+            &0u64.to_le_bytes(),
+            &(inner.len() as u64).to_le_bytes(),
+            &0u32.to_le_bytes(),
+            &string("zstd"),
+            &(compressed.len() as u64).to_le_bytes(),
+            &compressed,
+        ]
+        .concat();
+        let bytes = [&MAGIC[..], &record(op::HEADER, &header), &record(op::CHUNK, &chunk)].concat();
+        let recording = tempfile::NamedTempFile::new().unwrap();
+        std::fs::write(recording.path(), &bytes).unwrap();
+        let file = McapFile::open(recording.path()).unwrap();
+        let failed = file.records().find_map(Result::err).expect("the records view reports the record");
+        assert!(failed.to_string().contains("in chunk at byte"), "{failed}");
+    }
+
+    #[test]
     fn filter_ranges() {
         let f = MessageFilter::all().time_range(Some(10), Some(20));
         assert!(f.time_ok(10) && f.time_ok(19) && !f.time_ok(20) && !f.time_ok(9));
