@@ -166,14 +166,14 @@ fn campaign(format: &str, subjects: Vec<Subject>) {
     let count = setting("SCIZOR_CORRUPT_N", 50);
     let seed = setting("SCIZOR_CORRUPT_SEED", 20261223);
     let cases: Vec<(u64, u64)> = (0..count).map(|index| (seed, index)).collect();
-    run_cases(format, &subjects, &cases, &seed.to_string());
+    let limit = Duration::from_secs(setting("SCIZOR_CORRUPT_TIMEOUT_S", 120));
+    run_cases(format, &subjects, &cases, &seed.to_string(), limit);
 }
 
 /// Runs mutant `index` of `seed` for each of `cases` (mutant i damages subject i mod len) and
 /// asserts no failure.
-fn run_cases(format: &str, subjects: &[Subject], cases: &[(u64, u64)], seeds: &str) {
+fn run_cases(format: &str, subjects: &[Subject], cases: &[(u64, u64)], seeds: &str, limit: Duration) {
     let count = cases.len() as u64;
-    let limit = Duration::from_secs(setting("SCIZOR_CORRUPT_TIMEOUT_S", 120));
     let work = tempfile::tempdir().unwrap();
     let sidecars: Vec<PathBuf> = subjects
         .iter()
@@ -199,6 +199,12 @@ fn run_cases(format: &str, subjects: &[Subject], cases: &[(u64, u64)], seeds: &s
         copy_tree(&subject.path, &input);
         let mutation = mutate(&input, &mut rng);
         *kinds.entry(mutation.kind).or_default() += 1;
+        // SCIZOR_CORRUPT_KEEP=DIR keeps a copy of every mutant, to look at one by hand.
+        if let Some(keep) = std::env::var_os("SCIZOR_CORRUPT_KEEP") {
+            let kept = PathBuf::from(keep).join(format!("{format}-{seed}-{index}"));
+            std::fs::create_dir_all(&kept).unwrap();
+            copy_tree(&input, &kept.join(input.file_name().unwrap()));
+        }
         let before = tree_digest(&input);
         let out_dir = case.join("out");
         std::fs::create_dir(&out_dir).unwrap();
@@ -405,13 +411,17 @@ fn damaged_mcap_recordings_never_crash() {
 }
 
 /// Mutants (seed, number) that once failed, each a regression test of its fix: robomimic
-/// copies whose libhdf5 errors named only the output (seeds 7 and 1), MCAP errors that named
+/// copies whose libhdf5 errors named only the output (seeds 7 and 1), a robomimic datatype
+/// whose damaged size made a prune read 4.7 GB for over a minute (seed 2, mutant 256; the bound
+/// here is 30 s, which each of these takes a second or two to meet), MCAP errors that named
 /// neither the recording (a truncated summary, seed 20261223) nor the input (a channel left
 /// without its schema, seed 1).
 #[test]
 fn mutants_that_once_failed_stay_fixed() {
-    let robomimic = [(7, 13), (7, 16), (7, 17), (7, 19), (7, 26), (7, 44), (1, 58), (1, 78), (1, 152), (1, 255)];
-    run_cases("robomimic", &robomimic_subjects(), &robomimic, "regressions");
+    let robomimic =
+        [(7, 13), (7, 16), (7, 17), (7, 19), (7, 26), (7, 44), (1, 58), (1, 78), (1, 152), (1, 255), (2, 256)];
+    let limit = Duration::from_secs(30);
+    run_cases("robomimic", &robomimic_subjects(), &robomimic, "regressions", limit);
     let (_mapping, mcap) = mcap_subjects();
-    run_cases("mcap", &mcap, &[(20261223, 3), (20261223, 9), (1, 189)], "regressions");
+    run_cases("mcap", &mcap, &[(20261223, 3), (20261223, 9), (1, 189)], "regressions", limit);
 }

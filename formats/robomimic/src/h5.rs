@@ -191,6 +191,28 @@ pub(crate) struct RowSlice {
 /// The chunk's first dimension is clamped to the new length when the segment is shorter
 /// than one chunk, because HDF5 refuses a chunk larger than a fixed-size dataset; that is
 /// the only property that can differ from the source.
+/// What gzip can expand stored bytes to at most (deflate's limit is about 1032:1), with room.
+const MAX_EXPANSION: u64 = 1100;
+
+/// A dataset's shape is the file's claim: before it sizes a buffer, the bytes it claims are
+/// checked against the bytes the file stores for it, which no filter expands more than deflate
+/// can. A flipped bit in a dataspace message once made a five-row copy read 4.7 GB for 73 s
+/// (the corruption campaign, robomimic mutant 256 of seed 2).
+pub(crate) fn check_plausible_size(ds: &Dataset) -> RawResult<()> {
+    let element = ds.dtype().map_err(|e| RawError(format!("reading the datatype: {e}")))?.size() as u64;
+    let claimed = ds.shape().iter().try_fold(element, |acc, &d| acc.checked_mul(d as u64));
+    let stored = ds.storage_size();
+    let room = stored.saturating_mul(MAX_EXPANSION).saturating_add(16 << 20);
+    match claimed {
+        Some(bytes) if bytes <= room => Ok(()),
+        _ => Err(RawError(format!(
+            "its shape {:?} claims {} bytes, but the file stores {stored} bytes for it (a damaged dataset header?)",
+            ds.shape(),
+            claimed.map_or("more than 2^64".to_string(), |b| b.to_string())
+        ))),
+    }
+}
+
 pub(crate) fn create_row_slice(
     src: &Dataset,
     dst_parent: &Location,
@@ -198,6 +220,7 @@ pub(crate) fn create_row_slice(
     start: usize,
     end: usize,
 ) -> RawResult<RowSlice> {
+    check_plausible_size(src)?;
     let cname = cstring(name)?;
     let rows = end - start;
     let what = format!("create {name}");
@@ -441,6 +464,7 @@ pub fn neutral_dtype(ds: &Dataset) -> Option<scizor_episode::DType> {
 /// in robomimic is one demo's column.
 pub fn read_numeric(ds: &Dataset) -> RawResult<(scizor_episode::DType, Vec<u8>)> {
     use scizor_episode::DType;
+    check_plausible_size(ds)?;
     let dtype = neutral_dtype(ds).ok_or_else(|| RawError("not a numeric dataset".into()))?;
     let fail = |e: hdf5::Error| RawError(format!("reading values: {e}"));
     macro_rules! read_as {
