@@ -195,7 +195,11 @@ fn run_cases(format: &str, subjects: &[Subject], cases: &[(u64, u64)], seeds: &s
         let mut rng = Rng::new(seed ^ (index.wrapping_mul(0x2545_F491_4F6C_DD1D)) ^ format.len() as u64);
         let case = work.path().join(format!("case-{index}"));
         std::fs::create_dir(&case).unwrap();
-        let input = case.join(subject.path.file_name().unwrap());
+        // Under its own parent's name: an RLDS version folder must sit in a folder named as
+        // the dataset, or validate reports only that.
+        let parent = subject.path.parent().and_then(|p| p.file_name()).unwrap_or_default();
+        let input = case.join(parent).join(subject.path.file_name().unwrap());
+        std::fs::create_dir_all(input.parent().unwrap()).unwrap();
         copy_tree(&subject.path, &input);
         let mutation = mutate(&input, &mut rng);
         *kinds.entry(mutation.kind).or_default() += 1;

@@ -419,6 +419,9 @@ impl McapFile {
     }
 
     fn parse<'a>(&self, opcode: u8, body: &'a [u8], offset: u64) -> Result<Record<'a>, McapError> {
+        if opcode == op::ATTACHMENT && !attachment_fits(body) {
+            return Err(self.malformed(offset, "Attachment record too short for its name, media type and data".into()));
+        }
         mcap::parse_record(opcode, body).map_err(|source| McapError::Record {
             path: self.path.clone(),
             offset,
@@ -1593,6 +1596,19 @@ fn decompress_chunk(
     Ok(())
 }
 
+/// Whether an Attachment record's body holds its header, data length and CRC: log_time (8),
+/// create_time (8), name and media_type (each a u32 length and bytes), data_len (8), then the
+/// data and a CRC (4). The mcap crate (0.26) slices the body before it checks this, and panics
+/// on a body too short (found by the `mcap_file` fuzz target).
+fn attachment_fits(body: &[u8]) -> bool {
+    let string_end = |at: usize| -> Option<usize> {
+        let len = body.get(at..at.checked_add(4)?)?;
+        at.checked_add(4)?.checked_add(u32::from_le_bytes(len.try_into().ok()?) as usize)
+    };
+    let header_end = string_end(16).and_then(string_end).and_then(|at| at.checked_add(8));
+    header_end.is_some_and(|end| end.saturating_add(4) <= body.len())
+}
+
 /// Frames and parses the record at `*pos` of a chunk's bytes (as [`ChunkRecords`] does) and
 /// advances `*pos`. `base`: the file offset of `bytes`, `None` for decompressed bytes (whose
 /// records are reported at the chunk's offset).
@@ -1804,6 +1820,24 @@ mod tests {
         let file = McapFile::open(recording.path()).unwrap();
         let failed = file.records().find_map(Result::err).expect("the records view reports the record");
         assert!(failed.to_string().contains("in chunk at byte"), "{failed}");
+    }
+
+    #[test]
+    fn an_attachment_too_short_for_its_header_is_an_error_not_a_panic() {
+        // Found by the mcap_file fuzz target: the mcap crate slices body[header..len - 4]
+        // before checking that the body is that long.
+        let string = |s: &str| [&(s.len() as u32).to_le_bytes()[..], s.as_bytes()].concat();
+        let body =
+            [&[0u8; 16][..], &string("a.bin"), &string("application/octet-stream"), &0u64.to_le_bytes()].concat();
+        assert!(!attachment_fits(&body), "no room for the CRC");
+        assert!(attachment_fits(&[&body[..], &[0u8; 4]].concat()));
+        assert!(!attachment_fits(&body[..20]));
+        let record = [&[op::ATTACHMENT][..], &(body.len() as u64).to_le_bytes(), &body].concat();
+        let recording = tempfile::NamedTempFile::new().unwrap();
+        std::fs::write(recording.path(), [&MAGIC[..], &record].concat()).unwrap();
+        let file = McapFile::open(recording.path()).unwrap();
+        let failed = file.records().find_map(Result::err).expect("the records view reports the attachment");
+        assert!(failed.to_string().contains("Attachment record too short"), "{failed}");
     }
 
     #[test]
