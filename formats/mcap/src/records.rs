@@ -813,15 +813,7 @@ impl<'a> ChunkRecords<'a> {
                     ),
                 ));
             }
-            if header.uncompressed_crc != 0 {
-                let crc = crc32(data);
-                if crc != header.uncompressed_crc {
-                    return Err(file.malformed(
-                        chunk_offset,
-                        format!("chunk CRC mismatch: stored {:08x}, computed {crc:08x}", header.uncompressed_crc),
-                    ));
-                }
-            }
+            check_chunk_crc(file, chunk_offset, &header, data)?;
             Ok(ChunkRecords::Plain { file, chunk_offset, base: file.offset_of(data), buf: data, pos: 0 })
         } else {
             let mut buf = Vec::new();
@@ -1584,8 +1576,13 @@ fn decompress_chunk(
     if out.len() != size {
         return Err(bad(format!("decompressed to {} bytes, header says uncompressed_size {size}", out.len())));
     }
+    check_chunk_crc(file, at, header, out)
+}
+
+/// A chunk's records against its header's CRC (0: none stored).
+fn check_chunk_crc(file: &McapFile, at: u64, header: &ChunkHeader, records: &[u8]) -> Result<(), McapError> {
     if header.uncompressed_crc != 0 {
-        let crc = crc32(out);
+        let crc = crc32(records);
         if crc != header.uncompressed_crc {
             return Err(file.malformed(
                 at,
