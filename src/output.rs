@@ -89,6 +89,14 @@ fn remove_stale_temps(dir: &Path, name: &str) {
     }
 }
 
+/// The target a temporary output stands for, the inverse of the naming in `prepare`: `DIR/.NAME.scizor-tmp-PID` is `DIR/NAME`.
+pub(crate) fn target_of(temp: &Path) -> PathBuf {
+    let name = temp.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = name.strip_prefix('.').unwrap_or(&name);
+    let name = name.split(TEMP_MARKER).next().unwrap_or(name);
+    temp.with_file_name(name)
+}
+
 /// An output being written under a temporary name; removed on drop unless committed.
 #[derive(Debug)]
 pub struct PendingOutput {

@@ -169,19 +169,11 @@ fn supervise() -> std::io::Result<ExitCode> {
     Ok(ExitCode::FAILURE)
 }
 
-/// The target a temporary output stands for: `DIR/.NAME.scizor-tmp-PID` is `DIR/NAME`.
-fn target_of(temp: &Path) -> PathBuf {
-    let name = temp.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let name = name.strip_prefix('.').unwrap_or(&name);
-    let name = name.split(crate::output::TEMP_MARKER).next().unwrap_or(name);
-    temp.with_file_name(name)
-}
-
 /// Why writing `temp` failed, when the cause is outside the input: the disk holding it is full,
 /// or a file in it reached the file size limit (`ulimit -f`). libhdf5 crashes on some failed
 /// writes instead of returning the error, so the parent finds the cause itself.
 fn write_failure(temp: &Path, signal: i32) -> Option<String> {
-    let target = target_of(temp);
+    let target = crate::output::target_of(temp);
     let folder = temp.parent()?;
     let mut limit = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
     // SAFETY: getrlimit writes the limit into the struct it is given.
