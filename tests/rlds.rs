@@ -529,11 +529,16 @@ fn validate_lists_a_wrong_num_bytes_and_a_folder_octo_would_not_find() {
     let mut info: Value = serde_json::from_slice(&std::fs::read(&info_path).unwrap()).unwrap();
     info["splits"][0]["numBytes"] = json!("12345");
     std::fs::write(&info_path, serde_json::to_vec(&info).unwrap()).unwrap();
-    let run = cli(&["validate", s(&copy), "--json"]);
+    // Both are warnings: TFDS reads the dataset, so only --strict fails on them.
+    assert_eq!(cli(&["validate", s(&copy)]).status, 0);
+    let run = cli(&["validate", s(&copy), "--json", "--strict"]);
     assert_eq!(run.status, 1, "{}", run.stdout);
     let report = run.json();
+    assert_eq!((report["errors"].as_u64(), report["warnings"].as_u64()), (Some(0), Some(2)));
+    let codes: Vec<&str> = report["findings"].as_array().unwrap().iter().map(|v| v["code"].as_str().unwrap()).collect();
+    assert_eq!(codes, ["RL003", "RL013"]);
     let messages: Vec<&str> =
-        report["violations"].as_array().unwrap().iter().map(|v| v["message"].as_str().unwrap()).collect();
+        report["findings"].as_array().unwrap().iter().map(|v| v["message"].as_str().unwrap()).collect();
     assert_eq!(messages.len(), 2, "{messages:?}");
     assert!(
         messages.iter().any(|m| m.contains("dataset_info.json says 12345 bytes, the records hold 1075366")),

@@ -63,7 +63,11 @@ fn inconsistent_lengths_name_the_dataset() {
     assert_eq!(validate.status, 1);
     let report = validate.json();
     assert_eq!(report["valid"], false);
-    assert!(report["violations"].as_array().unwrap().iter().any(|v| v["key"] == "actions" && v["episode"] == "demo_5"));
+    assert!(report["findings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|v| v["key"] == "actions" && v["episode"] == "demo_5" && v["code"] == "RM004"));
 }
 
 #[test]

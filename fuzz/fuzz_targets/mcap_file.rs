@@ -1,4 +1,4 @@
-//! MCAP records, summary, index and message views over any bytes (McapFile maps a file, so
+//! MCAP records, summary, index and message views, and validate's checks, over any bytes (McapFile maps a file, so
 //! each input is written to one in memory-backed /dev/shm where there is one).
 #![no_main]
 use libfuzzer_sys::fuzz_target;
@@ -22,6 +22,7 @@ fuzz_target!(|data: &[u8]| {
                 break;
             }
         }
+        let _ = file.verify_message_indexes();
         let mut cursor = file.message_cursor(&MessageFilter::all());
         for _ in 0..10_000 {
             match cursor.next() {
@@ -30,4 +31,6 @@ fuzz_target!(|data: &[u8]| {
             }
         }
     }
+    // The doctor reads every part of the file again, with its own checks.
+    let _ = scizor_mcap::validate::validate(std::path::Path::new(&path));
 });

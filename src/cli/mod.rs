@@ -50,7 +50,7 @@ struct Cli {
 enum Command {
     /// Show episodes, steps, features, fps and sizes of a dataset
     Info(info::Args),
-    /// Check a dataset against its format's invariants
+    /// Diagnose a dataset: every problem with a code, its place and a hint; --fix repairs a copy
     Validate(validate::Args),
     /// Convert a dataset (losslessly when the format stays the same)
     Convert(convert::Args),

@@ -144,3 +144,70 @@ max_age_ms = 150
 "observation/pressure" = { topic = "/fluid_pressure", field = "fluid_pressure" }
 "observation/illuminance" = { topic = "/illuminance", field = "illuminance" }
 "#;
+
+/// What `validate --json ARGS` found: its exit status and report.
+pub struct Diagnosis {
+    pub status: i32,
+    pub report: serde_json::Value,
+}
+
+impl Diagnosis {
+    /// The codes of every finding, in report order.
+    pub fn codes(&self) -> Vec<String> {
+        codes_of(&self.report["findings"])
+    }
+
+    pub fn findings(&self) -> Vec<serde_json::Value> {
+        self.report["findings"].as_array().cloned().unwrap_or_default()
+    }
+
+    /// The first finding with `code`; panics naming what was found instead.
+    pub fn finding(&self, code: &str) -> serde_json::Value {
+        self.findings()
+            .into_iter()
+            .find(|f| f["code"] == code)
+            .unwrap_or_else(|| panic!("no {code} among {:#?}", self.findings()))
+    }
+
+    pub fn has(&self, code: &str) -> bool {
+        self.codes().iter().any(|c| c == code)
+    }
+}
+
+/// The codes of a JSON list of findings or repairs (such as `report["fixed"]["repairs"]`).
+pub fn codes_of(list: &serde_json::Value) -> Vec<String> {
+    let items = list.as_array().unwrap_or_else(|| panic!("not a list: {list}"));
+    items.iter().map(|item| item["code"].as_str().unwrap_or_default().to_string()).collect()
+}
+
+/// `scizor-convert validate PATH --json` plus `extra`.
+pub fn diagnose(path: &Path, extra: &[&str]) -> Diagnosis {
+    let mut args = vec!["validate", s(path), "--json"];
+    args.extend_from_slice(extra);
+    let run = cli(&args);
+    Diagnosis { status: run.status, report: run.json() }
+}
+
+/// Copies a file or folder (fixtures are read-only) into `to`, every copy writable.
+pub fn copy_writable(from: &Path, to: &Path) {
+    if from.is_dir() {
+        std::fs::create_dir_all(to).unwrap();
+        for entry in std::fs::read_dir(from).unwrap().flatten() {
+            copy_writable(&entry.path(), &to.join(entry.file_name()));
+        }
+    } else {
+        std::fs::copy(from, to).unwrap();
+        let mut permissions = std::fs::metadata(to).unwrap().permissions();
+        #[allow(clippy::permissions_set_readonly_false)] // a scratch copy the test owns and mutates
+        permissions.set_readonly(false);
+        std::fs::set_permissions(to, permissions).unwrap();
+    }
+}
+
+/// Every file under a path (a file: itself) with its bytes, to prove an input unchanged.
+pub fn contents(path: &Path) -> Vec<(String, Vec<u8>)> {
+    if path.is_file() {
+        return vec![(String::new(), std::fs::read(path).unwrap())];
+    }
+    files_under(path).into_iter().map(|(p, relative)| (relative, std::fs::read(p).unwrap())).collect()
+}

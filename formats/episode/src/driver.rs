@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use crate::dtype::DType;
 use crate::episode::{AttrValue, Episode};
 use crate::error::DriverError;
+use crate::finding::{Check, Finding, FixReport};
 use crate::scores::EpisodeScores;
 use crate::segment::Segment;
 
@@ -285,26 +286,6 @@ pub trait Sink {
     fn finish(self: Box<Self>) -> Result<SinkReport, DriverError>;
 }
 
-/// One broken invariant found by `validate`.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
-pub struct Violation {
-    pub episode: Option<String>,
-    pub key: Option<String>,
-    pub message: String,
-}
-
-impl std::fmt::Display for Violation {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        if let Some(ep) = &self.episode {
-            write!(f, "episode {ep}: ")?;
-        }
-        if let Some(key) = &self.key {
-            write!(f, "key {key}: ")?;
-        }
-        f.write_str(&self.message)
-    }
-}
-
 /// A format: everything the CLI needs to read, write and check it.
 pub trait Driver: Sync {
     /// The name users type after `--from` / `--to`.
@@ -319,8 +300,19 @@ pub trait Driver: Sync {
     /// Creates an output at `path` (a temporary name chosen by the caller, renamed on
     /// success) shaped after `source`.
     fn create(&self, path: &Path, source: &dyn Source, options: &SinkOptions) -> Result<Box<dyn Sink>, DriverError>;
-    /// Checks the format's invariants; an empty list means valid.
-    fn validate(&self, path: &Path) -> Result<Vec<Violation>, DriverError>;
+    /// Checks the format's invariants and what its loaders rely on beyond them; an empty
+    /// list means healthy. An `Err` is for what stops the check itself (an unreadable
+    /// path); anything wrong inside the dataset is a finding.
+    fn validate(&self, path: &Path) -> Result<Vec<Finding>, DriverError>;
+    /// Every kind of finding `validate` can report (docs/validate.md lists them).
+    fn checks(&self) -> &'static [Check];
+    /// Writes to `output` (a temporary name chosen by the caller, renamed on success) a copy
+    /// of `path` with the fixable findings repaired: only what can be recomputed from the
+    /// data without loss (statistics, totals, indexes). Formats without such repairs say so.
+    fn fix(&self, path: &Path, output: &Path) -> Result<FixReport, DriverError> {
+        let _ = output;
+        Err(DriverError::new(path, format!("validate --fix: the {} format has no automatic repairs", self.name())))
+    }
     /// Whether the format stores `SinkOptions::language_instruction` (a `--language` given for
     /// a format without a place for it is a usage error, not silently dropped).
     fn writes_language(&self) -> bool {

@@ -10,6 +10,7 @@ pub mod driver;
 pub mod dtype;
 pub mod episode;
 pub mod error;
+pub mod finding;
 pub mod normalize;
 pub mod npy;
 pub mod scores;
@@ -19,10 +20,11 @@ pub mod write_plan;
 pub use column::{Column, NumericColumn};
 pub use driver::{
     ActionConvention, ActionInfo, DatasetInfo, Driver, EpisodeEntry, FeatureInfo, FeatureKind, FeatureRoles,
-    FormatOptions, OpenOptions, Probe, Sink, SinkOptions, SinkReport, SkippedEpisode, Source, TopicInfo, Violation,
+    FormatOptions, OpenOptions, Probe, Sink, SinkOptions, SinkReport, SkippedEpisode, Source, TopicInfo,
 };
 pub use dtype::DType;
 pub use episode::{AttrValue, Episode, Provenance};
 pub use error::{DriverError, Location};
+pub use finding::{Check, Finding, FixReport, Severity};
 pub use scores::{ChunkSimilarity, EpisodeScores};
 pub use segment::{FrameRole, Segment};

@@ -12,7 +12,8 @@ mod validate;
 
 use std::path::Path;
 
-use scizor_episode::{Driver, DriverError, OpenOptions, Probe, Sink, SinkOptions, Source, Violation};
+use scizor_episode::{Check, Finding, FixReport};
+use scizor_episode::{Driver, DriverError, OpenOptions, Probe, Sink, SinkOptions, Source};
 
 pub use meta::{Info, Version};
 pub use options::LeRobotWriteOptions;
@@ -55,7 +56,16 @@ impl Driver for LeRobotDriver {
         true
     }
 
-    fn validate(&self, path: &Path) -> Result<Vec<Violation>, DriverError> {
+    fn validate(&self, path: &Path) -> Result<Vec<Finding>, DriverError> {
         validate::validate(path)
+    }
+
+    fn checks(&self) -> &'static [Check] {
+        validate::CHECKS
+    }
+
+    /// Rewrites info.json's totals and stats.json's numeric entries from the data.
+    fn fix(&self, path: &Path, output: &Path) -> Result<FixReport, DriverError> {
+        validate::fix(path, output)
     }
 }

@@ -48,6 +48,7 @@
 use std::ops::{Add, Div, Mul, Sub};
 
 use rayon::prelude::*;
+use scizor_episode::{DType, NumericColumn};
 use serde_json::{Map, Number, Value};
 
 const QUANTILE_LEVELS: [f64; 5] = [0.01, 0.10, 0.50, 0.90, 0.99];
@@ -731,6 +732,27 @@ fn count_of(value: &Value) -> Result<u64, String> {
             .or_else(|| n.as_f64().filter(|x| x.fract() == 0.0 && (0.0..1.8e19).contains(x)).map(|x| x as u64))
             .ok_or_else(bad),
         _ => Err(bad()),
+    }
+}
+
+/// Stats of a numeric column as lerobot computes them: float32 columns are reduced in
+/// float32 (its files show the rounding of that), others in f64.
+pub(crate) fn column_stats(c: &NumericColumn) -> FeatureStats {
+    let shape = lerobot_shape(&c.step_shape);
+    if c.dtype == DType::F32 {
+        let values: Vec<f32> = c.data.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
+        numeric_stats_f32(&values, &shape)
+    } else {
+        numeric_stats(&c.to_f64(), &shape)
+    }
+}
+
+/// A LeRobot shape: a per-step scalar is `[1]`.
+pub(crate) fn lerobot_shape(shape: &[usize]) -> Vec<usize> {
+    if shape.is_empty() {
+        vec![1]
+    } else {
+        shape.to_vec()
     }
 }
 

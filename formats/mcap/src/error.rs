@@ -24,6 +24,9 @@ pub enum McapError {
     /// A structurally invalid record (bad opcode, nested chunk, size or CRC mismatch, ...).
     #[error("{}: byte {offset}: {detail}", path.display())]
     Malformed { path: PathBuf, offset: u64, detail: String },
+    /// A chunk's records do not have the CRC its header stores.
+    #[error("{}: byte {offset}: chunk CRC mismatch: stored {stored:08x}, computed {computed:08x}", path.display())]
+    ChunkCrc { path: PathBuf, offset: u64, stored: u32, computed: u32 },
     /// The `mcap` crate failed to parse or decompress a record.
     #[error("{}: byte {offset}: {what}: {source}", path.display())]
     Record {
@@ -98,6 +101,7 @@ impl McapError {
             McapError::BadMagic { offset, .. }
             | McapError::Truncated { offset, .. }
             | McapError::Malformed { offset, .. }
+            | McapError::ChunkCrc { offset, .. }
             | McapError::Record { offset, .. }
             | McapError::UnknownChannel { offset, .. } => Some(*offset),
             _ => None,
@@ -112,6 +116,7 @@ impl McapError {
             | McapError::BadMagic { path, .. }
             | McapError::Truncated { path, .. }
             | McapError::Malformed { path, .. }
+            | McapError::ChunkCrc { path, .. }
             | McapError::Record { path, .. }
             | McapError::UnknownChannel { path, .. }
             | McapError::UnknownSchema { path, .. } => Some(path),

@@ -16,13 +16,14 @@ pub mod options;
 pub mod records;
 pub mod rewrite;
 pub mod ros2msg;
+pub mod validate;
 
 use std::any::Any;
 use std::path::{Path, PathBuf};
 
 use scizor_episode::{
     ActionConvention, ActionInfo, DatasetInfo, Driver, DriverError, Episode, EpisodeEntry, EpisodeScores, FeatureKind,
-    FeatureRoles, OpenOptions, Probe, Provenance, Segment, Sink, SinkOptions, SinkReport, Source, Violation,
+    FeatureRoles, OpenOptions, Probe, Provenance, Segment, Sink, SinkOptions, SinkReport, Source,
 };
 
 use episodes::MappedRecording;
@@ -30,6 +31,7 @@ pub use error::McapError;
 use mapping::Mapping;
 pub use options::{MappingFlags, McapOpenOptions};
 use records::{FileSummary, McapFile};
+use scizor_episode::{Check, Finding, FixReport};
 
 /// The MCAP magic at the start (and end) of every file.
 pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -338,26 +340,17 @@ impl Driver for McapDriver {
         true
     }
 
-    fn validate(&self, path: &Path) -> Result<Vec<Violation>, DriverError> {
-        let file = match McapFile::open(path) {
-            Ok(f) => f,
-            Err(e) => return Ok(vec![Violation { episode: None, key: None, message: e.to_string() }]),
-        };
-        let mut found = Vec::new();
-        for record in file.records() {
-            if let Err(e) = record {
-                found.push(Violation { episode: None, key: None, message: e.to_string() });
-                break;
-            }
-        }
-        if let Err(reason) = file.index_status() {
-            found.push(Violation {
-                episode: None,
-                key: Some("summary".into()),
-                message: format!("the summary section is not usable: {reason}"),
-            });
-        }
-        Ok(found)
+    fn validate(&self, path: &Path) -> Result<Vec<Finding>, DriverError> {
+        validate::validate(path)
+    }
+
+    fn checks(&self) -> &'static [Check] {
+        validate::CHECKS
+    }
+
+    /// Rebuilds the summary section, indexes and statistics from the records.
+    fn fix(&self, path: &Path, output: &Path) -> Result<FixReport, DriverError> {
+        validate::fix(path, output)
     }
 
     /// A ROS 2 export has no place for a dataset-wide instruction (its text columns become

@@ -65,9 +65,18 @@ pub struct Rewriter {
 impl Rewriter {
     /// Starts `target` with the first recording's profile, library, chunking and compression.
     pub fn create(summary: &FileSummary, target: &Path) -> Result<Self, McapError> {
+        Self::create_chunked(summary, target, summary.chunks.count > 0)
+    }
+
+    /// [`Rewriter::create`], but chunked even when the source is not, so that every message
+    /// is covered by a chunk index (`validate --fix` of a recording without a usable summary).
+    pub fn create_indexed(summary: &FileSummary, target: &Path) -> Result<Self, McapError> {
+        Self::create_chunked(summary, target, true)
+    }
+
+    fn create_chunked(summary: &FileSummary, target: &Path, chunked: bool) -> Result<Self, McapError> {
         let shown = target.display().to_string();
         let file = File::create(target).map_err(|e| McapError::WriteIo { path: shown.clone(), source: e })?;
-        let chunked = summary.chunks.count > 0;
         let options = WriteOptions::new()
             .profile(summary.profile.clone())
             .library(summary.library.clone())
@@ -117,6 +126,22 @@ impl Rewriter {
         summary: &FileSummary,
         keep: &dyn Fn(&MessageView) -> bool,
     ) -> Result<(), McapError> {
+        self.add_from(source, summary, source.messages(&MessageFilter::all()), keep)
+    }
+
+    /// [`Rewriter::add`] of what a linear scan finds, trusting nothing of the summary
+    /// section (`summary` should be [`McapFile::linear_summary_of_records`]): `validate --fix`.
+    pub fn add_linear(&mut self, source: &McapFile, summary: &FileSummary) -> Result<(), McapError> {
+        self.add_from(source, summary, source.messages_linear(&MessageFilter::all()), &|_| true)
+    }
+
+    fn add_from<'a>(
+        &mut self,
+        source: &'a McapFile,
+        summary: &FileSummary,
+        messages: impl Iterator<Item = Result<MessageView<'a>, McapError>>,
+        keep: &dyn Fn(&MessageView) -> bool,
+    ) -> Result<(), McapError> {
         let mut schema_ids: HashMap<u16, u16> = HashMap::from([(0, 0)]);
         for schema in summary.schemas.iter().filter(|s| s.id != 0) {
             let record = (schema.name.clone(), schema.encoding.clone(), schema.data.to_vec());
@@ -160,7 +185,7 @@ impl Rewriter {
             }
             channel_ids.insert(c.id, id);
         }
-        for message in source.messages(&MessageFilter::all()) {
+        for message in messages {
             let message = message?;
             self.report.messages_in += 1;
             if !keep(&message) {

@@ -17,7 +17,8 @@ mod validate;
 
 use std::path::Path;
 
-use scizor_episode::{Driver, DriverError, OpenOptions, Probe, Sink, SinkOptions, Source, Violation};
+use scizor_episode::{Check, Finding, FixReport};
+use scizor_episode::{Driver, DriverError, OpenOptions, Probe, Sink, SinkOptions, Source};
 
 pub use error::RldsError;
 pub use options::RldsWriteOptions;
@@ -68,7 +69,16 @@ impl Driver for RldsDriver {
         true
     }
 
-    fn validate(&self, path: &Path) -> Result<Vec<Violation>, DriverError> {
+    fn validate(&self, path: &Path) -> Result<Vec<Finding>, DriverError> {
         validate::validate(path)
+    }
+
+    fn checks(&self) -> &'static [Check] {
+        validate::CHECKS
+    }
+
+    /// Rewrites dataset_info.json's shard lengths and byte counts from the records.
+    fn fix(&self, path: &Path, output: &Path) -> Result<FixReport, DriverError> {
+        validate::fix(path, output)
     }
 }

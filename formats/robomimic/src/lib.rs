@@ -16,7 +16,8 @@ mod validate;
 use std::io::Read;
 use std::path::Path;
 
-use scizor_episode::{Driver, DriverError, Probe, Sink, SinkOptions, Source, Violation};
+use scizor_episode::{Check, Finding, FixReport};
+use scizor_episode::{Driver, DriverError, Probe, Sink, SinkOptions, Source};
 
 pub use layout::{
     control_frequency, demo_number, must_be_per_step, PER_CHUNK_NAMES, PER_EPISODE_NAMES, REMOVAL_REASON, SAMPLE_MASK,
@@ -63,8 +64,17 @@ impl Driver for RobomimicDriver {
         }
     }
 
-    fn validate(&self, path: &Path) -> Result<Vec<Violation>, DriverError> {
+    fn validate(&self, path: &Path) -> Result<Vec<Finding>, DriverError> {
         validate::validate(path)
+    }
+
+    fn checks(&self) -> &'static [Check] {
+        validate::CHECKS
+    }
+
+    /// Rewrites num_samples and total from the data.
+    fn fix(&self, path: &Path, output: &Path) -> Result<FixReport, DriverError> {
+        validate::fix(path, output)
     }
 }
 

@@ -4,15 +4,6 @@
 
 use super::*;
 
-/// A LeRobot shape: a per-step scalar is `[1]`.
-pub(super) fn lerobot_shape(shape: &[usize]) -> Vec<usize> {
-    if shape.is_empty() {
-        vec![1]
-    } else {
-        shape.to_vec()
-    }
-}
-
 /// How LeRobot names a planned feature of another format's episode (roles from the shared
 /// write plan): observations become `observation.<x>` (cameras `observation.images.<x>`), the
 /// action `action`, the reward and terminal flag lerobot's `next.reward` / `next.done`, other
@@ -92,7 +83,7 @@ pub(super) fn foreign_features(
                 })?;
                 (
                     Storage::Numeric(dtype, f.step_shape.clone()),
-                    json!({"dtype": dtype.numpy_name(), "shape": lerobot_shape(&f.step_shape), "names": null}),
+                    json!({"dtype": dtype.numpy_name(), "shape": crate::stats::lerobot_shape(&f.step_shape), "names": null}),
                 )
             }
             FeatureKind::RawImage | FeatureKind::EncodedImage | FeatureKind::Video => {

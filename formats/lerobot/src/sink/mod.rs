@@ -14,7 +14,7 @@ mod rows;
 mod video;
 
 pub use features::lerobot_name;
-use features::{foreign_features, hf_metadata, lerobot_shape, native_features};
+use features::{foreign_features, hf_metadata, native_features};
 use video::{run_video_plan, segment_visual_stats};
 
 use std::collections::BTreeMap;

@@ -107,7 +107,7 @@ impl LeRobotSink {
                             }
                         }
                         if let Ok(Column::Numeric(c)) = column_from_arrow(col.as_ref()) {
-                            stats_map.insert(feature.name.clone(), column_stats(&c));
+                            stats_map.insert(feature.name.clone(), stats::column_stats(&c));
                         } else if matches!(feature.storage, Storage::Image) {
                             if let Some(s) = src_meta.stats.get(&feature.name) {
                                 stats_map.insert(feature.name.clone(), s.clone());
@@ -155,7 +155,7 @@ impl LeRobotSink {
                                 shape
                             )));
                         }
-                        stats_map.insert(feature.name.clone(), column_stats(&part));
+                        stats_map.insert(feature.name.clone(), stats::column_stats(&part));
                         // LeRobot's shape [1] is a scalar column (HF `Value`), not a list of one.
                         if part.step_shape == [1] {
                             part.step_shape.clear();
@@ -360,18 +360,6 @@ impl LeRobotSink {
             d.writer.close().map_err(|e| io_error(&d.path, "cannot finish the Parquet file", e))?;
         }
         Ok(())
-    }
-}
-
-/// Stats of a numeric column as lerobot computes them: float32 columns are reduced in
-/// float32 (its files show the rounding of that), others in f64.
-pub(super) fn column_stats(c: &NumericColumn) -> FeatureStats {
-    let shape = lerobot_shape(&c.step_shape);
-    if c.dtype == DType::F32 {
-        let values: Vec<f32> = c.data.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
-        stats::numeric_stats_f32(&values, &shape)
-    } else {
-        stats::numeric_stats(&c.to_f64(), &shape)
     }
 }
 
