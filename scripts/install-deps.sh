@@ -5,8 +5,9 @@
 # tensorflow-cpu and tensorflow-datasets (the RLDS checks), mcap and mcap-ros2-support (the MCAP
 # checks), av (PyAV, its wheel bundling FFmpeg with libdav1d and libsvtav1: the LeRobot video checks
 # of tests/interop/check_lerobot.py), ray (the sharded runs on a local Ray cluster, tests/cluster.rs);
-# and Debian's chromium, the headless
-# browser the `report` tests load the HTML report in.
+# Debian's chromium, the headless
+# browser the `report` tests load the HTML report in; and Mesa's EGL, with which mujoco renders the
+# policy benchmark's camera on the CPU (bench/policy/).
 # Safe to run again: it installs only what is absent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -15,7 +16,8 @@ cd "$(dirname "$0")/.."
 # does, libdav1d decodes it) and libclang (ffmpeg-sys-next generates its bindings with bindgen).
 APT_PACKAGES=(libhdf5-dev pkg-config gcc g++ make python3 python3-venv chromium
     libavcodec-dev libavformat-dev libavutil-dev libswscale-dev libswresample-dev libavfilter-dev libavdevice-dev
-    clang libclang-dev)
+    clang libclang-dev
+    libegl1 libegl-mesa0 libgl1-mesa-dri)
 PY_PACKAGES=(numpy==2.4.6 pyarrow==26.0.1 tensorflow-cpu==2.21.0 tensorflow-datasets==4.9.10 mcap==1.3.0 mcap-ros2-support==0.5.7 av==18.1.1
     ray==2.60.0)
 # tensorflow-cpu 2.21.0 declares h5py<3.15 (for Keras model files, which nothing here uses), but the
