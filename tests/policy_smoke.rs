@@ -71,8 +71,7 @@ fn policy_benchmark_runs_and_its_arms_keep_what_they_should() {
     for arm in ["all", "prune", "random", "oracle", "no_discount"] {
         let path = out.join(format!("Lift/arms/{arm}.hdf5"));
         let info = common::cli(&["info", s(&path), "--json"]).ok().json();
-        let counted: u64 = info["episodes"].as_array().unwrap().iter().map(|e| e["length"].as_u64().unwrap()).sum();
-        assert_eq!(counted as usize, samples(arm), "{arm}: {info}");
+        assert_eq!(info["steps"].as_u64(), Some(samples(arm) as u64), "{arm}: {info}");
         let result = read_json(&out.join(format!("Lift/results/{arm}_seed0.json")));
         assert_eq!(result["samples"].as_u64(), Some(samples(arm) as u64), "{arm}");
         assert_eq!(result["trainer"], "numpy");

@@ -66,13 +66,19 @@ def keep_sidecar(path: str, keep: dict) -> None:
                              "keep": pa.array(np.concatenate(flags), pa.bool_())}), path)
 
 
-def removal_quality(kept: dict, defect: dict) -> dict:
+def removal_quality(kept: dict, labels: dict) -> dict:
+    """What a removal hit: recall and precision against the defect labels, and per label the
+    share of its frames removed (`none`: steady frames removed, the cost)."""
     removed = np.concatenate([~kept[ep] for ep in kept])
-    bad = np.concatenate([defect[ep] for ep in kept])
+    label = np.concatenate([np.asarray(labels[ep]) for ep in kept])
+    bad = label != "none"
     n_removed = int(removed.sum())
     hits = int((removed & bad).sum())
+    by_label = {kind: round(float(removed[label == kind].mean()), 4)
+                for kind in sorted(set(label.tolist())) if (label == kind).any()}
     return {"removed": n_removed, "removed_defects": hits,
-            "recall": hits / max(int(bad.sum()), 1), "precision": hits / max(n_removed, 1)}
+            "recall": hits / max(int(bad.sum()), 1), "precision": hits / max(n_removed, 1),
+            "removed_share_by_label": by_label}
 
 
 def main(argv=None):
@@ -84,12 +90,25 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--arms", default=",".join(ARMS))
     ap.add_argument("--prune-args", default="", help="extra options for the arm that trains the model (tests: --train-steps 50)")
+    ap.add_argument("--quality-only", action="store_true",
+                    help="recompute the removal figures of arms.json from the plans already in --out")
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
     with open(args.labels) as f:
         labels = json.load(f)["demos"]
-    defect = {ep: np.array([lab != "none" for lab in d["labels"]]) for ep, d in labels.items()}
+    per_frame = {ep: d["labels"] for ep, d in labels.items()}
+    defect = {ep: np.array([lab != "none" for lab in d]) for ep, d in per_frame.items()}
     lengths = {ep: len(m) for ep, m in defect.items()}
+    if args.quality_only:
+        with open(os.path.join(args.out, "arms.json")) as f:
+            report = json.load(f)
+        for arm in report:
+            kept = (kept_samples(os.path.join(args.out, f"{arm}_plan.json"), lengths) if arm != "all"
+                    else {ep: np.ones(n, dtype=bool) for ep, n in lengths.items()})
+            report[arm].update(removal_quality(kept, per_frame))
+        with open(os.path.join(args.out, "arms.json"), "w") as f:
+            json.dump(report, f, indent=1)
+        return
     extra = args.prune_args.split()
     wanted = args.arms.split(",")
     report = {}
@@ -98,13 +117,13 @@ def main(argv=None):
 
     shutil.copyfile(args.data, path("all"))
     everything = {ep: np.ones(n, dtype=bool) for ep, n in lengths.items()}
-    report["all"] = {"samples": sum(lengths.values()), "episodes": len(lengths), **removal_quality(everything, defect)}
+    report["all"] = {"samples": sum(lengths.values()), "episodes": len(lengths), **removal_quality(everything, per_frame)}
 
     model = os.path.join(args.out, "model")
     summary = prune(args.bin, args.data, path("prune"), plan("prune"), "--save-model", model, *extra)
     kept = kept_samples(plan("prune"), lengths)
     report["prune"] = {"samples": summary["transitions_kept"], "episodes": summary["episodes_out"],
-                       "scores": summary["scores"], "seconds": summary["wall_s"], **removal_quality(kept, defect)}
+                       "scores": summary["scores"], "seconds": summary["wall_s"], **removal_quality(kept, per_frame)}
     n_removed = summary["transitions_in"] - summary["transitions_kept"]
 
     if "random" in wanted:
@@ -120,20 +139,20 @@ def main(argv=None):
         keep_sidecar(sidecar, keep)
         s = prune(args.bin, args.data, path("random"), plan("random"), "--scores", sidecar)
         report["random"] = {"samples": s["transitions_kept"], "episodes": s["episodes_out"],
-                            **removal_quality(kept_samples(plan("random"), lengths), defect)}
+                            **removal_quality(kept_samples(plan("random"), lengths), per_frame)}
 
     if "oracle" in wanted:
         sidecar = os.path.join(args.out, "oracle_keep.parquet")
         keep_sidecar(sidecar, {ep: ~m for ep, m in defect.items()})
         s = prune(args.bin, args.data, path("oracle"), plan("oracle"), "--scores", sidecar)
         report["oracle"] = {"samples": s["transitions_kept"], "episodes": s["episodes_out"],
-                            **removal_quality(kept_samples(plan("oracle"), lengths), defect)}
+                            **removal_quality(kept_samples(plan("oracle"), lengths), per_frame)}
 
     if "no_discount" in wanted:
         s = prune(args.bin, args.data, path("no_discount"), plan("no_discount"), "--model", model, "--no-discount")
         report["no_discount"] = {"samples": s["transitions_kept"], "episodes": s["episodes_out"],
                                  "scores": s["scores"], "seconds": s["wall_s"],
-                                 **removal_quality(kept_samples(plan("no_discount"), lengths), defect)}
+                                 **removal_quality(kept_samples(plan("no_discount"), lengths), per_frame)}
     with open(os.path.join(args.out, "arms.json"), "w") as f:
         json.dump(report, f, indent=1)
     json.dump(report, sys.stdout)

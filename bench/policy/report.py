@@ -59,6 +59,21 @@ def table(data: dict) -> list[str]:
     return lines
 
 
+def removal_table(data: dict) -> list[str]:
+    """Share of each label's frames that each arm removed: which defects survive curation."""
+    kinds = ["pause", "back_and_forth", "retry", "slow", "none"]
+    lines = ["| task | arm | " + " | ".join(f"{k} removed" if k != "none" else "steady frames removed" for k in kinds) + " |",
+             "|---|---|" + "---|" * len(kinds)]
+    for task, d in data.items():
+        for arm in LABELS:
+            shares = d["arms"].get(arm, {}).get("removed_share_by_label")
+            if arm == "all" or not shares:
+                continue
+            lines.append(f"| {task} | {LABELS[arm]} | " + " | ".join(
+                f"{shares[k]:.2f}" if k in shares else "-" for k in kinds) + " |")
+    return lines
+
+
 def targets(data: dict) -> list[str]:
     lines = []
     for task, d in data.items():
@@ -120,7 +135,7 @@ def main(argv=None):
     with open(os.path.join(args.root, "success.svg"), "w") as f:
         f.write(svg(data))
     body = [args.header, ""] if args.header else []
-    body += table(data) + [""] + targets(data)
+    body += table(data) + [""] + removal_table(data) + [""] + targets(data)
     with open(os.path.join(args.root, "results.md"), "w") as f:
         f.write("\n".join(body) + "\n")
     print("\n".join(body))

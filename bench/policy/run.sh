@@ -5,8 +5,9 @@
 # BC steps), JOBS (parallel runs; the machine's cores), TRAINER (auto: torch, else numpy),
 # POLICY_OUT (bench/out/policy), DOC (docs/benchmarks.md; "none" leaves the doc alone),
 # PRUNE_ARGS (extra options for the arm that trains the progress model).
-# Demos are generated once per task and kept (delete POLICY_OUT to regenerate); arms and runs are
-# redone every time. Writes POLICY_OUT/results.md, success.svg and the section in the doc.
+# Demos and arms are made once per task and kept (delete POLICY_OUT to regenerate them, or set
+# REBUILD_ARMS=1 to prune again, say with a new build); training and rollouts are redone
+# every time. Writes POLICY_OUT/results.md, success.svg and the section in the doc.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 TASKS=${TASKS:-"Lift Stack"}
@@ -14,7 +15,8 @@ DEMOS=${DEMOS:-100}
 SEEDS=${SEEDS:-3}
 ROLLOUTS=${ROLLOUTS:-50}
 STEPS=${STEPS:-20000}
-JOBS=${JOBS:-$(nproc)}
+CORES=$(nproc)  # before OMP_NUM_THREADS is set below: nproc honours it
+JOBS=${JOBS:-$CORES}
 TRAINER=${TRAINER:-auto}
 ROOT=${POLICY_OUT:-bench/out/policy}
 DOC=${DOC:-docs/benchmarks.md}
@@ -36,9 +38,11 @@ for task in $TASKS; do
         "$PY" bench/policy/demos.py --task "$task" --demos "$DEMOS" --workers "$JOBS" \
             --out "$dir/demos.hdf5" --labels "$dir/labels.json" 2> "$dir/demos.log" > "$dir/demos.json"
     fi
-    phase "$task: building the arms"
-    "$PY" bench/policy/arms.py --data "$dir/demos.hdf5" --labels "$dir/labels.json" --bin "$BIN" \
-        --out "$dir/arms" --prune-args "$PRUNE_ARGS" > /dev/null
+    if [ ! -f "$dir/arms/arms.json" ] || [ -n "${REBUILD_ARMS:-}" ]; then
+        phase "$task: building the arms"
+        "$PY" bench/policy/arms.py --data "$dir/demos.hdf5" --labels "$dir/labels.json" --bin "$BIN" \
+            --out "$dir/arms" --prune-args "$PRUNE_ARGS" > /dev/null
+    fi
     cp "$dir/arms/arms.json" "$dir/arms.json"
     rm -f "$dir"/results/*.json
 done
@@ -59,7 +63,7 @@ done | xargs -P "$JOBS" -L 1 bash -c '
 
 elapsed=$(( $(date +%s) - started ))
 header="Command: \`bench/policy/run.sh\` (TASKS=\"$TASKS\" DEMOS=$DEMOS SEEDS=$SEEDS ROLLOUTS=$ROLLOUTS STEPS=$STEPS); \
-machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); $(date -u +%F); \
+machine: $CORES cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); $(date -u +%F); \
 total $((elapsed / 60)) min $((elapsed % 60)) s."
 if [ "$DOC" = none ]; then
     "$PY" bench/policy/report.py --root "$ROOT" --header "$header"

@@ -20,7 +20,7 @@ import numpy as np  # noqa: E402
 CONTROL_FREQ = 20
 CAMERA = "agentview"
 IMAGE_SIZE = 84
-HORIZON = {"Lift": 150, "Stack": 300}
+HORIZON = {"Lift": 150, "Stack": 250}
 # The low-dim observations a policy sees, as robomimic's low-dim configs list them.
 OBS_KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object"]
 DEFECTS = ("pause", "back_and_forth", "retry", "slow")
