@@ -35,6 +35,26 @@ const SEEK_AHEAD_S: f64 = 2.0;
 /// A query whose nearest frame is `tolerance_s` or more away is an error naming file and
 /// timestamp (lerobot's `FrameTimestampError`; lerobot's default tolerance is `1e-4`).
 pub fn decode_at(path: &Path, timestamps: &[f64], tolerance_s: f64) -> Result<Vec<RgbFrame>, VideoError> {
+    let mut found: Vec<Option<RgbFrame>> = vec![None; timestamps.len()];
+    decode_each(path, timestamps, tolerance_s, |i, f| {
+        found[i] = Some(f.clone());
+        Ok(())
+    })?;
+    found
+        .into_iter()
+        .map(|f| f.ok_or_else(|| VideoError::invalid(path, "internal error: query left unanswered")))
+        .collect()
+}
+
+/// [`decode_at`] as a stream: `each(i, frame)` is called once for every query `i` (in the file's
+/// order, not the queries'), with the frame borrowed, so a caller that shrinks or encodes frames
+/// holds one decoded frame at a time instead of a whole episode at full size.
+pub fn decode_each(
+    path: &Path,
+    timestamps: &[f64],
+    tolerance_s: f64,
+    mut each: impl FnMut(usize, &RgbFrame) -> Result<(), VideoError>,
+) -> Result<(), VideoError> {
     crate::init();
     if let Some(t) = timestamps.iter().find(|t| !t.is_finite()) {
         return Err(VideoError::invalid(path, format!("timestamp {t} is not finite")));
@@ -43,27 +63,21 @@ pub fn decode_at(path: &Path, timestamps: &[f64], tolerance_s: f64) -> Result<Ve
         return Err(VideoError::invalid(path, format!("tolerance {tolerance_s} s must be positive")));
     }
     if timestamps.is_empty() {
-        return Ok(Vec::new());
+        return Ok(());
     }
     let mut order: Vec<usize> = (0..timestamps.len()).collect();
     order.sort_by(|&a, &b| timestamps[a].total_cmp(&timestamps[b]));
-    // Distinct sorted queries, and for each original query the slot of its answer.
+    // Distinct sorted queries, and for each the original queries it answers.
     let mut unique: Vec<f64> = Vec::new();
-    let mut slot = vec![0usize; timestamps.len()];
+    let mut owners: Vec<Vec<usize>> = Vec::new();
     for &i in &order {
         if unique.last() != Some(&timestamps[i]) {
             unique.push(timestamps[i]);
+            owners.push(Vec::new());
         }
-        slot[i] = unique.len() - 1;
+        owners.last_mut().expect("pushed above").push(i);
     }
-    let mut found: Vec<Option<RgbFrame>> = vec![None; unique.len()];
-    decode_sorted(path, &unique, tolerance_s, |i, f| {
-        found[i] = Some(f.clone());
-        Ok(())
-    })?;
-    slot.iter()
-        .map(|&s| found[s].clone().ok_or_else(|| VideoError::invalid(path, "internal error: query left unanswered")))
-        .collect()
+    decode_sorted(path, &unique, tolerance_s, |u, f| owners[u].iter().try_for_each(|&i| each(i, f)))
 }
 
 /// The engine behind [`decode_at`] and `trim_reencode`: `queries` must be sorted, distinct and

@@ -21,7 +21,7 @@ mod encode;
 mod error;
 mod probe;
 
-pub use decode::{decode_at, RgbFrame};
+pub use decode::{decode_at, decode_each, RgbFrame};
 pub use edit::{concat_copy, trim_reencode};
 pub use encode::{Encoder, EncoderSettings};
 pub use error::VideoError;
@@ -100,12 +100,23 @@ unsafe impl Send for Scaler {}
 /// sinks whose format stores pixels (robomimic, RLDS): lerobot's timestamp rule with its
 /// default tolerance of 1e-4 s.
 pub fn decode_rgb(path: &Path, timestamps: &[f64]) -> Result<(Vec<usize>, Vec<u8>), VideoError> {
-    let frames = decode_at(path, timestamps, DEFAULT_TOLERANCE_S)?;
-    let (h, w) = frames.first().map(|f| (f.height as usize, f.width as usize)).unwrap_or((0, 0));
-    let mut data = Vec::with_capacity(frames.len() * h * w * 3);
-    for f in &frames {
-        data.extend_from_slice(&f.data);
-    }
+    // Each frame is written straight into its slot: one full-size copy of the episode, not two.
+    let (mut h, mut w, mut data) = (0usize, 0usize, Vec::new());
+    decode_each(path, timestamps, DEFAULT_TOLERANCE_S, |i, f| {
+        let (fh, fw) = (f.height as usize, f.width as usize);
+        if data.is_empty() {
+            (h, w) = (fh, fw);
+            data = vec![0u8; timestamps.len() * h * w * 3];
+        }
+        if (fh, fw) != (h, w) || f.data.len() != h * w * 3 {
+            return Err(VideoError::invalid(
+                path,
+                format!("frame at {} s is {fw}x{fh}, the first was {w}x{h}", f.pts_s),
+            ));
+        }
+        data[i * h * w * 3..(i + 1) * h * w * 3].copy_from_slice(&f.data);
+        Ok(())
+    })?;
     Ok((vec![h, w, 3], data))
 }
 

@@ -2,7 +2,10 @@
 
 use std::path::{Path, PathBuf};
 
-use scizor_video::{concat_copy, decode_at, probe, trim_reencode, Encoder, EncoderSettings, RgbFrame, VideoError};
+use scizor_video::{
+    concat_copy, decode_at, decode_each, decode_rgb, probe, trim_reencode, Encoder, EncoderSettings, RgbFrame,
+    VideoError,
+};
 
 const W: u32 = 64;
 const H: u32 = 48;
@@ -93,6 +96,44 @@ fn decode_fixture_at_frame_times() {
         let alone = decode_at(&f, &[i as f64 / 30.0], 1e-4).unwrap();
         assert_eq!(alone[0].data, frames[k].data, "frame {i} differs between single and batch decode");
     }
+}
+
+/// The streaming form answers every query, duplicates included, with the frames `decode_at`
+/// returns, and `decode_rgb` (built on it) lays them out in query order.
+#[test]
+fn decode_each_streams_the_frames_decode_at_returns() {
+    let f = fixture();
+    let idx = [5u64, 0, 5, 200, 392, 3];
+    let ts: Vec<f64> = idx.iter().map(|&i| i as f64 / 30.0).collect();
+    let batch = decode_at(&f, &ts, 1e-4).unwrap();
+    let mut seen: Vec<Option<Vec<u8>>> = vec![None; ts.len()];
+    let mut order = Vec::new();
+    decode_each(&f, &ts, 1e-4, |i, frame| {
+        assert!(seen[i].is_none(), "query {i} answered twice");
+        seen[i] = Some(frame.data.clone());
+        order.push(i);
+        Ok(())
+    })
+    .unwrap();
+    for (i, frame) in seen.iter().enumerate() {
+        assert_eq!(frame.as_deref(), Some(&batch[i].data[..]), "query {i} (frame {})", idx[i]);
+    }
+    // Answered in the file's order: by timestamp, ties in query order.
+    assert_eq!(order, vec![1, 5, 0, 2, 3, 4]);
+    let (shape, pixels) = decode_rgb(&f, &ts).unwrap();
+    assert_eq!(shape, vec![480, 640, 3]);
+    for (i, frame) in batch.iter().enumerate() {
+        assert_eq!(&pixels[i * 640 * 480 * 3..(i + 1) * 640 * 480 * 3], &frame.data[..], "query {i}");
+    }
+    // An error from the consumer stops the stream and is returned as it is.
+    let mut calls = 0;
+    let err = decode_each(&f, &ts, 1e-4, |_, _| {
+        calls += 1;
+        Err(VideoError::Invalid { path: f.clone(), message: "stop here".into() })
+    })
+    .unwrap_err();
+    assert!(err.to_string().contains("stop here"), "{err}");
+    assert_eq!(calls, 1);
 }
 
 #[test]

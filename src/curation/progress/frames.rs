@@ -69,7 +69,8 @@ pub fn read_episode_frames_sized(
 
 /// Decodes frames of one camera of one episode, whatever the column holds (raw uint8 H x W x C
 /// tensors, encoded JPEG / PNG, frames of a video file), and hands each to `each` as pixels
-/// with its `[height, width, channels]`, in parallel. `frames` picks steps (all when None); only
+/// with its `[height, width, channels]`: in parallel, or for a video in decoding order as each
+/// frame is decoded. `frames` picks steps (all when None); only
 /// those are decoded. The one place that knows how a camera column becomes pixels: the
 /// progress model's inputs and the report's thumbnails both read through it.
 pub fn map_camera_frames<T: Send>(
@@ -106,19 +107,27 @@ pub fn map_camera_frames<T: Send>(
             .collect::<Result<Vec<_>, String>>()
             .map_err(fail),
         Column::VideoFrames { file, timestamps } => {
+            // Decoded as a stream, each frame handed to `each` as soon as it is decoded: memory
+            // holds one full-size frame, not the episode's (a 1,000-frame 720p episode is 2.8 GB).
             let wanted: Vec<f64> = picked.iter().map(|&f| timestamps[f]).collect();
-            let (shape, pixels) = scizor_video::decode_rgb(file, &wanted)
-                .map_err(|e| DriverError::new(file, e.to_string()).episode(key.clone()).key(camera))?;
-            let step = shape.iter().product::<usize>();
-            if step == 0 || pixels.len() != step * wanted.len() {
-                return Err(fail(format!(
-                    "{} gave {} bytes of {shape:?} frames for {} timestamps",
-                    file.display(),
-                    pixels.len(),
-                    wanted.len()
-                )));
+            let mut out: Vec<Option<T>> = std::iter::repeat_with(|| None).take(wanted.len()).collect();
+            let mut failed = None;
+            scizor_video::decode_each(file, &wanted, scizor_video::DEFAULT_TOLERANCE_S, |i, frame| {
+                match each(&frame.data, [frame.height as usize, frame.width as usize, 3]) {
+                    Ok(value) => out[i] = Some(value),
+                    Err(message) if failed.is_none() => failed = Some(message),
+                    Err(_) => {}
+                }
+                Ok(())
+            })
+            .map_err(|e| DriverError::new(file, e.to_string()).episode(key.clone()).key(camera))?;
+            if let Some(message) = failed {
+                return Err(fail(message));
             }
-            pixels.par_chunks(step).map(|p| each(p, [shape[0], shape[1], 3])).collect::<Result<_, _>>().map_err(fail)
+            out.into_iter()
+                .enumerate()
+                .map(|(i, v)| v.ok_or_else(|| fail(format!("{} gave no frame for {} s", file.display(), wanted[i]))))
+                .collect()
         }
         Column::Numeric(col) => {
             let [h, w, c] = col.step_shape[..] else {
