@@ -73,6 +73,20 @@ def toward(eef: np.ndarray, target: np.ndarray, gain: float = 12.0) -> np.ndarra
     return np.clip(gain * (target - eef), -1.0, 1.0)
 
 
+def yaw_of(quat_xyzw: np.ndarray) -> float:
+    """Heading of a body's x axis in the table plane."""
+    x, y, z, w = quat_xyzw
+    return float(np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z)))
+
+
+def align_action(o: dict, key: str) -> float:
+    """OSC rotation about the base z axis (in units of its 0.5 rad a step) that turns the gripper
+    to the object's yaw, modulo the cube's 90 degree symmetry."""
+    error = yaw_of(o[key]) - yaw_of(o["robot0_eef_quat"])
+    error = (error + np.pi / 4) % (np.pi / 2) - np.pi / 4
+    return float(np.clip(4.0 * error, -1.0, 1.0))
+
+
 @dataclass
 class Waypoint:
     """Go to `target` (a callable of the observation) with the gripper at `grip`; done within `tol`,
@@ -83,6 +97,7 @@ class Waypoint:
     grip: float
     tol: float = 0.01
     hold: int = 0
+    align: str | None = None  # an object's quaternion key: turn the gripper to its yaw (mod 90 deg)
 
 
 def lift_plan() -> list[Waypoint]:
@@ -95,9 +110,11 @@ def lift_plan() -> list[Waypoint]:
 
 
 def stack_plan() -> list[Waypoint]:
+    # The gripper turns to cube A's yaw on the way down: with the fingers across a corner they
+    # land on the cube's top in about one start state in eight and the grasp misses.
     return [
-        Waypoint("approach", lambda o: o["cubeA_pos"] + [0, 0, 0.08], -1.0, 0.012),
-        Waypoint("descend", lambda o: o["cubeA_pos"] + [0, 0, -0.005], -1.0, 0.006),
+        Waypoint("approach", lambda o: o["cubeA_pos"] + [0, 0, 0.08], -1.0, 0.012, align="cubeA_quat"),
+        Waypoint("descend", lambda o: o["cubeA_pos"] + [0, 0, -0.005], -1.0, 0.006, align="cubeA_quat"),
         Waypoint("grasp", None, 1.0, hold=8),
         Waypoint("lift", lambda o: o["cubeA_pos"] * [1, 1, 0] + [0, 0, 1.0], 1.0, 0.02),
         Waypoint("carry", lambda o: o["cubeB_pos"] + [0, 0, 0.12], 1.0, 0.01),
@@ -178,11 +195,14 @@ def run_expert(env, task: str, start: int, defects: list[Defect], rng: np.random
         if wp.target is not None:
             a[:3] = toward(o["robot0_eef_pos"], np.asarray(wp.target(o))) * scale
             a[:3] += rng.normal(0, OPERATOR_NOISE, 3) * scale
+            if wp.align:
+                a[5] = align_action(o, wp.align) * scale
         a[6] = wp.grip
         return a
 
     for wp in plan:
         held, k = 0, 0
+        phase_start = len(demo.actions)
         while len(demo.actions) < max_steps:
             defect = pending.get(wp.name)
             arrived = wp.target is not None and np.linalg.norm(np.asarray(wp.target(obs)) - obs["robot0_eef_pos"]) < wp.tol
@@ -198,6 +218,10 @@ def run_expert(env, task: str, start: int, defects: list[Defect], rng: np.random
             else:
                 if np.linalg.norm(np.asarray(wp.target(obs)) - obs["robot0_eef_pos"]) < wp.tol:
                     break
+                if stalled(demo, phase_start):
+                    # Blocked short of the target (a finger on the table or the cube): a
+                    # teleoperator moves on; creeping on would be an unlabelled pause.
+                    break
                 step(nominal(wp, obs), "none")
             k += 1
     # A few steady steps after the task is done, as a teleoperator would before stopping.
@@ -209,6 +233,18 @@ def run_expert(env, task: str, start: int, defects: list[Defect], rng: np.random
     demo.obs.append(obs_arrays(obs))  # the state after the last action, for the final success check
     demo.success = bool(env._check_success())
     return demo
+
+
+STALL_STEPS = 4
+STALL_MM = 0.5
+
+
+def stalled(demo: Demo, phase_start: int) -> bool:
+    """The arm moved less than STALL_MM a step over the last STALL_STEPS steps of this phase."""
+    if len(demo.actions) - phase_start < STALL_STEPS + 1:
+        return False
+    recent = np.array([o["robot0_eef_pos"] for o in demo.obs[-STALL_STEPS - 1:]])
+    return bool(np.all(np.linalg.norm(np.diff(recent, axis=0), axis=1) < STALL_MM / 1000))
 
 
 def inject(defect, wp, env, task, current, step, nominal, rng, t0, max_steps):
