@@ -210,6 +210,7 @@ def run_expert(env, task: str, start: int, defects: list[Defect], rng: np.random
                 del pending[wp.name]
                 inject(defect, wp, env, task, lambda: obs, step, nominal, rng, len(demo.actions), max_steps)
                 defect.end = len(demo.actions)
+                phase_start = defect.end  # a pause is not the arm being blocked
             if wp.target is None:
                 if held >= wp.hold:
                     break
