@@ -115,15 +115,18 @@ def main(argv=None):
     path = lambda arm: os.path.join(args.out, f"{arm}.hdf5")  # noqa: E731
     plan = lambda arm: os.path.join(args.out, f"{arm}_plan.json")  # noqa: E731
 
+    def arm_report(arm: str, summary: dict, **extra) -> dict:
+        kept = kept_samples(plan(arm), lengths)
+        return {"samples": summary["transitions_kept"], "episodes": summary["episodes_out"], **extra,
+                **removal_quality(kept, per_frame)}
+
     shutil.copyfile(args.data, path("all"))
     everything = {ep: np.ones(n, dtype=bool) for ep, n in lengths.items()}
     report["all"] = {"samples": sum(lengths.values()), "episodes": len(lengths), **removal_quality(everything, per_frame)}
 
     model = os.path.join(args.out, "model")
     summary = prune(args.bin, args.data, path("prune"), plan("prune"), "--save-model", model, *extra)
-    kept = kept_samples(plan("prune"), lengths)
-    report["prune"] = {"samples": summary["transitions_kept"], "episodes": summary["episodes_out"],
-                       "scores": summary["scores"], "seconds": summary["wall_s"], **removal_quality(kept, per_frame)}
+    report["prune"] = arm_report("prune", summary, scores=summary["scores"], seconds=summary["wall_s"])
     n_removed = summary["transitions_in"] - summary["transitions_kept"]
 
     if "random" in wanted:
@@ -138,21 +141,17 @@ def main(argv=None):
         sidecar = os.path.join(args.out, "random_keep.parquet")
         keep_sidecar(sidecar, keep)
         s = prune(args.bin, args.data, path("random"), plan("random"), "--scores", sidecar)
-        report["random"] = {"samples": s["transitions_kept"], "episodes": s["episodes_out"],
-                            **removal_quality(kept_samples(plan("random"), lengths), per_frame)}
+        report["random"] = arm_report("random", s)
 
     if "oracle" in wanted:
         sidecar = os.path.join(args.out, "oracle_keep.parquet")
         keep_sidecar(sidecar, {ep: ~m for ep, m in defect.items()})
         s = prune(args.bin, args.data, path("oracle"), plan("oracle"), "--scores", sidecar)
-        report["oracle"] = {"samples": s["transitions_kept"], "episodes": s["episodes_out"],
-                            **removal_quality(kept_samples(plan("oracle"), lengths), per_frame)}
+        report["oracle"] = arm_report("oracle", s)
 
     if "no_discount" in wanted:
         s = prune(args.bin, args.data, path("no_discount"), plan("no_discount"), "--model", model, "--no-discount")
-        report["no_discount"] = {"samples": s["transitions_kept"], "episodes": s["episodes_out"],
-                                 "scores": s["scores"], "seconds": s["wall_s"],
-                                 **removal_quality(kept_samples(plan("no_discount"), lengths), per_frame)}
+        report["no_discount"] = arm_report("no_discount", s, scores=s["scores"], seconds=s["wall_s"])
     with open(os.path.join(args.out, "arms.json"), "w") as f:
         json.dump(report, f, indent=1)
     json.dump(report, sys.stdout)
