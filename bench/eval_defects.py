@@ -22,6 +22,13 @@ What is measured (on the frames of LABELS; a removed frame is one with keep == f
 which rule removed a frame, so these are the numbers of the whole curation.  For suboptimality
 alone use --threshold-sweep, which re-decides from subop_score.
 
+Ranking (with a subop_score column): the mixed score m below ranks every labelled frame, defect
+frames being the positives. average_precision is the mean, over the defect frames, of the
+precision of the ranking down to each; r_precision is the precision of the top R frames, R the
+number of defect frames. A perfect ranking has 1 for both and chance has the defect share, which
+`ranking` reports beside them. precision_ceiling is what any scorer can reach at the removed
+fraction, min(1, defect share / removed fraction), and precision_of_ceiling their ratio.
+
 --threshold-sweep: from subop_score, m = alpha * mean_episode(S) + (1 - alpha) * S (alpha 0.5, the
 mean over every scored frame of the episode, as `prune` mixes), and for each removal fraction F
 thr = np.percentile(all m, 100 * (1 - F)) (linear interpolation), remove m > thr: the
@@ -111,6 +118,28 @@ def near_defect(episode_codes: np.ndarray, frames: np.ndarray, defect: np.ndarra
     return near
 
 
+def mixed_score(s: np.ndarray, s_codes: np.ndarray, n_codes: int, alpha: float) -> np.ndarray:
+    """alpha * episode mean + (1 - alpha) * S, as prune mixes."""
+    sums = np.bincount(s_codes, weights=s, minlength=n_codes)
+    counts = np.bincount(s_codes, minlength=n_codes)
+    return alpha * (sums / np.maximum(counts, 1))[s_codes] + (1 - alpha) * s
+
+
+def ranking_quality(score: np.ndarray, positive: np.ndarray) -> dict:
+    """Average precision and R-precision of ranking by `score`, highest first (ties in the
+    order given), with what a perfect ranking (1) and chance (the positive share) give."""
+    n_pos = int(positive.sum())
+    if n_pos == 0 or len(score) == 0:
+        return {"average_precision": None, "r_precision": None, "perfect": 1.0, "chance": None}
+    order = np.argsort(-score, kind="stable")
+    hits = positive[order]
+    cum = np.cumsum(hits)
+    ranks = np.flatnonzero(hits) + 1
+    ap = float((cum[hits] / ranks).mean())
+    return {"average_precision": ap, "r_precision": float(cum[n_pos - 1] / n_pos), "perfect": 1.0,
+            "chance": n_pos / len(score)}
+
+
 def summarize(labels: np.ndarray, removed: np.ndarray, near: np.ndarray | None, tol: int) -> dict:
     present = [l for l in LABEL_ORDER if (labels == l).any()] + sorted(set(labels) - set(LABEL_ORDER))
     by_label = {}
@@ -130,6 +159,10 @@ def summarize(labels: np.ndarray, removed: np.ndarray, near: np.ndarray | None, 
     }
     if near is not None and tol > 0:
         out[f"precision_within_{tol}"] = float((removed & near).sum() / n_rem) if n_rem else None
+    share = float(defect.mean()) if len(labels) else None
+    ceiling = min(1.0, share / out["removed_fraction"]) if share is not None and n_rem else None
+    out["precision_ceiling"] = ceiling
+    out["precision_of_ceiling"] = out["precision"] / ceiling if ceiling else None
     return out
 
 
@@ -208,15 +241,24 @@ def main(argv=None) -> int:
         result["keep"] = summarize(labels, removed, near, args.tolerance)
         print_table(f"keep column {args.keep_column!r} (every removal reason)", result["keep"], args.tolerance)
 
+    if "subop_score" in sc:
+        s = np.asarray(sc["subop_score"].to_numpy(zero_copy_only=False), dtype=np.float64)
+        if not np.isfinite(s).all():
+            raise SystemExit(f"{args.scores}: non-finite subop_score values")
+        m = mixed_score(s, s_keys >> 32, len(codes), args.alpha)
+        have = idx >= 0
+        m_lab = np.full(len(labels), -np.inf)
+        m_lab[have] = m[idx[have]]
+        result["ranking"] = {"alpha": args.alpha, **ranking_quality(m_lab, defect)}
+        r = result["ranking"]
+        print(f"  ranking by the mixed score (alpha {args.alpha}): average precision {fmt(r['average_precision'])}, "
+              f"R-precision {fmt(r['r_precision'])} (perfect 1, chance {fmt(r['chance'])})", file=sys.stderr)
+
     if args.threshold_sweep:
         s = np.asarray(sc["subop_score"].to_numpy(zero_copy_only=False), dtype=np.float64)
         if not np.isfinite(s).all():
             raise SystemExit(f"{args.scores}: non-finite subop_score values")
-        s_codes = s_keys >> 32
-        sums = np.bincount(s_codes, weights=s, minlength=len(codes))
-        counts = np.bincount(s_codes, minlength=len(codes))
-        means = sums / np.maximum(counts, 1)
-        m = args.alpha * means[s_codes] + (1 - args.alpha) * s
+        m = mixed_score(s, s_keys >> 32, len(codes), args.alpha)
         have = idx >= 0
         m_lab = np.full(len(labels), -np.inf)
         m_lab[have] = m[idx[have]]
@@ -249,15 +291,16 @@ def main(argv=None) -> int:
         print("  AUROC vs none (mixed / unmixed): " + ", ".join(
             f"{k} {fmt(v['mixed'])}/{fmt(v['unmixed'])}" for k, v in auc.items()), file=sys.stderr)
     if args.markdown_row is not None:
-        print(markdown_row(args.markdown_row, labels, result["keep"], args.tolerance))
+        print(markdown_row(args.markdown_row, labels, result["keep"], args.tolerance, result.get("ranking")))
     else:
         print(json.dumps(result, indent=1))
     return 0
 
 
-def markdown_row(name: str, labels: np.ndarray, summary: dict, tol: int) -> str:
+def markdown_row(name: str, labels: np.ndarray, summary: dict, tol: int, ranking: dict | None = None) -> str:
     """The row bench/run_defect_bench.sh and run_defect_ceiling.sh tabulate; a label the data
-    lacks is "-"."""
+    lacks is "-". With `ranking`, four more cells: the precision ceiling, precision as a share
+    of it, average precision and R-precision."""
     def cell(v):
         return "-" if v is None else f"{v:.2f}"
 
@@ -267,6 +310,9 @@ def markdown_row(name: str, labels: np.ndarray, summary: dict, tol: int) -> str:
     if tol > 0:
         cells.append(cell(summary.get(f"precision_within_{tol}")))
     cells.append("-" if summary["removed_fraction"] is None else f"{summary['removed_fraction']:.3f}")
+    if ranking is not None:
+        cells += [cell(summary["precision_ceiling"]), cell(summary["precision_of_ceiling"]),
+                  cell(ranking["average_precision"]), cell(ranking["r_precision"])]
     return "| " + " | ".join(cells) + " |"
 
 

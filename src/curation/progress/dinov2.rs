@@ -12,8 +12,12 @@
 
 use std::path::{Path, PathBuf};
 
+use std::sync::Mutex;
+
 use candle_core::{DType, Device, Module, Tensor};
 use candle_nn::{conv2d, layer_norm, linear, Conv2d, Conv2dConfig, LayerNorm, Linear, VarBuilder};
+
+use super::dinov2_cpu::{self, BlockWeights, CpuBlock, Scratch};
 
 /// The fields of a Hugging Face `Dinov2Config` that shape the network.
 #[derive(Clone, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -106,6 +110,51 @@ impl Layer {
     }
 }
 
+fn vector(vb: &VarBuilder, shape: impl Into<candle_core::Shape>, name: &str) -> candle_core::Result<Vec<f32>> {
+    vb.get(shape, name)?.flatten_all()?.to_vec1::<f32>()
+}
+
+fn norm_weights(h: usize, vb: VarBuilder) -> candle_core::Result<(Vec<f32>, Vec<f32>)> {
+    Ok((vector(&vb, h, "weight")?, vector(&vb, h, "bias")?))
+}
+
+/// One block's weights as plain vectors, under the names transformers' `Dinov2Layer` saves.
+fn block_weights(cfg: &Dinov2Config, vb: VarBuilder) -> candle_core::Result<BlockWeights> {
+    let h = cfg.hidden_size;
+    let inner = (h as f64 * cfg.mlp_ratio) as usize;
+    let dense = |vb: VarBuilder, out: usize, input: usize, bias: bool| -> candle_core::Result<(Vec<f32>, Vec<f32>)> {
+        let b = if bias { vector(&vb, out, "bias")? } else { vec![0.0; out] };
+        Ok((vector(&vb, (out, input), "weight")?, b))
+    };
+    let attention = vb.pp("attention").pp("attention");
+    Ok(BlockWeights {
+        norm1: norm_weights(h, vb.pp("norm1"))?,
+        query: dense(attention.pp("query"), h, h, cfg.qkv_bias)?,
+        key: dense(attention.pp("key"), h, h, cfg.qkv_bias)?,
+        value: dense(attention.pp("value"), h, h, cfg.qkv_bias)?,
+        output: dense(vb.pp("attention").pp("output").pp("dense"), h, h, true)?,
+        scale1: vector(&vb.pp("layer_scale1"), h, "lambda1")?,
+        norm2: norm_weights(h, vb.pp("norm2"))?,
+        fc1: dense(vb.pp("mlp").pp("fc1"), inner, h, true)?,
+        fc2: dense(vb.pp("mlp").pp("fc2"), h, inner, true)?,
+        scale2: vector(&vb.pp("layer_scale2"), h, "lambda1")?,
+    })
+}
+
+/// Which implementation runs the transformer blocks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Blocks {
+    /// candle's ops: any device (CUDA included).
+    Candle,
+    /// `dinov2_cpu`: plain f32 buffers and strided products, the faster CPU path.
+    Cpu,
+}
+
+enum LoadedBlocks {
+    Candle { layers: Vec<Layer>, norm: LayerNorm },
+    Cpu { blocks: Vec<CpuBlock>, norm: (Vec<f32>, Vec<f32>), scratch: Mutex<Scratch> },
+}
+
 /// A loaded DINOv2 backbone; `forward` gives transformers' `last_hidden_state`.
 pub struct Dinov2 {
     pub config: Dinov2Config,
@@ -115,8 +164,7 @@ pub struct Dinov2 {
     cls_token: Tensor,
     /// [1 + grid * grid, hidden] as trained.
     positions: Vec<f32>,
-    layers: Vec<Layer>,
-    norm: LayerNorm,
+    blocks: LoadedBlocks,
     device: Device,
 }
 
@@ -172,8 +220,17 @@ pub fn locate(name: &str) -> Result<PathBuf, String> {
 
 impl Dinov2 {
     /// Loads `folder/config.json` and `folder/model.safetensors` (float32, float16 or bfloat16
-    /// weights, computed in float32).
+    /// weights, computed in float32), with the CPU path on the CPU and candle's elsewhere.
     pub fn load(folder: &Path, device: &Device) -> Result<Self, String> {
+        let blocks = if device.is_cpu() { Blocks::Cpu } else { Blocks::Candle };
+        Self::load_with(folder, device, blocks)
+    }
+
+    /// As `load`, with the block implementation chosen (the CPU path needs the CPU).
+    pub fn load_with(folder: &Path, device: &Device, blocks: Blocks) -> Result<Self, String> {
+        if blocks == Blocks::Cpu && !device.is_cpu() {
+            return Err("the CPU implementation of the DINOv2 blocks needs --device cpu".into());
+        }
         let config_path = folder.join("config.json");
         let text = std::fs::read_to_string(&config_path).map_err(|e| format!("{}: {e}", config_path.display()))?;
         let config: Dinov2Config =
@@ -213,18 +270,31 @@ impl Dinov2 {
             let positions =
                 embeddings.get((1, grid * grid + 1, h), "position_embeddings")?.flatten_all()?.to_vec1::<f32>()?;
             let encoder = vb.pp("encoder").pp("layer");
-            let layers = (0..config.num_hidden_layers)
-                .map(|i| Layer::new(&config, encoder.pp(i)))
-                .collect::<candle_core::Result<_>>()?;
-            let norm = layer_norm(h, config.layer_norm_eps, vb.pp("layernorm"))?;
+            let loaded = match blocks {
+                Blocks::Candle => LoadedBlocks::Candle {
+                    layers: (0..config.num_hidden_layers)
+                        .map(|i| Layer::new(&config, encoder.pp(i)))
+                        .collect::<candle_core::Result<_>>()?,
+                    norm: layer_norm(h, config.layer_norm_eps, vb.pp("layernorm"))?,
+                },
+                Blocks::Cpu => LoadedBlocks::Cpu {
+                    blocks: (0..config.num_hidden_layers)
+                        .map(|i| {
+                            let weights = block_weights(&config, encoder.pp(i))?;
+                            Ok(CpuBlock::new(weights, h, config.num_attention_heads, config.layer_norm_eps))
+                        })
+                        .collect::<candle_core::Result<_>>()?,
+                    norm: norm_weights(h, vb.pp("layernorm"))?,
+                    scratch: Mutex::new(Scratch::default()),
+                },
+            };
             Ok(Self {
                 config: config.clone(),
                 folder: folder.to_path_buf(),
                 patch,
                 cls_token,
                 positions,
-                layers,
-                norm,
+                blocks: loaded,
                 device: device.clone(),
             })
         };
@@ -255,12 +325,28 @@ impl Dinov2 {
         let cls = self.cls_token.broadcast_as((b, 1, self.config.hidden_size))?;
         let x =
             Tensor::cat(&[&cls, &patches], 1)?.broadcast_add(&self.position_embeddings(gh, gw, height == width)?)?;
-        let n = x.dim(1)?;
-        let mut x = x.reshape((b * n, self.config.hidden_size))?;
-        for layer in &self.layers {
-            x = layer.forward(&x, b, n)?;
+        let (n, h) = (x.dim(1)?, self.config.hidden_size);
+        match &self.blocks {
+            LoadedBlocks::Candle { layers, norm } => {
+                let mut x = x.reshape((b * n, h))?;
+                for layer in layers {
+                    x = layer.forward(&x, b, n)?;
+                }
+                norm.forward(&x)?.reshape((b, n, h))
+            }
+            LoadedBlocks::Cpu { blocks, norm, scratch } => {
+                let mut x = x.flatten_all()?.to_vec1::<f32>()?;
+                // A poisoned lock only means an earlier forward panicked; the buffers are
+                // overwritten before they are read, so they are still fine to use.
+                let mut scratch = scratch.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+                for block in blocks {
+                    block.forward(&mut x, b, n, &mut scratch);
+                }
+                let mut out = vec![0f32; x.len()];
+                dinov2_cpu::layer_norm(&x, &mut out, norm, h, self.config.layer_norm_eps as f32);
+                Tensor::from_vec(out, (b, n, h), &self.device)
+            }
         }
-        self.norm.forward(&x)?.reshape((b, n, self.config.hidden_size))
     }
 
     pub fn device(&self) -> &Device {
@@ -384,6 +470,27 @@ mod tests {
             checked += want.len();
         }
         assert_eq!(checked, (2 * 37 + 17 + 10) * 32);
+    }
+
+    /// The CPU path (folded scales, fused query/key/value, strided heads, polynomial erf)
+    /// against candle's ops on the same weights and a batch of several frames.
+    #[test]
+    fn cpu_blocks_match_candle_blocks() {
+        let cpu = Dinov2::load(&fixture(), &Device::Cpu).unwrap();
+        assert!(matches!(cpu.blocks, LoadedBlocks::Cpu { .. }));
+        let candle = Dinov2::load_with(&fixture(), &Device::Cpu, Blocks::Candle).unwrap();
+        let pixels = Tensor::randn(0f32, 1.0, (5, 3, 84, 84), &Device::Cpu).unwrap();
+        let a = cpu.forward(&pixels).unwrap();
+        let b = candle.forward(&pixels).unwrap();
+        assert_eq!(a.dims(), &[5, 37, 32]);
+        assert_eq!(a.dims(), b.dims());
+        let (a, b) =
+            (a.flatten_all().unwrap().to_vec1::<f32>().unwrap(), b.flatten_all().unwrap().to_vec1::<f32>().unwrap());
+        let worst = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+        assert!(worst < 1e-4, "largest difference {worst}");
+        // A second call reuses the scratch buffers and gives the same tokens.
+        let again = cpu.forward(&pixels).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        assert_eq!(again, a);
     }
 
     #[test]

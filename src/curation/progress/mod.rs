@@ -12,6 +12,7 @@
 //! pooled tokens.
 
 pub mod dinov2;
+mod dinov2_cpu;
 pub mod frames;
 pub mod model;
 pub mod state;
