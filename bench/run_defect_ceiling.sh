@@ -68,7 +68,7 @@ mv "$OUT/designs.txt.new" "$OUT/designs.txt"
     echo
     cat "$OUT/designs.txt"
     echo
-    echo "| design: scores | defect share | recall pause | recall back-and-forth | recall retry | recall slow | recall all defects | precision | precision within 20 frames | removed |"
-    echo "|---|---|---|---|---|---|---|---|---|---|"
+    echo "| design: scores | defect share | recall pause | recall back-and-forth | recall retry | recall slow | recall all defects | precision | precision within 20 frames | removed | precision ceiling | precision / ceiling | average precision | R-precision |"
+    echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     printf '%s\n' "${rows[@]}"
 } | tee "$OUT/results.md"

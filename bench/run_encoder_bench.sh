@@ -1,16 +1,25 @@
 #!/usr/bin/env bash
 # Scoring throughput per frame encoder, frames per second, beside transformers' DINOv2 in
 # PyTorch (the reference's encoder) on the same random-weight models and frame size, in one run.
-# Needs torch + transformers: the heavy venv of scripts/check-lerobot.sh with
-# `pip install transformers==4.57.3` (TORCH_PY overrides its path). Results:
-# bench/out/encoder_results.jsonl (copy them into docs/benchmarks.md).
+# The PyTorch side runs in its own venv, target/venv-encoder, made on first use from
+# bench/requirements-encoder.txt (torch and transformers from PyPI, about 5 GB; TORCH_PY
+# overrides it with a python that has both). Results: bench/out/encoder_results.jsonl (copy
+# them into docs/benchmarks.md).
 #
 #   bench/run_encoder_bench.sh                   # 64 frames at 224 px, small / base / large
 #   FRAMES=32 SIZE=84 VARIANTS=small bench/run_encoder_bench.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 FRAMES="${FRAMES:-64}" SIZE="${SIZE:-224}" VARIANTS="${VARIANTS:-small,base,large}"
-TORCH_PY="${TORCH_PY:-target/venv-lerobot/bin/python}"
+if [ -z "${TORCH_PY:-}" ]; then
+    TORCH_PY=target/venv-encoder/bin/python
+    stamp=target/venv-encoder/.scizor-requirements
+    if ! cmp -s bench/requirements-encoder.txt "$stamp"; then
+        python3 -m venv target/venv-encoder
+        target/venv-encoder/bin/pip install -q --disable-pip-version-check -r bench/requirements-encoder.txt
+        cp bench/requirements-encoder.txt "$stamp"
+    fi
+fi
 "$TORCH_PY" -c "import torch, transformers" || { echo "error: $TORCH_PY needs torch and transformers" >&2; exit 1; }
 cargo build --release --quiet --example encoder_throughput
 mkdir -p bench/out/encoders

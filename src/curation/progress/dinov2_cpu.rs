@@ -179,6 +179,12 @@ fn linear(x: &[f32], weight: &[f32], bias: &[f32], out: &mut [f32], in_dim: usiz
 /// A raw pointer that may cross to rayon's threads; each task writes a disjoint block.
 #[derive(Clone, Copy)]
 struct SharedOut(*mut f32);
+impl SharedOut {
+    /// A method, so that closures capture the whole (Sync) wrapper, not its raw field.
+    fn ptr(self) -> *mut f32 {
+        self.0
+    }
+}
 // SAFETY: used only by `attention`, whose tasks write disjoint (frame, head) column blocks.
 unsafe impl Send for SharedOut {}
 // SAFETY: as above.
@@ -227,7 +233,6 @@ fn attention(qkv: &[f32], out: &mut [f32], batch: usize, tokens: usize, h: usize
             for row in scores.chunks_mut(tokens) {
                 softmax_in_place(row);
             }
-            let shared = shared;
             // SAFETY: this task alone writes the tokens x d block of frame `frame`, head `head`
             // (rows frame*tokens.., columns head*d..), inside `out` by the asserts; v is a
             // tokens x d view of `qkv` with row stride 3h.
@@ -236,7 +241,7 @@ fn attention(qkv: &[f32], out: &mut [f32], batch: usize, tokens: usize, h: usize
                     tokens,
                     d,
                     tokens,
-                    shared.0.add(frame * tokens * h + head * d),
+                    shared.ptr().add(frame * tokens * h + head * d),
                     1,
                     h as isize,
                     false,
