@@ -254,14 +254,7 @@ def main(argv=None) -> int:
         print(f"  ranking by the mixed score (alpha {args.alpha}): average precision {fmt(r['average_precision'])}, "
               f"R-precision {fmt(r['r_precision'])} (perfect 1, chance {fmt(r['chance'])})", file=sys.stderr)
 
-    if args.threshold_sweep:
-        s = np.asarray(sc["subop_score"].to_numpy(zero_copy_only=False), dtype=np.float64)
-        if not np.isfinite(s).all():
-            raise SystemExit(f"{args.scores}: non-finite subop_score values")
-        m = mixed_score(s, s_keys >> 32, len(codes), args.alpha)
-        have = idx >= 0
-        m_lab = np.full(len(labels), -np.inf)
-        m_lab[have] = m[idx[have]]
+    if args.threshold_sweep:  # s, m, have and m_lab from the ranking above
         s_lab = np.full(len(labels), -np.inf)
         s_lab[have] = s[idx[have]]
         auc = {}

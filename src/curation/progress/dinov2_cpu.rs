@@ -152,26 +152,64 @@ fn linear(x: &[f32], weight: &[f32], bias: &[f32], out: &mut [f32], in_dim: usiz
     // out_dim (out) elements with the strides given, as the debug assertions check; `out`
     // is exclusively borrowed and does not alias the inputs.
     unsafe {
-        gemm(
-            rows,
-            out_dim,
-            in_dim,
+        product(
+            (rows, out_dim, in_dim),
             out.as_mut_ptr(),
-            1,
-            out_dim as isize,
+            out_dim,
+            View { ptr: x.as_ptr(), row: in_dim, col: 1 },
+            View { ptr: weight.as_ptr(), row: 1, col: in_dim },
             true,
-            x.as_ptr(),
-            1,
-            in_dim as isize,
-            weight.as_ptr(),
-            in_dim as isize,
-            1,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
             Parallelism::Rayon(rayon::current_num_threads()),
+        )
+    }
+}
+
+/// A strided f32 matrix: element (i, j) at `ptr + i * row + j * col`.
+#[derive(Clone, Copy)]
+struct View {
+    ptr: *const f32,
+    row: usize,
+    col: usize,
+}
+
+/// dst (m x n, row stride `dst_row`, columns contiguous) = lhs (m x k) rhs (k x n), or dst +=
+/// that when `accumulate`: the one place this module calls `gemm`.
+///
+/// # Safety
+/// Each view and `dst` must cover its extent with the strides given; `dst` must not alias
+/// `lhs` or `rhs`, and no other thread may touch that part of `dst` during the call.
+unsafe fn product(
+    (m, n, k): (usize, usize, usize),
+    dst: *mut f32,
+    dst_row: usize,
+    lhs: View,
+    rhs: View,
+    accumulate: bool,
+    parallelism: Parallelism,
+) {
+    let alpha = if accumulate { 1.0 } else { 0.0 };
+    // SAFETY: the caller's contract is gemm's.
+    unsafe {
+        gemm(
+            m,
+            n,
+            k,
+            dst,
+            1,
+            dst_row as isize,
+            accumulate,
+            lhs.ptr,
+            lhs.col as isize,
+            lhs.row as isize,
+            rhs.ptr,
+            rhs.col as isize,
+            rhs.row as isize,
+            alpha,
+            1.0,
+            false,
+            false,
+            false,
+            parallelism,
         )
     }
 }
@@ -204,28 +242,16 @@ fn attention(qkv: &[f32], out: &mut [f32], batch: usize, tokens: usize, h: usize
             let (frame, head) = (task / heads, task % heads);
             let base = frame * tokens * 3 * h + head * d;
             let (q, k, v) = (&qkv[base..], &qkv[base + h..], &qkv[base + 2 * h..]);
-            let stride = 3 * h as isize;
+            let stride = 3 * h;
             // SAFETY: q and k are tokens x d views with row stride 3h inside `qkv` (the
             // asserts bound it); `scores` is a private tokens x tokens buffer.
             unsafe {
-                gemm(
-                    tokens,
-                    tokens,
-                    d,
+                product(
+                    (tokens, tokens, d),
                     scores.as_mut_ptr(),
-                    1,
-                    tokens as isize,
-                    false,
-                    q.as_ptr(),
-                    1,
-                    stride,
-                    k.as_ptr(),
-                    stride,
-                    1,
-                    0.0,
-                    1.0,
-                    false,
-                    false,
+                    tokens,
+                    View { ptr: q.as_ptr(), row: stride, col: 1 },
+                    View { ptr: k.as_ptr(), row: 1, col: stride },
                     false,
                     Parallelism::None,
                 )
@@ -237,24 +263,12 @@ fn attention(qkv: &[f32], out: &mut [f32], batch: usize, tokens: usize, h: usize
             // (rows frame*tokens.., columns head*d..), inside `out` by the asserts; v is a
             // tokens x d view of `qkv` with row stride 3h.
             unsafe {
-                gemm(
-                    tokens,
-                    d,
-                    tokens,
+                product(
+                    (tokens, d, tokens),
                     shared.ptr().add(frame * tokens * h + head * d),
-                    1,
-                    h as isize,
-                    false,
-                    scores.as_ptr(),
-                    1,
-                    tokens as isize,
-                    v.as_ptr(),
-                    1,
-                    stride,
-                    0.0,
-                    1.0,
-                    false,
-                    false,
+                    h,
+                    View { ptr: scores.as_ptr(), row: tokens, col: 1 },
+                    View { ptr: v.as_ptr(), row: stride, col: 1 },
                     false,
                     Parallelism::None,
                 )
