@@ -140,6 +140,12 @@ fn robomimic_to_lerobot_and_back_keeps_values_and_encodes_video_lerobot_reads() 
     cli(&["convert", s(&testdata("robomimic_small.hdf5")), s(&out), "--to", "lerobot", "--quiet"]).ok();
     let report = check(&out, &["--expect-episodes", "12", "--expect-frames", "557"]);
     assert_eq!(report["frames_decoded"], 557 * 2);
+    // The conversion keeps what curation watches: robomimic's end-effector and gripper state
+    // (LeRobot's own `observation.state` is absent), and its agentview camera.
+    let roles = cli(&["info", s(&out), "--json"]).ok().json()["roles"].clone();
+    assert_eq!(roles["state"], serde_json::json!(["observation/robot0_eef_pos"]), "{roles}");
+    assert_eq!(roles["gripper"], "observation/robot0_gripper_qpos", "{roles}");
+    assert_eq!(roles["camera"], "observation/agentview_image", "{roles}");
     let info: Value = serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap()).unwrap();
     let camera = &info["features"]["observation.images.agentview_image"];
     assert_eq!(camera["dtype"], "video");

@@ -252,6 +252,10 @@ fn robomimic_converted_to_rlds_loads_in_tfds() {
     .json();
     assert_eq!(run["episodes_out"], 12);
     let written = out.join("robomimic_small/1.0.0");
+    // The conversion keeps what curation watches: robomimic's end-effector and gripper state.
+    let roles = cli(&["info", s(&written), "--json"]).ok().json()["roles"].clone();
+    assert_eq!(roles["state"], serde_json::json!(["observation/robot0_eef_pos"]), "{roles}");
+    assert_eq!(roles["gripper"], "observation/robot0_gripper_qpos", "{roles}");
     tfds_check(&["loads", s(&written), "--expect-split", "train=12", "--expect-steps", "train=557", "--decode"]).ok();
     let dump_path = dir.path().join("dump.json");
     tfds_check(&["dump", s(&written), s(&dump_path)]).ok();

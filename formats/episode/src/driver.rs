@@ -95,6 +95,19 @@ impl FeatureRoles {
     pub fn numeric(features: &[FeatureInfo], key: &str) -> Option<String> {
         features.iter().find(|f| f.kind == FeatureKind::Numeric && f.key == key).map(|f| f.key.clone())
     }
+
+    /// robosuite's parts under `prefix` (robomimic's `obs/`, or `observation/` where a
+    /// robomimic dataset was converted to another format, which keeps its keys there): the
+    /// `agentview_image` camera and the end-effector position with the gripper joints as the
+    /// state. None unless both state keys are there, so that a conversion does not change what
+    /// curation watches.
+    pub fn robosuite(features: &[FeatureInfo], prefix: &str) -> Option<Self> {
+        let eef = Self::numeric(features, &format!("{prefix}robot0_eef_pos"))?;
+        let gripper = Self::numeric(features, &format!("{prefix}robot0_gripper_qpos"))?;
+        let camera = Self::first_camera_under(features, &format!("{prefix}agentview_image"))
+            .or_else(|| Self::first_camera_under(features, prefix));
+        Some(Self { camera, state: vec![eef], gripper: Some(gripper) })
+    }
 }
 
 /// The features that play a part in curation, named by the driver that knows its format's

@@ -384,11 +384,12 @@ fn dataset_info(root: &Path, info: &Info, episodes: &[EpisodeMeta]) -> DatasetIn
         .iter()
         .find(|f| f.key == "action" && f.kind == FeatureKind::Numeric)
         .map(|f| ActionInfo { key: f.key.clone(), convention: ActionConvention::Raw });
-    // LeRobot's state is `observation.state` (its neutral key); its cameras have no preferred one.
-    let roles = FeatureRoles {
-        camera: None,
-        state: FeatureRoles::numeric(&features, &neutral_key("observation.state")).into_iter().collect(),
-        gripper: None,
+    // LeRobot's state is `observation.state` (its neutral key); its cameras have no preferred
+    // one. Without it, a dataset converted from robomimic keeps robomimic's parts.
+    let state = FeatureRoles::numeric(&features, &neutral_key("observation.state"));
+    let roles = match state {
+        Some(state) => FeatureRoles { camera: None, state: vec![state], gripper: None },
+        None => FeatureRoles::robosuite(&features, "observation/").unwrap_or_default(),
     };
     DatasetInfo {
         format: "lerobot".into(),

@@ -243,11 +243,18 @@ impl RldsSource {
                 .map(|_| ActionInfo { key: "action".into(), convention: ActionConvention::DeltaEef }),
         };
         let described = describe(&features);
-        // RLDS's parts: the first camera under `observation/`, and `observation/state`.
-        let roles = FeatureRoles {
-            camera: FeatureRoles::first_camera_under(&described, "observation/"),
-            state: FeatureRoles::numeric(&described, "observation/state").into_iter().collect(),
-            gripper: None,
+        // RLDS's parts: the first camera under `observation/`, and `observation/state`; without
+        // it, a dataset converted from robomimic keeps robomimic's parts.
+        let roles = match FeatureRoles::numeric(&described, "observation/state") {
+            Some(state) => FeatureRoles {
+                camera: FeatureRoles::first_camera_under(&described, "observation/"),
+                state: vec![state],
+                gripper: None,
+            },
+            None => FeatureRoles::robosuite(&described, "observation/").unwrap_or_else(|| FeatureRoles {
+                camera: FeatureRoles::first_camera_under(&described, "observation/"),
+                ..Default::default()
+            }),
         };
         let info = DatasetInfo {
             format: "rlds".into(),

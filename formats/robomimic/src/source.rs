@@ -308,12 +308,9 @@ impl Source for RobomimicSource {
 /// `obs/`); the robosuite end-effector position and gripper joints are the state, where both
 /// are there.
 fn roles(features: &[FeatureInfo]) -> FeatureRoles {
-    let camera = FeatureRoles::first_camera_under(features, "obs/agentview_image")
-        .or_else(|| FeatureRoles::first_camera_under(features, "obs/"));
-    let eef = FeatureRoles::numeric(features, "obs/robot0_eef_pos");
-    let gripper = FeatureRoles::numeric(features, "obs/robot0_gripper_qpos");
-    match (eef, gripper) {
-        (Some(eef), Some(gripper)) => FeatureRoles { camera, state: vec![eef], gripper: Some(gripper) },
-        _ => FeatureRoles { camera, ..Default::default() },
-    }
+    FeatureRoles::robosuite(features, "obs/").unwrap_or_else(|| FeatureRoles {
+        camera: FeatureRoles::first_camera_under(features, "obs/agentview_image")
+            .or_else(|| FeatureRoles::first_camera_under(features, "obs/")),
+        ..Default::default()
+    })
 }
