@@ -104,9 +104,14 @@ impl FeatureRoles {
     pub fn robosuite(features: &[FeatureInfo], prefix: &str) -> Option<Self> {
         let eef = Self::numeric(features, &format!("{prefix}robot0_eef_pos"))?;
         let gripper = Self::numeric(features, &format!("{prefix}robot0_gripper_qpos"))?;
-        let camera = Self::first_camera_under(features, &format!("{prefix}agentview_image"))
-            .or_else(|| Self::first_camera_under(features, prefix));
-        Some(Self { camera, state: vec![eef], gripper: Some(gripper) })
+        Some(Self { camera: Self::robosuite_camera(features, prefix), state: vec![eef], gripper: Some(gripper) })
+    }
+
+    /// The camera the reference watches on robosuite data: `agentview_image` under `prefix`,
+    /// else the first camera there.
+    pub fn robosuite_camera(features: &[FeatureInfo], prefix: &str) -> Option<String> {
+        Self::first_camera_under(features, &format!("{prefix}agentview_image"))
+            .or_else(|| Self::first_camera_under(features, prefix))
     }
 }
 

@@ -245,16 +245,11 @@ impl RldsSource {
         let described = describe(&features);
         // RLDS's parts: the first camera under `observation/`, and `observation/state`; without
         // it, a dataset converted from robomimic keeps robomimic's parts.
+        let camera = FeatureRoles::first_camera_under(&described, "observation/");
         let roles = match FeatureRoles::numeric(&described, "observation/state") {
-            Some(state) => FeatureRoles {
-                camera: FeatureRoles::first_camera_under(&described, "observation/"),
-                state: vec![state],
-                gripper: None,
-            },
-            None => FeatureRoles::robosuite(&described, "observation/").unwrap_or_else(|| FeatureRoles {
-                camera: FeatureRoles::first_camera_under(&described, "observation/"),
-                ..Default::default()
-            }),
+            Some(state) => FeatureRoles { camera, state: vec![state], gripper: None },
+            None => FeatureRoles::robosuite(&described, "observation/")
+                .unwrap_or(FeatureRoles { camera, ..Default::default() }),
         };
         let info = DatasetInfo {
             format: "rlds".into(),

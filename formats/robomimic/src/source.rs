@@ -309,8 +309,7 @@ impl Source for RobomimicSource {
 /// are there.
 fn roles(features: &[FeatureInfo]) -> FeatureRoles {
     FeatureRoles::robosuite(features, "obs/").unwrap_or_else(|| FeatureRoles {
-        camera: FeatureRoles::first_camera_under(features, "obs/agentview_image")
-            .or_else(|| FeatureRoles::first_camera_under(features, "obs/")),
+        camera: FeatureRoles::robosuite_camera(features, "obs/"),
         ..Default::default()
     })
 }

@@ -11,7 +11,6 @@
 //! the position embeddings to give the same tokens.
 
 use std::path::{Path, PathBuf};
-
 use std::sync::Mutex;
 
 use candle_core::{DType, Device, Module, Tensor};

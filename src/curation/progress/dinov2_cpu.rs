@@ -15,23 +15,23 @@ use rayon::prelude::*;
 
 /// One block's weights, row-major [out, in] as Hugging Face stores them.
 pub(super) struct CpuBlock {
-    pub(super) hidden: usize,
-    pub(super) inner: usize,
-    pub(super) heads: usize,
-    pub(super) eps: f32,
-    pub(super) norm1: (Vec<f32>, Vec<f32>),
+    hidden: usize,
+    inner: usize,
+    heads: usize,
+    eps: f32,
+    norm1: (Vec<f32>, Vec<f32>),
     /// Query, key and value stacked: [3 * hidden, hidden]; the query rows carry 1/sqrt(d).
-    pub(super) qkv_weight: Vec<f32>,
-    pub(super) qkv_bias: Vec<f32>,
+    qkv_weight: Vec<f32>,
+    qkv_bias: Vec<f32>,
     /// The attention output projection with layer scale 1 folded in.
-    pub(super) out_weight: Vec<f32>,
-    pub(super) out_bias: Vec<f32>,
-    pub(super) norm2: (Vec<f32>, Vec<f32>),
-    pub(super) fc1_weight: Vec<f32>,
-    pub(super) fc1_bias: Vec<f32>,
+    out_weight: Vec<f32>,
+    out_bias: Vec<f32>,
+    norm2: (Vec<f32>, Vec<f32>),
+    fc1_weight: Vec<f32>,
+    fc1_bias: Vec<f32>,
     /// The MLP's second layer with layer scale 2 folded in.
-    pub(super) fc2_weight: Vec<f32>,
-    pub(super) fc2_bias: Vec<f32>,
+    fc2_weight: Vec<f32>,
+    fc2_bias: Vec<f32>,
 }
 
 /// The raw weights of one block as loaded, before folding.
