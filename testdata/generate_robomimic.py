@@ -44,7 +44,7 @@ DEDUP_CHUNK = int(CHUNK_TIME * CONTROL_FREQ)  # C = 40 steps
 
 # Purpose ids for the per-demo random streams: adding a stream never shifts the others.
 STREAM_MOTION, STREAM_IMAGE, STREAM_SCORE, STREAM_MISC = 1, 2, 3, 4
-STREAM_NAMES, STREAM_MASKS, STREAM_SIDECAR, STREAM_LENGTHS = 10, 11, 12, 13
+STREAM_NAMES, STREAM_MASKS, STREAM_SIDECAR, STREAM_LENGTHS, STREAM_IDLE = 10, 11, 12, 13, 14
 SIDECAR_SEED_OFFSET = 7919  # the sidecar uses another seed so tests can tell the two sources apart
 
 MODEL_FILE_XML = (
@@ -177,6 +177,21 @@ def make_trajectory(rng: np.random.Generator, n: int) -> Trajectory:
     )
     joints = first_order_lag(0.4 * smooth_signal(rng, n, 9, n_waves=2) + np.linspace(0, 1, 9), 0.5)
     return Trajectory(actions, eef_pos, eef_quat, gripper_qpos, cube_pos, cube_quat, joints, pauses, grasp_step)
+
+
+def pad_still(traj: Trajectory, head: int, tail: int) -> Trajectory:
+    """The demo with the robot standing still for `head` steps before it and `tail` after it: every
+    quantity repeats its first (last) value, the arm commands zero motion, the gripper command holds."""
+
+    def pad(a: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.repeat(a[:1], head, axis=0), a, np.repeat(a[-1:], tail, axis=0)])
+
+    actions = pad(traj.actions)
+    actions[:head, :6] = 0.0
+    actions[len(actions) - tail:, :6] = 0.0
+    return Trajectory(actions, pad(traj.eef_pos), pad(traj.eef_quat), pad(traj.gripper_qpos), pad(traj.cube_pos),
+                      pad(traj.cube_quat), pad(traj.joints), [(s + head, e + head) for s, e in traj.pauses],
+                      traj.grasp_step + head)
 
 
 def flat_states(traj: Trajectory, n: int) -> np.ndarray:
@@ -533,8 +548,17 @@ def generate(args) -> tuple:
     lengths = {name: int(len_rng.integers(args.min_len, args.max_len + 1)) for name in sorted(names, key=demo_index)}
     cameras = [c for c in args.cameras.split(",") if c]
     trajs, max_sims = {}, {}
+    idle = {}
     for name in names:
         trajs[name] = make_trajectory(rng_for(args.seed, STREAM_MOTION, demo_index(name)), lengths[name])
+        if args.idle_ends:
+            low, high = (float(v) for v in args.idle_ends.split(":"))
+            idle_rng = rng_for(args.seed, STREAM_IDLE, demo_index(name))
+            head, tail = (int(idle_rng.integers(int(np.ceil(low * CONTROL_FREQ)), int(high * CONTROL_FREQ) + 1))
+                          for _ in range(2))
+            trajs[name] = pad_still(trajs[name], head, tail)
+            lengths[name] += head + tail
+            idle[name] = {"length": lengths[name], "idle_start": head, "idle_end": tail}
         if args.with_scores:
             score_rng = rng_for(args.seed, STREAM_SCORE, demo_index(name))
             max_sims[name] = make_max_sim(score_rng, len(chunk_ranges(lengths[name])))
@@ -561,6 +585,9 @@ def generate(args) -> tuple:
             write_masks(f, names, args.seed)
     if args.sidecar:
         write_sidecar(args.sidecar, lengths, args.seed)
+    if args.idle_labels:
+        with open(args.idle_labels, "w") as f:
+            json.dump({"fps": CONTROL_FREQ, "demos": idle}, f, indent=1, sort_keys=True)
     return len(names), total
 
 
@@ -584,7 +611,13 @@ def parse_args(argv=None):
     parser.add_argument("--variant", choices=["robomimic", "libero", "mimicgen"], default="robomimic")
     parser.add_argument("--shuffle-names", action="store_true",
                         help="create demos in a non-numeric order with a gap in the numbering")
+    parser.add_argument("--idle-ends", metavar="MIN:MAX",
+                        help="pad every demo at both ends with a still stretch of MIN to MAX seconds (zero arm "
+                             "motion, gripper held, every observation repeated): the planted idle of --trim-idle")
+    parser.add_argument("--idle-labels", help="write the planted still stretches as JSON (with --idle-ends)")
     args = parser.parse_args(argv)
+    if args.idle_labels and not args.idle_ends:
+        parser.error("--idle-labels needs --idle-ends")
     if args.demos < 1 or args.min_len < 2 or args.max_len < args.min_len:
         parser.error("need --demos >= 1 and 2 <= --min-len <= --max-len")
     return args

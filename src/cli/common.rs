@@ -12,6 +12,7 @@ use crate::curation::plan::Chunking;
 use crate::curation::progress::state::StateChoice;
 use crate::curation::progress::ComputeDevice;
 use crate::curation::progress::TrainSettings;
+use crate::curation::rules::{self, RuleRemoval, RuleSettings};
 use crate::curation::scores::{self, DatasetScores};
 use crate::curation::scoring::{self, EmbeddingSource, MappedScores, ProgressSource, ScoringProgress, ScoringSettings};
 use crate::curation::subopt::{ScoreVariant, SuboptSettings, REFERENCE_BIN_EDGES};
@@ -252,6 +253,79 @@ impl ChunkingArgs {
             horizon: self.horizon.map(|v| v as usize).unwrap_or(k),
             merge_gap: self.merge_gap,
         }
+    }
+}
+
+/// Rule-based removal, shared by `prune` and `report`: frames removed for what they are, with
+/// or without scores beside them.
+#[derive(Args, Clone, Debug, Default)]
+#[command(next_help_heading = "Rules (removal without scores)")]
+pub struct RuleArgs {
+    /// Remove the still stretch at the start and at the end of each episode lasting S seconds
+    /// or more (default 0.5): neither the commanded motion nor the robot state changes beyond
+    /// --idle-tol / --idle-state-tol (a held gripper command is still)
+    #[arg(long, value_name = "S", num_args = 0..=1, default_missing_value = "0.5", value_parser = seconds)]
+    pub trim_idle: Option<f64>,
+    /// Also remove still stretches inside an episode longer than S seconds
+    #[arg(long, value_name = "S", value_parser = seconds)]
+    pub drop_static: Option<f64>,
+    /// Largest commanded motion of a still step, in the action's units (default: 0.01 for
+    /// robosuite OSC_POSE inputs, 0.001 m / rad for 7-DoF deltas, 0.001 change for other vectors)
+    #[arg(long, value_name = "X", value_parser = non_negative)]
+    pub idle_tol: Option<f64>,
+    /// Largest change of the robot state over a still step, in the state's units (default
+    /// 0.001: 1 mm for an end-effector position in metres)
+    #[arg(long, value_name = "X", value_parser = non_negative, default_value_t = rules::DEFAULT_STATE_TOLERANCE)]
+    pub idle_state_tol: f64,
+    /// Remove the frame ranges of a CSV (with a header) or Parquet table of `episode, start,
+    /// end` (end exclusive; episode: its key, or its position from 0 as an integer)
+    #[arg(long, value_name = "FILE")]
+    pub remove_frames: Option<PathBuf>,
+    /// With rules, leave out the scores stored in the input and decide from the rules alone
+    #[arg(long)]
+    pub no_scores: bool,
+}
+
+fn seconds(text: &str) -> Result<f64, String> {
+    let v: f64 = text.parse().map_err(|_| format!("{text:?} is not a number of seconds"))?;
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not a positive number of seconds"))
+    }
+}
+
+fn non_negative(text: &str) -> Result<f64, String> {
+    let v: f64 = text.parse().map_err(|_| format!("{text:?} is not a number"))?;
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not a finite number >= 0"))
+    }
+}
+
+impl RuleArgs {
+    pub fn settings(&self) -> RuleSettings {
+        RuleSettings {
+            trim_idle: self.trim_idle,
+            drop_static: self.drop_static,
+            idle_tol: self.idle_tol,
+            idle_state_tol: self.idle_state_tol,
+            remove_frames: self.remove_frames.clone(),
+        }
+    }
+
+    /// The rule bits of every episode; empty when no rule is given (so `--no-scores` alone is
+    /// a usage error).
+    pub fn removal(&self, source: &dyn Source) -> Result<RuleRemoval, CliError> {
+        let settings = self.settings();
+        if settings.is_empty() {
+            if self.no_scores {
+                return Err(CliError::usage("--no-scores needs a rule (--trim-idle, --drop-static, --remove-frames)"));
+            }
+            return Ok(vec![]);
+        }
+        Ok(rules::rule_removal(source, &settings)?)
     }
 }
 

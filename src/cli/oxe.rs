@@ -11,7 +11,8 @@ use scizor_rlds::oxe;
 use serde_json::{json, Value};
 
 use super::common::{
-    print_json, ChunkingArgs, FileOutputArgs, OutputLayoutArgs, ScoringArgs, Summary, ThresholdArgs, WriteArgs,
+    print_json, ChunkingArgs, FileOutputArgs, OutputLayoutArgs, RuleArgs, ScoringArgs, Summary, ThresholdArgs,
+    WriteArgs,
 };
 use super::{convert, prune, CliError, CliResult};
 use crate::output::PendingOutput;
@@ -59,6 +60,9 @@ pub struct Args {
     thresholds: ThresholdArgs,
     #[command(flatten)]
     chunking: ChunkingArgs,
+    /// Rules applied with --curate, to each dataset as prune applies them
+    #[command(flatten)]
+    rules: RuleArgs,
     #[command(flatten)]
     file: FileOutputArgs,
     #[command(flatten)]
@@ -75,6 +79,9 @@ struct Outcome {
 
 pub fn run(args: Args) -> CliResult {
     let started = Instant::now();
+    if !args.curate && (!args.rules.settings().is_empty() || args.rules.no_scores) {
+        return Err(CliError::usage("--trim-idle, --drop-static, --remove-frames and --no-scores need --curate"));
+    }
     let (mixture_name, members) = match &args.mixture {
         Some(name) => {
             let mixture = oxe::mixture(name).ok_or_else(|| {
@@ -212,6 +219,7 @@ fn process(args: &Args, stage_root: &Path, name: &str, weight: f64) -> Outcome {
             scoring: args.scoring.clone(),
             thresholds: args.thresholds.clone(),
             chunking: args.chunking.clone(),
+            rules: args.rules.clone(),
             mode: prune::Mode::Cut,
             plan_out: None,
             use_keep: false,

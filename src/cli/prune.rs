@@ -10,10 +10,11 @@ use scizor_episode::SinkOptions;
 use serde_json::json;
 
 use super::common::{
-    gather_scores, human_bytes, ChunkingArgs, ScoringArgs, ShardArgs, Summary, ThresholdArgs, WriteArgs,
+    gather_scores, human_bytes, ChunkingArgs, RuleArgs, ScoringArgs, ShardArgs, Summary, ThresholdArgs, WriteArgs,
 };
 use super::{CliError, CliResult};
 use crate::curation::decision::{self, DecisionSettings, OutputMode};
+use crate::curation::scores::DatasetScores;
 use crate::{pipeline, registry};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, serde::Serialize)]
@@ -31,7 +32,9 @@ Scores come from --scores (a Parquet table: episode, frame, any of subop_score, 
 or from the input itself (robomimic: data/<demo>/subop_score, max_sim, max_sim_idx); what the input
 lacks is computed first, as `score` does (a progress model trained on the input, on the built-in
 patch embedding or on --encoder dinov2-base, the chunk embedding, or --probs / --embeddings /
---model).
+--model). Rules (--trim-idle, --drop-static, --remove-frames) remove frames for what they are;
+with a rule nothing is computed: the rules combine with --scores or the input's stored scores
+(--no-scores: the rules alone).
 
 Examples:
   scizor-convert prune demos.hdf5 curated.hdf5
@@ -40,6 +43,8 @@ Examples:
   scizor-convert prune demos.hdf5 curated.hdf5 --chunking bc-transformer --plan-out plan.json
   scizor-convert prune demos.hdf5 annotated.hdf5 --mode mask --json
   scizor-convert prune lerobot_ds/ curated_ds/ --encoder dinov2-small
+  scizor-convert prune demos.hdf5 trimmed.hdf5 --trim-idle --no-scores      # idle starts and ends only
+  scizor-convert prune demos.hdf5 curated.hdf5 --trim-idle 1.0 --drop-static 2 --remove-frames bad.csv
   scizor-convert prune big/ out/part-03 --scores scores.parquet --shard 3/16   # then `merge`")]
 pub struct Args {
     /// Dataset to prune
@@ -56,6 +61,8 @@ pub struct Args {
     pub(super) thresholds: ThresholdArgs,
     #[command(flatten)]
     pub(super) chunking: ChunkingArgs,
+    #[command(flatten)]
+    pub(super) rules: RuleArgs,
     /// cut: drop removed frames; mask: keep every frame and record the decision
     #[arg(long, value_enum, default_value = "cut")]
     pub(super) mode: Mode,
@@ -85,10 +92,17 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
     // The output's options are checked before any scoring work.
     let layout = args.write.layout.sink_options(out_driver, SinkOptions::default())?;
+    // The rules first: their errors (a range outside an episode) come before any scoring work.
+    let rules = args.rules.removal(source.as_ref())?;
     // A sidecar if given; else the dataset's own scores, with what it lacks computed (the
-    // built-in progress model and embedding, unless tables or a saved model are named).
+    // built-in progress model and embedding, unless tables or a saved model are named). With
+    // rules nothing is computed: the stored scores combine with them, or none (--no-scores).
     let scores = if !args.scores.is_empty() {
         gather_scores(source.as_ref(), &args.scores)?
+    } else if args.rules.no_scores {
+        DatasetScores::none(source.as_ref(), "none (rules only)")
+    } else if !rules.is_empty() {
+        crate::curation::scores::from_source(source.as_ref())?
     } else if let Some(shard) = args.shard.shard {
         // A shard thresholds over every episode's scores, so it cannot compute them itself.
         let (settings, stored) = args.scoring.settings(source.as_ref())?;
@@ -111,7 +125,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let mut decided = decision::decide(
         &scores,
         source.episodes(),
-        &DecisionSettings { thresholds: thresholds.clone(), chunking, mode, use_keep: args.use_keep },
+        &DecisionSettings { thresholds: thresholds.clone(), chunking, mode, use_keep: args.use_keep, rules },
     );
     let owned = args.shard.range(source.as_ref());
     if args.shard.shard.is_some() {
@@ -129,6 +143,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         "subop_threshold": removal.subop_threshold,
         "dedup_threshold": removal.dedup_threshold,
         "chunking": chunking,
+        "rules": args.rules.settings(),
     });
     let options = SinkOptions {
         keep_episode_keys: args.mode == Mode::Mask,
@@ -140,7 +155,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     };
     if decided.writes_nothing() && args.shard.shard.is_none() {
         return Err(CliError::new(format!(
-            "{}: these thresholds remove every transition; nothing to write",
+            "{}: these thresholds and rules remove every transition; nothing to write",
             args.input.display()
         )));
     }
@@ -155,7 +170,19 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
                 "output": key, "source": s.source_key, "start": s.start, "end": s.end, "sample_mask": s.sample_mask(),
             }))
             .collect();
-        std::fs::write(path, serde_json::to_string(&json!({ "segments": segments, "settings": settings }))?)
+        let removed: Vec<_> = decided
+            .removed_runs()
+            .iter()
+            .filter(|r| owned.contains(&r.episode))
+            .map(|r| {
+                json!({
+                    "source": source.episodes()[r.episode].key, "start": r.start, "end": r.end,
+                    "reasons": decision::reason_names(r.reasons), "context": r.context,
+                })
+            })
+            .collect();
+        let plan_json = json!({ "segments": segments, "removed": removed, "settings": settings });
+        std::fs::write(path, serde_json::to_string(&plan_json)?)
             .map_err(|e| CliError::new(format!("{}: cannot write the plan: {e}", path.display())))?;
     }
 
@@ -167,6 +194,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         "transitions_in": counts.transitions_in, "transitions_kept": counts.transitions_kept,
         "removed_suboptimal": counts.removed_suboptimal, "removed_duplicate": counts.removed_duplicate,
         "removed_both": counts.removed_both, "removed_by_keep_mask": counts.removed_by_keep_mask,
+        "removed_by_rule": counts.removed_by_rule, "rules": counts.rules,
         "context_frames": counts.context_frames, "frames_written": counts.frames_written,
         "episodes_in": owned.len(), "episodes_out": written.report.episodes,
         "episodes_scored": counts.episodes_scored,
@@ -203,6 +231,20 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
             counts.removed_duplicate,
             counts.removed_both,
             counts.removed_by_keep_mask
+        ),
+        format!(
+            "  rules        {}",
+            if args.rules.settings().is_empty() {
+                "none".to_string()
+            } else {
+                format!(
+                    "trim idle {}, drop static {}, chosen ranges {} frames ({} removed by rules alone)",
+                    counts.rules.trim_idle,
+                    counts.rules.drop_static,
+                    counts.rules.remove_frames,
+                    counts.removed_by_rule
+                )
+            }
         ),
         format!(
             "  context      {} removed frames written as history/chunk context (H {}, K {})",

@@ -7,22 +7,26 @@ use std::process::ExitCode;
 
 use serde_json::json;
 
-use super::common::{gather_scores, human_bytes, print_json, ChunkingArgs, FileOutputArgs, ShardArgs, ThresholdArgs};
+use super::common::{
+    gather_scores, human_bytes, print_json, ChunkingArgs, FileOutputArgs, RuleArgs, ShardArgs, ThresholdArgs,
+};
 use super::{CliError, CliResult};
 use crate::curation::decision::{self, DecisionSettings, OutputMode};
+use crate::curation::scores::DatasetScores;
 use crate::output::PendingOutput;
 use crate::report::{self, page, thumbs};
 
 #[derive(clap::Args)]
 #[command(after_help = "\
-The decision is the one prune makes with the same options (cut mode): same scores, thresholds
-and chunking. The page needs nothing beside it: figures are inline SVG, thumbnails PNG data URIs.
+The decision is the one prune makes with the same options (cut mode): same scores, thresholds,
+rules and chunking. The page needs nothing beside it: figures are inline SVG, thumbnails PNG data URIs.
 
 Examples:
   scizor-convert report demos.hdf5 --out report.html
   scizor-convert report demos.hdf5 --scores scores.parquet --preset paper --out report.html
   scizor-convert report demos.hdf5 --subop-remove 0.2 --dedup-threshold 0.99 --out report.html
   scizor-convert report demos.hdf5 --chunking bc-transformer --thumbnails 24 --out report.html
+  scizor-convert report demos.hdf5 --trim-idle --drop-static 2 --no-scores --out idle.html
   scizor-convert report demos.hdf5 --camera obs/robot0_eye_in_hand_image --out report.html --json")]
 pub struct Args {
     /// Dataset to report on
@@ -40,6 +44,8 @@ pub struct Args {
     thresholds: ThresholdArgs,
     #[command(flatten)]
     chunking: ChunkingArgs,
+    #[command(flatten)]
+    rules: RuleArgs,
     /// Also apply a score table's `keep` column when the table has scores too (as prune)
     #[arg(long)]
     use_keep: bool,
@@ -57,12 +63,22 @@ pub fn run(args: Args) -> CliResult {
     let (_, source) = args.output.open(&args.input)?;
     // Check the target before any work, as the other writing commands do.
     let pending = PendingOutput::prepare(&args.out, &[args.input.as_path()], args.output.force)?;
-    let scores = gather_scores(source.as_ref(), &args.scores)?;
+    let rules = args.rules.removal(source.as_ref())?;
+    let scores = if args.rules.no_scores && args.scores.is_empty() {
+        DatasetScores::none(source.as_ref(), "none (rules only)")
+    } else {
+        gather_scores(source.as_ref(), &args.scores)?
+    };
     let thresholds = args.thresholds.resolve();
     let chunking = args.chunking.resolve();
     // prune's decision, from the same entry point (cut mode).
-    let settings =
-        DecisionSettings { thresholds: thresholds.clone(), chunking, mode: OutputMode::Cut, use_keep: args.use_keep };
+    let settings = DecisionSettings {
+        thresholds: thresholds.clone(),
+        chunking,
+        mode: OutputMode::Cut,
+        use_keep: args.use_keep,
+        rules,
+    };
     let mut curation = decision::decide(&scores, source.episodes(), &settings);
     let owned = args.shard.range(source.as_ref());
     if args.shard.shard.is_some() {
@@ -112,6 +128,7 @@ pub fn run(args: Args) -> CliResult {
             "transitions_in": k.transitions_in, "transitions_kept": k.transitions_kept,
             "removed_suboptimal": k.removed_suboptimal, "removed_duplicate": k.removed_duplicate,
             "removed_both": k.removed_both, "removed_by_keep_mask": k.removed_by_keep_mask,
+            "removed_by_rule": k.removed_by_rule, "rules": k.rules,
             "context_frames": k.context_frames, "frames_written": k.frames_written,
             "episodes_in": k.episodes_in, "episodes_out": k.episodes_out, "episodes_scored": k.episodes_scored,
             "subop_threshold": curation.removal.subop_threshold,
@@ -119,7 +136,7 @@ pub fn run(args: Args) -> CliResult {
             "timelines": timelines, "removed_segments": runs.len(), "segments_shown": strips.len(),
             "thumbnails": thumbnails, "camera": camera,
             "scores": scores.origin, "keep_column_ignored": keep_ignored,
-            "settings": { "tool": tool, "thresholds": thresholds, "chunking": chunking },
+            "settings": { "tool": tool, "thresholds": thresholds, "chunking": chunking, "rules": args.rules.settings() },
         }));
     } else if !args.output.quiet {
         let thr =

@@ -112,6 +112,7 @@ pub fn run(args: Args) -> CliResult {
         chunking: Chunking::default(),
         mode: OutputMode::Cut,
         use_keep: true,
+        rules: vec![],
     };
     let decided = decision::decide(&found, source.episodes(), &decision_settings);
     let keep = decided.keep_mask();

@@ -6,15 +6,39 @@
 use scizor_episode::{ChunkSimilarity, EpisodeEntry, FrameRole, Segment};
 
 use super::plan::{self, Chunking};
+use super::rules::RuleRemoval;
 use super::scores::DatasetScores;
 use super::thresholds::{self, Thresholds};
 
 pub const REMOVED_SUBOPTIMAL: u8 = 1;
 pub const REMOVED_DUPLICATE: u8 = 2;
 pub const REMOVED_BY_KEEP_MASK: u8 = 4;
+/// `--trim-idle`: a still stretch at the start or the end of an episode.
+pub const REMOVED_IDLE: u8 = 8;
+/// `--drop-static`: a long still stretch inside an episode.
+pub const REMOVED_STATIC: u8 = 16;
+/// `--remove-frames`: a range a person chose.
+pub const REMOVED_BY_RANGE: u8 = 32;
+/// The bits set by rules rather than scores.
+pub const REMOVED_BY_RULE: u8 = REMOVED_IDLE | REMOVED_STATIC | REMOVED_BY_RANGE;
+
+/// Every removal reason: its bit, its name in JSON and plans, its label for people.
+pub const REASONS: [(u8, &str, &str); 6] = [
+    (REMOVED_SUBOPTIMAL, "suboptimal", "suboptimal"),
+    (REMOVED_DUPLICATE, "duplicate", "duplicate"),
+    (REMOVED_BY_KEEP_MASK, "keep_mask", "keep mask"),
+    (REMOVED_IDLE, "trim_idle", "idle"),
+    (REMOVED_STATIC, "drop_static", "static"),
+    (REMOVED_BY_RANGE, "remove_frames", "chosen range"),
+];
+
+/// The JSON names of the reasons in `bits`.
+pub fn reason_names(bits: u8) -> Vec<&'static str> {
+    REASONS.iter().filter(|(bit, _, _)| bits & bit != 0).map(|(_, name, _)| *name).collect()
+}
 
 /// Removed transitions by reason: each counted once, under suboptimal only, duplicate only,
-/// both, or the imported keep mask alone.
+/// both, the imported keep mask alone, or rules alone.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct RemovalTally {
     pub kept: usize,
@@ -22,18 +46,23 @@ pub struct RemovalTally {
     pub duplicate: usize,
     pub both: usize,
     pub keep_mask: usize,
+    pub rule: usize,
 }
 
 impl RemovalTally {
     pub fn of(removed: &[Vec<u8>]) -> Self {
         let mut t = Self::default();
         for r in removed.iter().flatten() {
+            if *r == 0 {
+                t.kept += 1;
+                continue;
+            }
             match (r & REMOVED_SUBOPTIMAL != 0, r & REMOVED_DUPLICATE != 0, r & REMOVED_BY_KEEP_MASK != 0) {
-                (false, false, false) => t.kept += 1,
                 (true, true, _) => t.both += 1,
                 (true, false, _) => t.suboptimal += 1,
                 (false, true, _) => t.duplicate += 1,
                 (false, false, true) => t.keep_mask += 1,
+                (false, false, false) => t.rule += 1,
             }
         }
         t
@@ -59,6 +88,8 @@ pub struct DecisionSettings {
     pub mode: OutputMode,
     /// Apply a score table's `keep` column even where the table has scores to decide from.
     pub use_keep: bool,
+    /// What the rules removed (`curation::rules`), per episode and frame; empty for none.
+    pub rules: RuleRemoval,
 }
 
 /// Per-frame removal reasons and the numeric thresholds the rules resolved to.
@@ -79,6 +110,10 @@ pub struct Counts {
     pub removed_duplicate: usize,
     pub removed_both: usize,
     pub removed_by_keep_mask: usize,
+    /// Removed by rules alone (no score or keep mask removed them too).
+    pub removed_by_rule: usize,
+    /// Frames each rule marked, whatever else removed them too.
+    pub rules: RuleCounts,
     pub context_frames: usize,
     pub frames_written: usize,
     pub episodes_in: usize,
@@ -91,9 +126,21 @@ pub struct Counts {
     pub episodes_fully_removed: usize,
 }
 
+/// Frames each rule marked for removal.
+#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct RuleCounts {
+    pub trim_idle: usize,
+    pub drop_static: usize,
+    pub remove_frames: usize,
+}
+
 impl Counts {
     pub fn removed(&self) -> usize {
-        self.removed_suboptimal + self.removed_duplicate + self.removed_both + self.removed_by_keep_mask
+        self.removed_suboptimal
+            + self.removed_duplicate
+            + self.removed_both
+            + self.removed_by_keep_mask
+            + self.removed_by_rule
     }
 }
 
@@ -144,7 +191,10 @@ pub fn decide(scores: &DatasetScores, episodes: &[EpisodeEntry], settings: &Deci
     let keep_column_ignored = keep_column_set_aside(scores, settings.use_keep);
     let mixed: Vec<Option<Vec<f64>>> =
         scores.episodes.iter().map(|e| e.subop.as_ref().map(|s| thresholds::alpha_mix(s, th.alpha))).collect();
-    let (removal, dedup) = remove(scores, &mixed, &lens, th, !keep_column_ignored);
+    let (mut removal, dedup) = remove(scores, &mixed, &lens, th, !keep_column_ignored);
+    for (removed, rules) in removal.removed.iter_mut().zip(&settings.rules) {
+        removed.iter_mut().zip(rules).for_each(|(r, bits)| *r |= bits);
+    }
     let plan: Vec<Vec<Segment>> = episodes
         .iter()
         .enumerate()
@@ -242,11 +292,17 @@ impl Counts {
             removed_duplicate: tally.duplicate,
             removed_both: tally.both,
             removed_by_keep_mask: tally.keep_mask,
+            removed_by_rule: tally.rule,
             episodes_in: lens.len(),
             episodes_scored,
             ..Default::default()
         };
         counts.episodes_untouched = removal.removed.iter().filter(|r| r.iter().all(|v| *v == 0)).count();
+        for r in removal.removed.iter().flatten() {
+            counts.rules.trim_idle += usize::from(r & REMOVED_IDLE != 0);
+            counts.rules.drop_static += usize::from(r & REMOVED_STATIC != 0);
+            counts.rules.remove_frames += usize::from(r & REMOVED_BY_RANGE != 0);
+        }
         for segments in plan {
             if segments.is_empty() {
                 counts.episodes_fully_removed += 1;
@@ -330,8 +386,42 @@ mod tests {
             chunking: Chunking::default(),
             mode: OutputMode::Cut,
             use_keep: true,
+            rules: vec![],
         };
         decide(scores, &episodes, &settings).removal
+    }
+
+    #[test]
+    fn rules_add_their_reasons_and_count_alone_only_where_no_score_removed() {
+        let scores = DatasetScores {
+            origin: "test".into(),
+            episodes: vec![EpisodeScoreSet { subop: Some(vec![0.0, 0.0, 1.0, 1.0]), ..Default::default() }],
+        };
+        let th = Thresholds {
+            subop: Some(Rule::Absolute(0.7)),
+            dedup: None,
+            dedup_method: FractionMethod::Rank,
+            alpha: 0.0,
+            per_dataset: false,
+        };
+        let episodes = vec![EpisodeEntry { key: "e0".into(), len: 4 }];
+        let rules = vec![vec![REMOVED_IDLE, 0, REMOVED_BY_RANGE, 0]];
+        let settings = DecisionSettings {
+            thresholds: th,
+            chunking: Chunking::default(),
+            mode: OutputMode::Cut,
+            use_keep: false,
+            rules,
+        };
+        let d = decide(&scores, &episodes, &settings);
+        assert_eq!(
+            d.removal.removed[0],
+            vec![REMOVED_IDLE, 0, REMOVED_SUBOPTIMAL | REMOVED_BY_RANGE, REMOVED_SUBOPTIMAL]
+        );
+        assert_eq!((d.counts.removed_by_rule, d.counts.removed_suboptimal, d.counts.transitions_kept), (1, 2, 1));
+        assert_eq!(d.counts.rules, RuleCounts { trim_idle: 1, drop_static: 0, remove_frames: 1 });
+        assert_eq!(d.counts.removed() + d.counts.transitions_kept, 4);
+        assert_eq!(reason_names(d.removal.removed[0][2]), vec!["suboptimal", "remove_frames"]);
     }
 
     #[test]

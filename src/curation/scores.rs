@@ -57,6 +57,11 @@ impl DatasetScores {
         self.episodes.iter().any(EpisodeScoreSet::is_scored)
     }
 
+    /// No scores for any episode of `source`: a decision from rules alone.
+    pub fn none(source: &dyn Source, origin: &str) -> Self {
+        DatasetScores { origin: origin.into(), episodes: vec![EpisodeScoreSet::default(); source.episodes().len()] }
+    }
+
     pub fn scored_episodes(&self) -> usize {
         self.episodes.iter().filter(|e| e.is_scored()).count()
     }

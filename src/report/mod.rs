@@ -10,8 +10,8 @@ pub mod page;
 pub mod svg;
 pub mod thumbs;
 
+use crate::curation::decision::REASONS;
 pub use crate::curation::decision::{Counts, Decision, RemovedRun};
-use crate::curation::decision::{REMOVED_BY_KEEP_MASK, REMOVED_DUPLICATE, REMOVED_SUBOPTIMAL};
 
 /// Episodes drawn as timelines: all of them up to this many, else this many with the most
 /// removed frames.
@@ -42,16 +42,8 @@ impl Decision {
 
 /// Names for the bits of a removal reason, for labels.
 pub fn reason_label(reasons: u8) -> String {
-    let mut parts = Vec::new();
-    if reasons & REMOVED_SUBOPTIMAL != 0 {
-        parts.push("suboptimal");
-    }
-    if reasons & REMOVED_DUPLICATE != 0 {
-        parts.push("duplicate");
-    }
-    if reasons & REMOVED_BY_KEEP_MASK != 0 {
-        parts.push("keep mask");
-    }
+    let parts: Vec<&str> =
+        REASONS.iter().filter(|(bit, _, _)| reasons & bit != 0).map(|(_, _, label)| *label).collect();
     if parts.is_empty() {
         "kept".into()
     } else {
@@ -62,14 +54,20 @@ pub fn reason_label(reasons: u8) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::curation::decision::{decide, DecisionSettings, OutputMode};
+    use crate::curation::decision::{decide, DecisionSettings, OutputMode, REMOVED_DUPLICATE, REMOVED_SUBOPTIMAL};
     use crate::curation::plan::Chunking;
     use crate::curation::scores::{DatasetScores, EpisodeScoreSet};
     use crate::curation::thresholds::{FractionMethod, Rule, Thresholds};
     use scizor_episode::{ChunkSimilarity, EpisodeEntry};
 
     fn curate(scores: &DatasetScores, episodes: &[EpisodeEntry], th: &Thresholds, chunking: Chunking) -> Decision {
-        let settings = DecisionSettings { thresholds: th.clone(), chunking, mode: OutputMode::Cut, use_keep: false };
+        let settings = DecisionSettings {
+            thresholds: th.clone(),
+            chunking,
+            mode: OutputMode::Cut,
+            use_keep: false,
+            rules: vec![],
+        };
         decide(scores, episodes, &settings)
     }
 

@@ -13,7 +13,7 @@ use scizor_episode::{DatasetInfo, EpisodeEntry};
 use super::svg::{self, esc, Histogram, Timeline};
 use super::thumbs::Strip;
 use super::{reason_label, Counts, Decision, MAX_TIMELINES};
-use crate::curation::decision::{REMOVED_BY_KEEP_MASK, REMOVED_DUPLICATE, REMOVED_SUBOPTIMAL};
+use crate::curation::decision::REASONS;
 use crate::curation::plan::Chunking;
 use crate::curation::thresholds::{FractionMethod, Preset, Rule, Thresholds};
 
@@ -210,6 +210,20 @@ fn deletion_table(c: &Counts) -> String {
         c.removed_by_keep_mask,
         Some(n),
         svg::KEEP_MASK,
+    );
+    data_row(
+        &mut s,
+        "",
+        "removed_by_rule",
+        &format!(
+            "Removed: rules only (idle {}, static {}, chosen ranges {} frames in all)",
+            group(c.rules.trim_idle),
+            group(c.rules.drop_static),
+            group(c.rules.remove_frames)
+        ),
+        c.removed_by_rule,
+        Some(n),
+        svg::RULE,
     );
     data_row(&mut s, "total", "removed_total", "Removed in total", c.removed(), Some(n), svg::THRESHOLD);
     data_row(
@@ -438,6 +452,7 @@ fn timelines(ctx: &Context, c: &Decision) -> String {
         ("", svg::DUPLICATE, "removed: duplicate"),
         ("", svg::BOTH, "removed: both"),
         ("", svg::KEEP_MASK, "removed: keep mask"),
+        ("", svg::RULE, "removed: rule"),
         ("", svg::SAMPLE, "written: sample"),
         ("dot", svg::CONTEXT, "written: context"),
     ]));
@@ -447,9 +462,7 @@ fn timelines(ctx: &Context, c: &Decision) -> String {
         let total = c.removed_in(i);
         let context = c.roles[i].iter().filter(|r| **r == Some(scizor_episode::FrameRole::Context)).count();
         let mut reasons = Vec::new();
-        for (bit, name) in
-            [(REMOVED_SUBOPTIMAL, "suboptimal"), (REMOVED_DUPLICATE, "duplicate"), (REMOVED_BY_KEEP_MASK, "keep mask")]
-        {
+        for &(bit, _, name) in &REASONS {
             let k = count(bit);
             if k > 0 {
                 reasons.push(format!("{} {name}", group(k)));

@@ -9,7 +9,7 @@ use std::fmt::Write;
 
 use scizor_episode::FrameRole;
 
-use crate::curation::decision::{REMOVED_BY_KEEP_MASK, REMOVED_DUPLICATE, REMOVED_SUBOPTIMAL};
+use crate::curation::decision::{REMOVED_BY_KEEP_MASK, REMOVED_BY_RULE, REMOVED_DUPLICATE, REMOVED_SUBOPTIMAL};
 
 /// Kept transitions / chunks in the histograms.
 pub const KEPT: &str = "#adb5bd";
@@ -21,6 +21,8 @@ pub const DUPLICATE: &str = "#7048e8";
 pub const BOTH: &str = "#e03131";
 /// Removed by an imported keep mask only.
 pub const KEEP_MASK: &str = "#495057";
+/// Removed by a rule only (idle, static, a chosen range).
+pub const RULE: &str = "#0c8599";
 /// The threshold lines.
 pub const THRESHOLD: &str = "#c2255c";
 /// Written frames in the output strip of a timeline.
@@ -41,6 +43,7 @@ pub fn reason_color(reasons: u8) -> &'static str {
         (true, false) => SUBOPTIMAL,
         (false, true) => DUPLICATE,
         (false, false) if reasons & REMOVED_BY_KEEP_MASK != 0 => KEEP_MASK,
+        (false, false) if reasons & REMOVED_BY_RULE != 0 => RULE,
         _ => KEPT,
     }
 }
