@@ -16,5 +16,6 @@ pub mod pipeline;
 pub mod progress;
 pub mod registry;
 pub mod report;
+pub mod selection;
 pub mod shard;
 pub mod supervise;

@@ -124,6 +124,10 @@ impl Source for EpisodeSubset<'_> {
         &()
     }
 
+    fn episode_tasks(&self, index: usize) -> Result<Vec<String>, DriverError> {
+        self.inner.episode_tasks(self.indices[index])
+    }
+
     fn release_episode(&self, index: usize) {
         self.inner.release_episode(self.indices[index])
     }

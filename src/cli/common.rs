@@ -19,6 +19,7 @@ use crate::curation::subopt::{ScoreVariant, SuboptSettings, REFERENCE_BIN_EDGES}
 use crate::curation::thresholds::{Preset, Rule, Thresholds};
 use crate::progress;
 use crate::registry;
+use crate::selection::{MinLength, Selection};
 use crate::shard::ShardSpec;
 
 /// Opens an input: the driver from `--from` or a probe, its own options checked against it
@@ -326,6 +327,57 @@ impl RuleArgs {
             return Ok(vec![]);
         }
         Ok(rules::rule_removal(source, &settings)?)
+    }
+}
+
+/// Episode selection, shared by `convert` and `prune`: which whole episodes are written.
+#[derive(Args, Clone, Debug, Default)]
+#[command(next_help_heading = "Episode selection")]
+pub struct SelectArgs {
+    /// Only these episodes: keys and numbers, comma-separated, with inclusive ranges (0-9,12);
+    /// a number is LeRobot's episode_index, else the position from 0 in `info`'s order
+    #[arg(long = "episodes", value_name = "LIST")]
+    pub select_episodes: Option<String>,
+    /// Leave out these episodes (same LIST syntax)
+    #[arg(long, value_name = "LIST")]
+    pub exclude_episodes: Option<String>,
+    /// Only episodes at least this long: frames (120) or seconds (2.5s)
+    #[arg(long, value_name = "N|Ss")]
+    pub min_length: Option<MinLength>,
+    /// Only the episodes of a named subset: a robomimic filter key (mask/KEY), an RLDS split,
+    /// a LeRobot split of info.json
+    #[arg(long, value_name = "KEY")]
+    pub filter_key: Option<String>,
+    /// Only episodes whose task (LeRobot) or language instruction (RLDS) contains TEXT,
+    /// ignoring case
+    #[arg(long, value_name = "TEXT")]
+    pub task: Option<String>,
+}
+
+impl SelectArgs {
+    pub fn selection(&self) -> Selection {
+        Selection {
+            episodes: self.select_episodes.clone(),
+            exclude_episodes: self.exclude_episodes.clone(),
+            min_length: self.min_length,
+            filter_key: self.filter_key.clone(),
+            task: self.task.clone(),
+        }
+    }
+
+    /// Per episode: selected or not; None without selection flags. Refused beside `--shard`,
+    /// whose ranges count the whole dataset's episodes.
+    pub fn resolve(&self, source: &dyn Source, shard: &ShardArgs) -> Result<Option<Vec<bool>>, CliError> {
+        let selection = self.selection();
+        if selection.is_empty() {
+            return Ok(None);
+        }
+        if shard.shard.is_some() {
+            return Err(CliError::usage(
+                "an episode selection with --shard: select first (convert with the selection), then shard its output",
+            ));
+        }
+        Ok(Some(selection.resolve(source)?))
     }
 }
 

@@ -8,13 +8,13 @@ use std::time::Instant;
 use scizor_episode::{Segment, SinkOptions};
 use serde_json::json;
 
-use super::common::{human_bytes, ShardArgs, Summary, WriteArgs};
+use super::common::{human_bytes, SelectArgs, ShardArgs, Summary, WriteArgs};
 use super::{CliError, CliResult};
 use crate::{pipeline, registry};
 
 #[derive(clap::Args, Clone)]
 #[command(
-    after_help = "Examples:\n  scizor-convert convert demos.hdf5 copy.hdf5\n  scizor-convert convert demos.hdf5 copy.hdf5 --to robomimic --json\n  scizor-convert convert big/ part-03/ --shard 3/16   # then `merge` the parts"
+    after_help = "Examples:\n  scizor-convert convert demos.hdf5 copy.hdf5\n  scizor-convert convert demos.hdf5 copy.hdf5 --to robomimic --json\n  scizor-convert convert big/ part-03/ --shard 3/16   # then `merge` the parts\n  scizor-convert convert demos.hdf5 valid.hdf5 --filter-key valid\n  scizor-convert convert lerobot_ds/ subset/ --episodes 0-9 --exclude-episodes 4 --min-length 2s\n  scizor-convert convert bridge/1.0.0 pick/ --task \"pick up\""
 )]
 pub struct Args {
     /// Dataset to read
@@ -23,6 +23,8 @@ pub struct Args {
     pub(super) output: PathBuf,
     #[command(flatten)]
     pub(super) shard: ShardArgs,
+    #[command(flatten)]
+    pub(super) select: SelectArgs,
     #[command(flatten)]
     pub(super) write: WriteArgs,
 }
@@ -38,12 +40,15 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let (in_driver, source) = args.write.file.open(&args.input)?;
     let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
     let owned = args.shard.range(source.as_ref());
+    let chosen = args.select.resolve(source.as_ref(), &args.shard)?;
+    let selected = |i: usize| owned.contains(&i) && chosen.as_ref().is_none_or(|c| c[i]);
     let plan: Vec<Vec<Segment>> = source
         .episodes()
         .iter()
         .enumerate()
-        .map(|(i, e)| if owned.contains(&i) { vec![Segment::whole(i, &e.key, e.len)] } else { vec![] })
+        .map(|(i, e)| if selected(i) { vec![Segment::whole(i, &e.key, e.len)] } else { vec![] })
         .collect();
+    let episodes_selected = (0..source.episodes().len()).filter(|i| selected(*i)).count();
     let base = SinkOptions {
         keep_episode_keys: in_driver.name() == out_driver.name(),
         owned_episodes: args.shard.shard.map(|_| owned.clone()),
@@ -57,7 +62,8 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let json = json!({
         "input": args.input, "output": written.path,
         "from": in_driver.name(), "to": out_driver.name(),
-        "episodes_in": owned.len(), "episodes_out": written.report.episodes,
+        "episodes_in": owned.len(), "episodes_selected": episodes_selected, "episodes_out": written.report.episodes,
+        "selection": args.select.selection(),
         "shard": args.shard.shard.map(|s| s.to_string()),
         "episodes_skipped_corrupt": source.skipped().len(),
         "episodes_copied_whole": written.report.episodes_copied_whole,
@@ -77,6 +83,9 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
             0 => String::new(),
             n => format!(" ({n} corrupt episodes skipped)"),
         },
-    );
+    ) + &match chosen {
+        Some(_) => format!(" ({episodes_selected} of {} episodes selected)", source.episodes().len()),
+        None => String::new(),
+    };
     Ok(Summary { json, text })
 }

@@ -224,6 +224,7 @@ fn process(args: &Args, stage_root: &Path, name: &str, weight: f64) -> Outcome {
             plan_out: None,
             use_keep: false,
             shard: Default::default(),
+            select: Default::default(),
             write,
         };
         prune::execute(&prune_args)
@@ -232,6 +233,7 @@ fn process(args: &Args, stage_root: &Path, name: &str, weight: f64) -> Outcome {
             input: input.clone(),
             output: stage.clone(),
             shard: Default::default(),
+            select: Default::default(),
             write,
         })
     };

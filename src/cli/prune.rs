@@ -10,7 +10,8 @@ use scizor_episode::SinkOptions;
 use serde_json::json;
 
 use super::common::{
-    gather_scores, human_bytes, ChunkingArgs, RuleArgs, ScoringArgs, ShardArgs, Summary, ThresholdArgs, WriteArgs,
+    gather_scores, human_bytes, ChunkingArgs, RuleArgs, ScoringArgs, SelectArgs, ShardArgs, Summary, ThresholdArgs,
+    WriteArgs,
 };
 use super::{CliError, CliResult};
 use crate::curation::decision::{self, DecisionSettings, OutputMode};
@@ -77,6 +78,8 @@ pub struct Args {
     #[command(flatten)]
     pub(super) shard: ShardArgs,
     #[command(flatten)]
+    pub(super) select: SelectArgs,
+    #[command(flatten)]
     pub(super) write: WriteArgs,
 }
 
@@ -92,7 +95,9 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
     // The output's options are checked before any scoring work.
     let layout = args.write.layout.sink_options(out_driver, SinkOptions::default())?;
-    // The rules first: their errors (a range outside an episode) come before any scoring work.
+    // The selection and the rules first: their errors (an episode that is not there, a range
+    // outside an episode) come before any scoring work.
+    let chosen = args.select.resolve(source.as_ref(), &args.shard)?;
     let rules = args.rules.removal(source.as_ref())?;
     // A sidecar if given; else the dataset's own scores, with what it lacks computed (the
     // built-in progress model and embedding, unless tables or a saved model are named). With
@@ -116,6 +121,13 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     } else {
         args.scoring.scores(source.as_ref(), args.write.file.quiet || args.write.file.json)?.0
     };
+    let mut scores = scores;
+    if let Some(chosen) = &chosen {
+        // Thresholds are resolved over the selected episodes only.
+        for (e, _) in scores.episodes.iter_mut().zip(chosen).filter(|(_, c)| !**c) {
+            *e = Default::default();
+        }
+    }
     let thresholds = args.thresholds.resolve();
     let chunking = args.chunking.resolve();
     let mode = match args.mode {
@@ -131,6 +143,10 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     if args.shard.shard.is_some() {
         decided.restrict_to(owned.clone(), &scores);
     }
+    if let Some(chosen) = &chosen {
+        decided.keep_only(chosen, &scores);
+    }
+    let selected = |i: usize| owned.contains(&i) && chosen.as_ref().is_none_or(|c| c[i]);
     let (plan, counts, removal, keep_ignored) =
         (&decided.plan, &decided.counts, &decided.removal, decided.keep_column_ignored);
 
@@ -144,6 +160,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         "dedup_threshold": removal.dedup_threshold,
         "chunking": chunking,
         "rules": args.rules.settings(),
+        "selection": args.select.selection(),
     });
     let options = SinkOptions {
         keep_episode_keys: args.mode == Mode::Mask,
@@ -173,7 +190,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         let removed: Vec<_> = decided
             .removed_runs()
             .iter()
-            .filter(|r| owned.contains(&r.episode))
+            .filter(|r| selected(r.episode))
             .map(|r| {
                 json!({
                     "source": source.episodes()[r.episode].key, "start": r.start, "end": r.end,
@@ -197,6 +214,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         "removed_by_rule": counts.removed_by_rule, "rules": counts.rules,
         "context_frames": counts.context_frames, "frames_written": counts.frames_written,
         "episodes_in": owned.len(), "episodes_out": written.report.episodes,
+        "episodes_selected": (0..source.episodes().len()).filter(|i| selected(*i)).count(),
         "episodes_scored": counts.episodes_scored,
         "shard": args.shard.shard.map(|s| s.to_string()),
         "episodes_copied_whole": written.report.episodes_copied_whole,
@@ -251,8 +269,9 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
             counts.context_frames, chunking.history, chunking.horizon
         ),
         format!(
-            "  episodes     {} in{}, {} out ({} copied whole)",
+            "  episodes     {} in{}{}, {} out ({} copied whole)",
             owned.len(),
+            chosen.as_ref().map(|c| format!(" ({} selected)", c.iter().filter(|v| **v).count())).unwrap_or_default(),
             args.shard
                 .shard
                 .map(|s| format!(" (shard {s} of {} episodes)", source.episodes().len()))

@@ -322,15 +322,27 @@ impl Decision {
     /// whole dataset (they were resolved over every episode's scores), but only the episodes in
     /// `range` are written, and the counts are theirs.
     pub fn restrict_to(&mut self, range: std::ops::Range<usize>, scores: &DatasetScores) {
+        let chosen: Vec<bool> = (0..self.plan.len()).map(|i| range.contains(&i)).collect();
+        self.keep_only(&chosen, scores);
+    }
+
+    /// Only the `chosen` episodes are written, and the counts are theirs (an episode selection,
+    /// or a shard's range).
+    pub fn keep_only(&mut self, chosen: &[bool], scores: &DatasetScores) {
+        let picked: Vec<usize> = (0..self.plan.len()).filter(|i| chosen.get(*i).copied().unwrap_or(false)).collect();
         for (i, segments) in self.plan.iter_mut().enumerate() {
-            if !range.contains(&i) {
+            if !chosen.get(i).copied().unwrap_or(false) {
                 segments.clear();
             }
         }
-        let lens: Vec<usize> = self.removal.removed[range.clone()].iter().map(Vec::len).collect();
-        let scored = scores.episodes[range.clone()].iter().filter(|e| e.is_scored()).count();
-        let removal = Removal { removed: self.removal.removed[range.clone()].to_vec(), ..self.removal.clone() };
-        self.counts = Counts::of(&removal, &self.plan[range], &lens, scored);
+        let lens: Vec<usize> = picked.iter().map(|i| self.removal.removed[*i].len()).collect();
+        let scored = picked.iter().filter(|i| scores.episodes.get(**i).is_some_and(|e| e.is_scored())).count();
+        let removal = Removal {
+            removed: picked.iter().map(|i| self.removal.removed[*i].clone()).collect(),
+            ..self.removal.clone()
+        };
+        let plan: Vec<Vec<Segment>> = picked.iter().map(|i| self.plan[*i].clone()).collect();
+        self.counts = Counts::of(&removal, &plan, &lens, scored);
     }
 
     /// Per episode, per frame: whether the transition is kept (the sidecar's `keep` column).

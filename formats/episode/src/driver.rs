@@ -187,6 +187,33 @@ pub trait Source: Send + Sync {
     fn skipped(&self) -> &[SkippedEpisode] {
         &[]
     }
+    /// The episodes (positions in `episodes()`) of the named subset the dataset stores:
+    /// robomimic's filter keys, RLDS's splits, LeRobot's `splits` of info.json. None when it has
+    /// no subset of that name (`info().subsets` lists the names).
+    fn subset(&self, name: &str) -> Result<Option<Vec<usize>>, DriverError> {
+        let _ = name;
+        Ok(None)
+    }
+    /// The tasks (language instructions) of an episode, in the order they first appear: by
+    /// default the distinct values of its language column (RLDS's `language_instruction`);
+    /// LeRobot reads its task table instead. Empty where the format stores none.
+    fn episode_tasks(&self, index: usize) -> Result<Vec<String>, DriverError> {
+        let language = self.info().features.iter().find(|f| {
+            f.kind == FeatureKind::Text
+                && crate::write_plan::classify(&f.key, f.kind).0 == crate::write_plan::Role::Language
+        });
+        let Some(feature) = language else { return Ok(vec![]) };
+        let episode = self.read_columns(index, &[feature.key.as_str()])?;
+        let mut tasks: Vec<String> = Vec::new();
+        if let Some(crate::column::Column::Text(rows)) = episode.steps.get(&feature.key) {
+            for row in rows {
+                if !row.is_empty() && !tasks.contains(row) {
+                    tasks.push(row.clone());
+                }
+            }
+        }
+        Ok(tasks)
+    }
     /// Called once the pipeline has written everything of an episode, so a driver that maps
     /// files can return the pages and keep memory bounded by an episode.
     fn release_episode(&self, index: usize) {

@@ -444,6 +444,23 @@ impl Source for LeRobotSource {
         Ok(None)
     }
 
+    /// A split of info.json (`"train": "0:50"`): the episodes whose episode_index is in it.
+    fn subset(&self, name: &str) -> Result<Option<Vec<usize>>, DriverError> {
+        let Some(range) = self.info.raw.get("splits").and_then(|s| s.get(name)) else { return Ok(None) };
+        let bounds =
+            range.as_str().and_then(|r| r.split_once(':')).and_then(|(a, b)| Some((a.parse().ok()?, b.parse().ok()?)));
+        let (start, end): (i64, i64) = bounds.ok_or_else(|| {
+            DriverError::new(self.root.join("meta/info.json"), format!("split {name} is {range}, not \"start:end\""))
+                .key(format!("splits.{name}"))
+        })?;
+        Ok(Some((0..self.episodes.len()).filter(|i| (start..end).contains(&self.episodes[*i].episode_index)).collect()))
+    }
+
+    /// The episode's tasks from the episode table (no data file is read).
+    fn episode_tasks(&self, index: usize) -> Result<Vec<String>, DriverError> {
+        Ok(self.episodes[index].tasks.clone())
+    }
+
     fn as_any(&self) -> &dyn Any {
         self
     }

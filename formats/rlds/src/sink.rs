@@ -780,8 +780,16 @@ impl Sink for RldsSink {
         }
         let mut splits = Vec::new();
         for split in &mut self.splits {
-            if split.shards.is_empty() {
-                continue; // No episode left in this split.
+            if split.shards.iter().all(|shard| shard.records == 0) {
+                // No episode left in this split (a selection or a prune took them all): TFDS
+                // cannot load a split of zero examples, so it is not written at all.
+                for shard in &mut split.shards {
+                    close(shard)?;
+                    if shard.temp.exists() {
+                        std::fs::remove_file(&shard.temp).map_err(|e| io_error(&shard.temp, "cannot remove", e))?;
+                    }
+                }
+                continue;
             }
             let count = split.shards.len();
             let mut lengths = Vec::new();

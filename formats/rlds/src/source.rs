@@ -654,6 +654,12 @@ impl Source for RldsSource {
         self.decode(index, &|name| keys.contains(&name), true)
     }
 
+    /// A split (`train`, `val`, ...): its episodes.
+    fn subset(&self, name: &str) -> Result<Option<Vec<usize>>, DriverError> {
+        let Some(split) = self.splits.iter().position(|s| s.name == name) else { return Ok(None) };
+        Ok(Some((0..self.locations.len()).filter(|i| self.locations[*i].split == split).collect()))
+    }
+
     fn native_scores(&self, index: usize) -> Result<Option<EpisodeScores>, DriverError> {
         let entry = &self.entries[index];
         let Some(subop) = self.reference.as_ref().and_then(|r| r.by_id.get(&entry.key)) else { return Ok(None) };

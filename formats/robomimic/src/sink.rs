@@ -242,7 +242,18 @@ impl RobomimicSink {
         if self.source_masks.iter().all(Vec::is_empty) {
             return Ok(());
         }
-        if self.options.keep_episode_keys && self.source_masks.len() == 1 {
+        let mut by_source: HashMap<(usize, &str), Vec<&str>> = HashMap::new();
+        for (out, input, src) in &self.outputs {
+            by_source.entry((*input, src.as_str())).or_default().push(out.as_str());
+        }
+        // Copied as stored only when every demo a filter key names was written under its own
+        // name; a selection or a shard leaves some out, and a filter key must not name them.
+        let unchanged = self.source_masks.len() == 1
+            && self.source_masks[0]
+                .iter()
+                .flat_map(|(_, demos)| demos)
+                .all(|d| by_source.get(&(0, d.as_str())).is_some_and(|outs| outs.len() == 1 && outs[0] == d.as_str()));
+        if self.options.keep_episode_keys && unchanged {
             return self
                 .source_file
                 .group("/")
@@ -254,10 +265,6 @@ impl RobomimicSink {
         let mask = self.file.create_group("mask").map_err(|e| err("creating /mask", &e))?;
         if let Some(src_mask) = &src_mask {
             h5::copy_attributes(src_mask, &mask, &[]).map_err(|e| err("copying /mask attributes", &e))?;
-        }
-        let mut by_source: HashMap<(usize, &str), Vec<&str>> = HashMap::new();
-        for (out, input, src) in &self.outputs {
-            by_source.entry((*input, src.as_str())).or_default().push(out.as_str());
         }
         // Every filter key any input has, in the order they first appear; each lists the
         // inputs' demos in input order.

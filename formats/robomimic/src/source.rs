@@ -171,6 +171,13 @@ impl Source for RobomimicSource {
         &self.info
     }
 
+    /// A filter key of `/mask`: its demo names, in the file's episode order.
+    fn subset(&self, name: &str) -> Result<Option<Vec<usize>>, DriverError> {
+        let masks = read_masks(&self.path, &self.file)?;
+        let Some((_, members)) = masks.into_iter().find(|(key, _)| key == name) else { return Ok(None) };
+        Ok(Some((0..self.entries.len()).filter(|i| members.contains(&self.entries[*i].key)).collect()))
+    }
+
     fn episodes(&self) -> &[EpisodeEntry] {
         &self.entries
     }
