@@ -1,23 +1,34 @@
 #!/usr/bin/env bash
-# Installs what scizor-convert needs on Debian / Ubuntu and is missing: the system libraries
-# its crates link (libhdf5 for the robomimic driver), a C toolchain, and the Python venv
-# (target/venv) holding the reference clients the interop tests run: h5py, numpy, pyarrow,
-# tensorflow-cpu and tensorflow-datasets (the RLDS checks), mcap and mcap-ros2-support (the MCAP
-# checks), av (PyAV, its wheel bundling FFmpeg with libdav1d and libsvtav1: the LeRobot video checks
-# of tests/interop/check_lerobot.py), ray (the sharded runs on a local Ray cluster, tests/cluster.rs);
-# Debian's chromium, the headless
-# browser the `report` tests load the HTML report in; and Mesa's EGL, with which mujoco renders the
-# policy benchmark's camera on the CPU (bench/policy/).
+# Installs what scizor-convert needs on Debian / Ubuntu and is missing.
+#
+#   scripts/install-deps.sh --light   what building and running the tool needs: the system
+#                                     libraries its crates link (libhdf5, the FFmpeg dev libraries),
+#                                     libclang for the FFmpeg bindings, pkg-config, a C toolchain.
+#                                     The quick start's first command uses this.
+#   scripts/install-deps.sh           also what the test suite needs: the Python venv (target/venv)
+#                                     holding the reference clients the interop tests run: h5py,
+#                                     numpy, pyarrow, tensorflow-cpu and tensorflow-datasets (the
+#                                     RLDS checks), mcap and mcap-ros2-support (the MCAP checks), av
+#                                     (PyAV, its wheel bundling FFmpeg with libdav1d and libsvtav1: the
+#                                     LeRobot video checks of tests/interop/check_lerobot.py), ray (the
+#                                     sharded runs on a local Ray cluster, tests/cluster.rs); Debian's
+#                                     chromium, the headless browser the `report` tests load the HTML
+#                                     report in; and Mesa's EGL, with which mujoco renders the policy
+#                                     benchmark's camera on the CPU (bench/policy/).
 # Safe to run again: it installs only what is absent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 # FFmpeg's dev libraries (ffmpeg-next links the system FFmpeg: libsvtav1 encodes AV1 as lerobot
 # does, libdav1d decodes it) and libclang (ffmpeg-sys-next generates its bindings with bindgen).
-APT_PACKAGES=(libhdf5-dev pkg-config gcc g++ make python3 python3-venv chromium
+LIGHT=0
+[ "${1:-}" = "--light" ] && LIGHT=1
+APT_PACKAGES=(libhdf5-dev pkg-config gcc g++ make
     libavcodec-dev libavformat-dev libavutil-dev libswscale-dev libswresample-dev libavfilter-dev libavdevice-dev
-    clang libclang-dev
-    libegl1 libegl-mesa0 libgl1-mesa-dri)
+    clang libclang-dev)
+if [ "$LIGHT" = 0 ]; then
+    APT_PACKAGES+=(python3 python3-venv chromium libegl1 libegl-mesa0 libgl1-mesa-dri)
+fi
 PY_PACKAGES=(numpy==2.4.6 pyarrow==26.0.1 tensorflow-cpu==2.21.0 tensorflow-datasets==4.9.10 mcap==1.3.0 mcap-ros2-support==0.5.7 av==18.1.1
     ray==2.60.0)
 # tensorflow-cpu 2.21.0 declares h5py<3.15 (for Keras model files, which nothing here uses), but the
@@ -48,6 +59,8 @@ if ! command -v cargo >/dev/null; then
     echo "error: cargo (Rust 1.85 or newer) is missing; install it with rustup (https://rustup.rs)" >&2
     exit 1
 fi
+
+[ "$LIGHT" = 1 ] && exit 0
 
 VENV=target/venv
 # Up to date when every pin is installed at its version and the light modules import (importing

@@ -1,15 +1,15 @@
 #!/usr/bin/env bash
-# The README's first command: installs what is missing, builds scizor-convert, generates a
-# robomimic sample into testdata/ and prunes it with the robomimic preset.
+# The README's first command: installs only what building and running scizor-convert needs
+# (install-deps.sh --light: no Python, no TensorFlow), builds the release binary, and prunes the
+# bundled robomimic sample (testdata/robomimic_small.hdf5, with its in-file SCIZOR scores) with
+# the robomimic preset, then checks the output with the doctor.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/install-deps.sh
+scripts/install-deps.sh --light
 cargo build --release --quiet
 BIN=target/release/scizor-convert
-SAMPLE=testdata/quickstart.hdf5
+SAMPLE=testdata/robomimic_small.hdf5
 OUT=target/quickstart-pruned.hdf5
-target/venv/bin/python testdata/generate_robomimic.py --out "$SAMPLE" --demos 20 --min-len 60 --max-len 120 \
-    --seed 7 --image-size 84 --cameras agentview,robot0_eye_in_hand --compress gzip --with-scores
 "$BIN" info "$SAMPLE"
 "$BIN" prune "$SAMPLE" "$OUT" --force
 "$BIN" validate "$OUT"

@@ -10,6 +10,7 @@ mod oxe;
 mod prune;
 mod report;
 mod score;
+mod split;
 mod validate;
 
 use std::process::ExitCode;
@@ -29,7 +30,8 @@ Examples:
   scizor-convert convert demos.hdf5 rlds_out --to rlds --language \"lift the cube\"
   scizor-convert prune /data/oxe/bridge_dataset/1.0.0 curated --scores bridge.parquet --preset oxe
   scizor-convert oxe /data/oxe subset --mixture oxe_magic_soup --curate
-  scizor-convert merge part-00.hdf5 part-01.hdf5 --out all.hdf5";
+  scizor-convert merge part-00.hdf5 part-01.hdf5 --out all.hdf5
+  scizor-convert split demos.hdf5 split.hdf5 --val 0.1 --seed 0";
 
 #[derive(Parser)]
 #[command(
@@ -58,6 +60,8 @@ enum Command {
     Prune(prune::Args),
     /// Write a dataset's scores to a sidecar Parquet table
     Score(score::Args),
+    /// Split a dataset's episodes into train and validation, seeded, in the format's own way
+    Split(split::Args),
     /// Write an HTML report of a curation: histograms, timelines, removed segments
     Report(report::Args),
     /// Merge datasets of one format into one (shard outputs in order, or recordings of several days)
@@ -112,6 +116,7 @@ fn run(cli: Cli) -> ExitCode {
         Command::Convert(args) => convert::run(args),
         Command::Prune(args) => prune::run(args),
         Command::Score(args) => score::run(args),
+        Command::Split(args) => split::run(args),
         Command::Report(args) => report::run(args),
         Command::Merge(args) => merge::run(args),
         Command::Oxe(args) => oxe::run(args),

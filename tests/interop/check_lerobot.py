@@ -20,7 +20,7 @@ Subcommands:
       but slow to read at random. Checked:
         info.json   parses; fps, chunks_size and the size fields > 0; the five default features;
                     total_episodes / total_frames / total_tasks equal the episode / data / task rows;
-                    splits are "a:b" over episodes and train is "0:total_episodes"; v2: total_videos
+                    splits are "a:b" over episodes tiling 0:total_episodes from train; v2: total_videos
                     and total_chunks.
         data        every non-video feature is a column, no video feature is; Arrow types fit the
                     feature dtype and shape the way lerobot casts them (shape [1]: a scalar column,
@@ -443,14 +443,20 @@ class Checker:
             self.bad(f"info.json splits {splits!r}: needs a train split")
         else:
             total = info.get("total_episodes")
+            ranges = []
             for name, value in splits.items():
-                if name == "train":
-                    continue  # checked exactly below
                 a, sep, b = str(value).partition(":")
                 if not sep or not a.isdigit() or not b.isdigit() or int(a) > int(b) or int(b) > n:
                     self.bad(f"info.json splits.{name} {value!r}: expected \"start:end\" within 0..{n}")
-            if splits["train"] != f"0:{total}" or total != n:
-                self.bad(f"info.json splits.train {splits['train']!r} != \"0:{n}\" ({n} episodes)")
+                else:
+                    ranges.append((int(a), int(b), name))
+            # train alone covers every episode; train with others (a `split` output: train, val)
+            # they tile 0..total_episodes from 0, train first.
+            ranges.sort()
+            tiled = ranges and ranges[0][0] == 0 and ranges[-1][1] == n and all(
+                x[1] == y[0] for x, y in zip(ranges, ranges[1:]))
+            if total != n or not tiled or ranges[0][2] != "train":
+                self.bad(f"info.json splits {splits!r} do not tile 0:{n} from a train split ({n} episodes)")
         if not ds.v3:
             if info.get("total_videos") != len(ds.video_keys) * n:
                 self.bad(f"info.json total_videos {info.get('total_videos')} != {len(ds.video_keys)} video keys "

@@ -268,6 +268,10 @@ pub struct SinkOptions {
     /// Write the source's own version of the format where the format has several and none was
     /// asked for (`merge` of LeRobot v2.1 datasets stays v2.1; `convert` migrates to the newest).
     pub keep_source_version: bool,
+    /// A train / validation split (`split`): per source episode (by index), whether it is in
+    /// the validation split. Each sink names the two splits its format's way (robomimic
+    /// `mask/train` and `mask/valid`, RLDS `train` and `val`, LeRobot info.json `splits`).
+    pub validation: Option<Vec<bool>>,
 }
 
 /// A driver's own options, carried through the pipeline without the pipeline knowing their

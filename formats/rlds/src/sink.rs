@@ -176,6 +176,7 @@ impl RldsSink {
         }
         let options = &options;
         let unchanged_set = rlds.is_some_and(|s| s.skipped().is_empty())
+            && options.validation.is_none()
             && options.keep_episode_keys
             && own.name.is_none()
             && options.merged_inputs <= 1;
@@ -219,6 +220,19 @@ impl RldsSink {
     /// The output episode key of the next record of a split: the final tfds_id when shards
     /// mirror the source, else `split/position` (shard names depend on the shard count, known
     /// only at the end; `scizor_source_id` in each episode maps it back).
+    /// The output split of a source episode: its input's split, or under `split` the train or
+    /// validation split (`train` / `val`, added with the first split's file template).
+    fn target_split(&mut self, input_split: usize, source_index: usize) -> usize {
+        let Some(validation) = &self.options.validation else { return input_split };
+        let name = if validation.get(source_index).copied().unwrap_or(false) { "val" } else { "train" };
+        if let Some(i) = self.splits.iter().position(|s| s.name == name) {
+            return i;
+        }
+        let template = self.splits.first().map_or_else(|| DEFAULT_TEMPLATE.to_string(), |s| s.template.clone());
+        self.splits.push(SplitOut { name: name.to_string(), template, shards: Vec::new() });
+        self.splits.len() - 1
+    }
+
     fn assign_key(&mut self, split: usize, source_shard: usize) -> String {
         let out = &self.splits[split];
         match self.layout {
@@ -274,7 +288,8 @@ impl RldsSink {
     /// and written in order, so at most a queue of episodes is in memory.
     fn write_rlds_segment(&mut self, source: &RldsSource, segment: &Segment) -> Result<String, DriverError> {
         let location = source.locations[segment.source_index];
-        let key = self.assign_key(self.split_of_input[location.split], location.shard);
+        let split = self.target_split(self.split_of_input[location.split], segment.source_index);
+        let key = self.assign_key(split, location.shard);
         self.queue.push(segment.clone());
         if self.queue.len() >= (rayon::current_num_threads() * 4).max(8) {
             self.drain(source)?;
@@ -291,7 +306,8 @@ impl RldsSink {
             let (payload, copied) = payload?;
             self.report.episodes_copied_whole += usize::from(copied);
             let location = source.locations[segment.source_index];
-            self.append(self.split_of_input[location.split], location.shard, &payload)?;
+            let split = self.target_split(self.split_of_input[location.split], segment.source_index);
+            self.append(split, location.shard, &payload)?;
             // The pipeline released the pages when it queued the episode; encoding read them
             // back.
             source.release_episode(segment.source_index);
@@ -338,8 +354,9 @@ impl RldsSink {
         if self.curation {
             add_curation_entries(&mut example, segment, self.options.record_provenance);
         }
-        let key = self.assign_key(0, 0);
-        self.append(0, 0, &example.encode_to_vec())?;
+        let split = self.target_split(0, segment.source_index);
+        let key = self.assign_key(split, 0);
+        self.append(split, 0, &example.encode_to_vec())?;
         Ok(key)
     }
 }

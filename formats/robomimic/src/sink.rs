@@ -24,6 +24,8 @@ pub struct RobomimicSink {
     options: SinkOptions,
     /// (output demo, input number, source demo) in output order.
     outputs: Vec<(String, usize, String)>,
+    /// Under `split`: each written demo and whether it is in the validation split.
+    validation_outputs: Vec<(String, bool)>,
     total: i64,
     copied_whole: usize,
     /// Each input's filter keys (several inputs in a merge).
@@ -76,6 +78,7 @@ impl RobomimicSink {
             data,
             options: options.clone(),
             outputs: Vec::new(),
+            validation_outputs: Vec::new(),
             total: 0,
             copied_whole: 0,
             source_masks: vec![read_masks(&src.path, &src.file)?],
@@ -239,7 +242,8 @@ impl RobomimicSink {
 
     fn write_masks(&self) -> Result<(), DriverError> {
         let err = |what: &str, e: &dyn std::fmt::Display| h5_error(&self.path, what, e).key("mask");
-        if self.source_masks.iter().all(Vec::is_empty) {
+        let split = self.options.validation.is_some();
+        if self.source_masks.iter().all(Vec::is_empty) && !split {
             return Ok(());
         }
         let mut by_source: HashMap<(usize, &str), Vec<&str>> = HashMap::new();
@@ -253,7 +257,7 @@ impl RobomimicSink {
                 .iter()
                 .flat_map(|(_, demos)| demos)
                 .all(|d| by_source.get(&(0, d.as_str())).is_some_and(|outs| outs.len() == 1 && outs[0] == d.as_str()));
-        if self.options.keep_episode_keys && unchanged {
+        if self.options.keep_episode_keys && unchanged && !split {
             return self
                 .source_file
                 .group("/")
@@ -274,6 +278,17 @@ impl RobomimicSink {
                 if !keys.contains(&key.as_str()) {
                     keys.push(key);
                 }
+            }
+        }
+        // `split`: robomimic's own train / valid filter keys, replacing the source's.
+        const SPLIT_KEYS: [(&str, bool); 2] = [("train", false), ("valid", true)];
+        if split {
+            keys.retain(|k| !SPLIT_KEYS.iter().any(|(name, _)| name == k));
+            for (key, validation) in SPLIT_KEYS {
+                let names: Vec<String> =
+                    self.validation_outputs.iter().filter(|(_, v)| *v == validation).map(|(n, _)| n.clone()).collect();
+                h5::write_fixed_string_array(&mask, key, &names)
+                    .map_err(|e| err(&format!("writing mask/{key}"), &e))?;
             }
         }
         for key in keys {
@@ -356,6 +371,10 @@ impl Sink for RobomimicSink {
             }
             self.total += segment.len() as i64;
             self.outputs.push((name.clone(), self.source_masks.len() - 1, segment.source_key.clone()));
+            if let Some(validation) = &self.options.validation {
+                self.validation_outputs
+                    .push((name.clone(), validation.get(segment.source_index).copied().unwrap_or(false)));
+            }
         }
         Ok(keys)
     }

@@ -58,7 +58,15 @@ impl LeRobotSink {
             }
         }
         info.insert("fps".into(), json!(self.fps));
-        info.insert("splits".into(), json!({"train": format!("0:{}", self.episodes.len())}));
+        let total = self.episodes.len();
+        let splits = match self.options.validation {
+            Some(_) => {
+                let train = total - self.validation_episodes;
+                json!({"train": format!("0:{train}"), "val": format!("{train}:{total}")})
+            }
+            None => json!({"train": format!("0:{total}")}),
+        };
+        info.insert("splits".into(), splits);
         info.insert("features".into(), Value::Object(features));
         // Reorder so the file reads like lerobot's: the known keys first, in its order.
         let order = [

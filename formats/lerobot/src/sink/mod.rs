@@ -166,6 +166,9 @@ pub struct LeRobotSink {
     staging: PathBuf,
     report: SinkReport,
     episode_stats: Vec<BTreeMap<String, FeatureStats>>,
+    /// Under `split`: how many of the written episodes are in the validation split; they
+    /// follow the training ones (a LeRobot split is a range of episode indices).
+    validation_episodes: usize,
 }
 
 fn io_error(path: &Path, what: &str, e: impl std::fmt::Display) -> DriverError {
@@ -235,6 +238,7 @@ impl LeRobotSink {
             schema: None,
             queue: Vec::new(),
             queue_limit: (rayon::current_num_threads() * 2).max(2),
+            validation_episodes: 0,
             tasks: Vec::new(),
             episodes: Vec::new(),
             next_index: 0,
@@ -326,6 +330,18 @@ use image::ImageEncoder;
 
 impl Sink for LeRobotSink {
     fn write_segment(&mut self, source: &dyn Source, segment: &Segment) -> Result<String, DriverError> {
+        if let Some(validation) = &self.options.validation {
+            let is_validation = validation.get(segment.source_index).copied().unwrap_or(false);
+            if is_validation {
+                self.validation_episodes += 1;
+            } else if self.validation_episodes > 0 {
+                return Err(DriverError::new(
+                    &self.root,
+                    "internal: a training episode after a validation one (LeRobot splits are index ranges)",
+                )
+                .episode(segment.source_key.clone()));
+            }
+        }
         let pending = self.prepare(source, segment)?;
         let key = pending.meta.episode_index.to_string();
         self.queue.push(pending);
