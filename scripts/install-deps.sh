@@ -23,7 +23,7 @@ cd "$(dirname "$0")/.."
 # does, libdav1d decodes it) and libclang (ffmpeg-sys-next generates its bindings with bindgen).
 LIGHT=0
 [ "${1:-}" = "--light" ] && LIGHT=1
-APT_PACKAGES=(libhdf5-dev pkg-config gcc g++ make
+APT_PACKAGES=(ca-certificates libhdf5-dev pkg-config gcc g++ make
     libavcodec-dev libavformat-dev libavutil-dev libswscale-dev libswresample-dev libavfilter-dev libavdevice-dev
     clang libclang-dev)
 if [ "$LIGHT" = 0 ]; then

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use clap::{Args, ValueEnum};
-use scizor_episode::{Driver, OpenOptions, SinkOptions, Source};
+use scizor_episode::{Driver, FeatureEdits, OpenOptions, SinkOptions, Source};
 
 use super::driver_options::{OpenDriverArgs, WriteDriverArgs};
 use super::CliError;
@@ -378,6 +378,72 @@ impl SelectArgs {
             ));
         }
         Ok(Some(selection.resolve(source)?))
+    }
+}
+
+/// Feature edits, shared by `convert` and `prune`: features left out or renamed on the way.
+#[derive(Args, Clone, Debug, Default)]
+#[command(next_help_heading = "Feature edits (within one format)")]
+pub struct FeatureEditArgs {
+    /// Leave this feature out (its key as `info` lists it); repeatable
+    #[arg(long, value_name = "KEY")]
+    pub drop_feature: Vec<String>,
+    /// Write feature OLD (as `info` lists it) as NEW (in the format's own naming: robomimic
+    /// obs/front_image, LeRobot observation.images.front, RLDS observation/front); repeatable
+    #[arg(long, value_name = "OLD=NEW", value_parser = rename_pair)]
+    pub rename_feature: Vec<(String, String)>,
+}
+
+fn rename_pair(text: &str) -> Result<(String, String), String> {
+    match text.split_once('=') {
+        Some((old, new)) if !old.trim().is_empty() && !new.trim().is_empty() => {
+            Ok((old.trim().to_string(), new.trim().to_string()))
+        }
+        _ => Err(format!("{text:?}: expected OLD=NEW")),
+    }
+}
+
+impl FeatureEditArgs {
+    pub fn edits(&self) -> FeatureEdits {
+        FeatureEdits { drop: self.drop_feature.clone(), rename: self.rename_feature.clone() }
+    }
+
+    /// The edits, checked against the input and the output driver's rules before anything is
+    /// written: every key a feature of the input, the format's required features kept, new
+    /// names valid and distinct. Within one format only.
+    pub fn checked(
+        &self,
+        source: &dyn Source,
+        input: &dyn Driver,
+        output: &dyn Driver,
+    ) -> Result<FeatureEdits, CliError> {
+        let edits = self.edits();
+        if edits.is_empty() {
+            return Ok(edits);
+        }
+        if input.name() != output.name() {
+            return Err(CliError::usage(format!(
+                "--drop-feature / --rename-feature edit a dataset within its format ({} here, {} out): \
+                 convert first, then edit",
+                input.name(),
+                output.name()
+            )));
+        }
+        let info = source.info();
+        let path = info.path.display();
+        output.check_feature_edits(info, &edits).map_err(|e| CliError::new(format!("{path}: {e}")))?;
+        let keys: Vec<&str> = info.features.iter().map(|f| f.key.as_str()).collect();
+        for key in edits.drop.iter().chain(edits.rename.iter().map(|(old, _)| old)) {
+            if !keys.contains(&key.as_str()) {
+                return Err(CliError::new(format!("{path}: no feature {key} (it has: {})", keys.join(", "))));
+            }
+        }
+        let mut seen = std::collections::HashSet::new();
+        if let Some(twice) = edits.drop.iter().chain(edits.rename.iter().map(|(old, _)| old)).find(|k| !seen.insert(*k))
+        {
+            return Err(CliError::usage(format!("{twice}: edited twice (dropped and renamed, or renamed twice)")));
+        }
+        Ok(edits)
     }
 }
 

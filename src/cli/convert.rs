@@ -8,13 +8,13 @@ use std::time::Instant;
 use scizor_episode::{Segment, SinkOptions};
 use serde_json::json;
 
-use super::common::{human_bytes, SelectArgs, ShardArgs, Summary, WriteArgs};
+use super::common::{human_bytes, FeatureEditArgs, SelectArgs, ShardArgs, Summary, WriteArgs};
 use super::{CliError, CliResult};
 use crate::{pipeline, registry};
 
 #[derive(clap::Args, Clone)]
 #[command(
-    after_help = "Examples:\n  scizor-convert convert demos.hdf5 copy.hdf5\n  scizor-convert convert demos.hdf5 copy.hdf5 --to robomimic --json\n  scizor-convert convert big/ part-03/ --shard 3/16   # then `merge` the parts\n  scizor-convert convert demos.hdf5 valid.hdf5 --filter-key valid\n  scizor-convert convert lerobot_ds/ subset/ --episodes 0-9 --exclude-episodes 4 --min-length 2s\n  scizor-convert convert bridge/1.0.0 pick/ --task \"pick up\""
+    after_help = "Examples:\n  scizor-convert convert demos.hdf5 copy.hdf5\n  scizor-convert convert demos.hdf5 copy.hdf5 --to robomimic --json\n  scizor-convert convert big/ part-03/ --shard 3/16   # then `merge` the parts\n  scizor-convert convert demos.hdf5 valid.hdf5 --filter-key valid\n  scizor-convert convert lerobot_ds/ subset/ --episodes 0-9 --exclude-episodes 4 --min-length 2s\n  scizor-convert convert bridge/1.0.0 pick/ --task \"pick up\"\n  scizor-convert convert demos.hdf5 lean.hdf5 --drop-feature obs/robot0_eye_in_hand_image\n  scizor-convert convert lerobot_ds/ out/ --rename-feature observation/cam_high=observation.images.front"
 )]
 pub struct Args {
     /// Dataset to read
@@ -25,6 +25,8 @@ pub struct Args {
     pub(super) shard: ShardArgs,
     #[command(flatten)]
     pub(super) select: SelectArgs,
+    #[command(flatten)]
+    pub(super) edit: FeatureEditArgs,
     #[command(flatten)]
     pub(super) write: WriteArgs,
 }
@@ -41,6 +43,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let out_driver = registry::for_output(&args.output, args.write.to.as_deref(), in_driver)?;
     let owned = args.shard.range(source.as_ref());
     let chosen = args.select.resolve(source.as_ref(), &args.shard)?;
+    let feature_edits = args.edit.checked(source.as_ref(), in_driver, out_driver)?;
     let selected = |i: usize| owned.contains(&i) && chosen.as_ref().is_none_or(|c| c[i]);
     let plan: Vec<Vec<Segment>> = source
         .episodes()
@@ -52,6 +55,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     let base = SinkOptions {
         keep_episode_keys: in_driver.name() == out_driver.name(),
         owned_episodes: args.shard.shard.map(|_| owned.clone()),
+        feature_edits: feature_edits.clone(),
         ..Default::default()
     };
     let options = args.write.layout.sink_options(out_driver, base)?;
@@ -63,7 +67,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         "input": args.input, "output": written.path,
         "from": in_driver.name(), "to": out_driver.name(),
         "episodes_in": owned.len(), "episodes_selected": episodes_selected, "episodes_out": written.report.episodes,
-        "selection": args.select.selection(),
+        "selection": args.select.selection(), "feature_edits": feature_edits,
         "shard": args.shard.shard.map(|s| s.to_string()),
         "episodes_skipped_corrupt": source.skipped().len(),
         "episodes_copied_whole": written.report.episodes_copied_whole,

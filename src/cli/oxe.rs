@@ -225,6 +225,7 @@ fn process(args: &Args, stage_root: &Path, name: &str, weight: f64) -> Outcome {
             use_keep: false,
             shard: Default::default(),
             select: Default::default(),
+            edit: Default::default(),
             write,
         };
         prune::execute(&prune_args)
@@ -234,6 +235,7 @@ fn process(args: &Args, stage_root: &Path, name: &str, weight: f64) -> Outcome {
             output: stage.clone(),
             shard: Default::default(),
             select: Default::default(),
+            edit: Default::default(),
             write,
         })
     };

@@ -10,8 +10,8 @@ use scizor_episode::SinkOptions;
 use serde_json::json;
 
 use super::common::{
-    gather_scores, human_bytes, ChunkingArgs, RuleArgs, ScoringArgs, SelectArgs, ShardArgs, Summary, ThresholdArgs,
-    WriteArgs,
+    gather_scores, human_bytes, ChunkingArgs, FeatureEditArgs, RuleArgs, ScoringArgs, SelectArgs, ShardArgs, Summary,
+    ThresholdArgs, WriteArgs,
 };
 use super::{CliError, CliResult};
 use crate::curation::decision::{self, DecisionSettings, OutputMode};
@@ -80,6 +80,8 @@ pub struct Args {
     #[command(flatten)]
     pub(super) select: SelectArgs,
     #[command(flatten)]
+    pub(super) edit: FeatureEditArgs,
+    #[command(flatten)]
     pub(super) write: WriteArgs,
 }
 
@@ -98,6 +100,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
     // The selection and the rules first: their errors (an episode that is not there, a range
     // outside an episode) come before any scoring work.
     let chosen = args.select.resolve(source.as_ref(), &args.shard)?;
+    let feature_edits = args.edit.checked(source.as_ref(), in_driver, out_driver)?;
     let rules = args.rules.removal(source.as_ref())?;
     // A sidecar if given; else the dataset's own scores, with what it lacks computed (the
     // built-in progress model and embedding, unless tables or a saved model are named). With
@@ -161,6 +164,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         "chunking": chunking,
         "rules": args.rules.settings(),
         "selection": args.select.selection(),
+        "feature_edits": feature_edits,
     });
     let options = SinkOptions {
         keep_episode_keys: args.mode == Mode::Mask,
@@ -168,6 +172,7 @@ pub(super) fn execute(args: &Args) -> Result<Summary, CliError> {
         run_settings: Some(settings.to_string()),
         reference_scores: false,
         owned_episodes: args.shard.shard.map(|_| owned.clone()),
+        feature_edits: feature_edits.clone(),
         ..layout
     };
     if decided.writes_nothing() && args.shard.shard.is_none() {

@@ -272,6 +272,9 @@ pub struct SinkOptions {
     /// the validation split. Each sink names the two splits its format's way (robomimic
     /// `mask/train` and `mask/valid`, RLDS `train` and `val`, LeRobot info.json `splits`).
     pub validation: Option<Vec<bool>>,
+    /// Features left out or renamed (`--drop-feature`, `--rename-feature`), checked by the
+    /// driver's `check_feature_edits` before the sink was created.
+    pub feature_edits: crate::FeatureEdits,
 }
 
 /// A driver's own options, carried through the pipeline without the pipeline knowing their
@@ -371,5 +374,13 @@ pub trait Driver: Sync {
     /// format that cannot tell one episode's corruption from the file's is a usage error).
     fn skips_corrupt(&self) -> bool {
         false
+    }
+    /// Checks `--drop-feature` / `--rename-feature` for an output of this format from `info`
+    /// (a source of the same format; every edited key is one of its features): a required
+    /// feature dropped, a new name that breaks the format's naming rules or lands on another
+    /// feature. The message names the key. The default: the format takes no feature edits.
+    fn check_feature_edits(&self, info: &DatasetInfo, edits: &crate::FeatureEdits) -> Result<(), String> {
+        let _ = (info, edits);
+        Err(format!("the {} format does not take feature edits", self.name()))
     }
 }

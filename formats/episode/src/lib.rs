@@ -10,6 +10,7 @@ pub mod driver;
 pub mod dtype;
 pub mod episode;
 pub mod error;
+pub mod feature_edits;
 pub mod finding;
 pub mod normalize;
 pub mod npy;
@@ -25,6 +26,7 @@ pub use driver::{
 pub use dtype::DType;
 pub use episode::{AttrValue, Episode, Provenance};
 pub use error::{DriverError, Location};
+pub use feature_edits::{FeatureEdit, FeatureEdits};
 pub use finding::{Check, Finding, FixReport, Severity};
 pub use scores::{ChunkSimilarity, EpisodeScores};
 pub use segment::{FrameRole, Segment};

@@ -13,7 +13,7 @@ mod validate;
 use std::path::Path;
 
 use scizor_episode::{Check, Finding, FixReport};
-use scizor_episode::{Driver, DriverError, OpenOptions, Probe, Sink, SinkOptions, Source};
+use scizor_episode::{DatasetInfo, Driver, DriverError, FeatureEdits, OpenOptions, Probe, Sink, SinkOptions, Source};
 
 pub use meta::{Info, Version};
 pub use options::LeRobotWriteOptions;
@@ -54,6 +54,37 @@ impl Driver for LeRobotDriver {
     /// Leaves out episodes whose data or video file is missing.
     fn skips_corrupt(&self) -> bool {
         true
+    }
+
+    /// lerobot's own columns (`timestamp`, `frame_index`, `episode_index`, `index`,
+    /// `task_index`) stay; a new name has no `/` (LeRobot names with dots), is not one of
+    /// lerobot's columns nor another feature's name, and a camera's starts with
+    /// `observation.image` (where lerobot's policies look for cameras).
+    fn check_feature_edits(&self, info: &DatasetInfo, edits: &FeatureEdits) -> Result<(), String> {
+        for key in edits.drop.iter().chain(edits.rename.iter().map(|(old, _)| old)) {
+            if meta::DEFAULT_FEATURES.iter().any(|d| key == d || neutral_key(d) == *key) {
+                return Err(format!("{key}: lerobot writes and requires it; it cannot be dropped or renamed"));
+            }
+        }
+        let native = meta::Info::read(&info.path).map_err(|e| e.to_string())?;
+        let mut names: Vec<String> = meta::DEFAULT_FEATURES.iter().map(|d| d.to_string()).collect();
+        for f in native.features.iter().filter(|f| !f.is_default()) {
+            names.extend(edits.output_name(&neutral_key(&f.name), &f.name));
+        }
+        for (old, new) in &edits.rename {
+            let camera = native.features.iter().any(|f| neutral_key(&f.name) == *old && (f.is_video() || f.is_image()));
+            if new.is_empty() || new.contains('/') || new.chars().any(char::is_whitespace) {
+                return Err(format!("{old} -> {new}: a LeRobot feature name has no '/' or spaces (levels are dots)"));
+            }
+            if camera && !new.starts_with("observation.image") {
+                return Err(format!("{old} -> {new}: a LeRobot camera is named observation.images.<name>"));
+            }
+        }
+        names.sort();
+        if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
+            return Err(format!("{}: two features would have this name", w[0]));
+        }
+        Ok(())
     }
 
     fn validate(&self, path: &Path) -> Result<Vec<Finding>, DriverError> {

@@ -188,6 +188,22 @@ impl FeatureTree {
         self.reindex()
     }
 
+    /// Removes the step feature at `path` (`observation/image_1`), or with `to` moves it to
+    /// another name in the same dict (`observation/front`).
+    pub fn edit_step(&mut self, path: &str, to: Option<&str>) -> Result<(), RldsError> {
+        let (parent, leaf) = path.rsplit_once('/').unwrap_or(("", path));
+        let mut container = self.container(true)?;
+        for level in parent.split('/').filter(|l| !l.is_empty()) {
+            let next = container.get_mut(level).and_then(dict_features_mut);
+            container = next.ok_or_else(|| spec_error(path, "no such step feature"))?;
+        }
+        let node = container.remove(leaf).ok_or_else(|| spec_error(path, "no such step feature"))?;
+        if let Some(to) = to {
+            container.insert(to.rsplit('/').next().unwrap_or(to).to_string(), node);
+        }
+        self.reindex()
+    }
+
     fn reindex(&mut self) -> Result<(), RldsError> {
         let mut leaves = Vec::new();
         walk(&self.json, "", false, 0, &mut leaves)?;

@@ -18,7 +18,7 @@ mod validate;
 use std::path::Path;
 
 use scizor_episode::{Check, Finding, FixReport};
-use scizor_episode::{Driver, DriverError, OpenOptions, Probe, Sink, SinkOptions, Source};
+use scizor_episode::{DatasetInfo, Driver, DriverError, FeatureEdits, OpenOptions, Probe, Sink, SinkOptions, Source};
 
 pub use error::RldsError;
 pub use options::RldsWriteOptions;
@@ -67,6 +67,34 @@ impl Driver for RldsDriver {
     /// Leaves out episodes whose record has a bad CRC or does not parse.
     fn skips_corrupt(&self) -> bool {
         true
+    }
+
+    /// RLDS's step flags (`is_first`, `is_last`, `is_terminal`) stay; a renamed step feature
+    /// stays in its dict (`observation/x` -> `observation/y`) with a TFDS name (lower-case
+    /// letters, digits, `_`), on no other feature's name.
+    fn check_feature_edits(&self, info: &DatasetInfo, edits: &FeatureEdits) -> Result<(), String> {
+        const REQUIRED: [&str; 3] = ["is_first", "is_last", "is_terminal"];
+        for key in edits.drop.iter().chain(edits.rename.iter().map(|(old, _)| old)) {
+            if REQUIRED.contains(&key.as_str()) {
+                return Err(format!("{key}: RLDS requires it (every step's flags); it cannot be dropped or renamed"));
+            }
+        }
+        for (old, new) in &edits.rename {
+            let parent = |k: &str| k.rsplit_once('/').map(|(p, _)| p.to_string()).unwrap_or_default();
+            let leaf = new.rsplit('/').next().unwrap_or(new);
+            if parent(old) != parent(new) {
+                return Err(format!("{old} -> {new}: an RLDS step feature keeps its dict ({}/)", parent(old)));
+            }
+            if leaf.is_empty() || !leaf.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_') {
+                return Err(format!("{old} -> {new}: a TFDS feature name is lower-case letters, digits and _"));
+            }
+        }
+        let mut names: Vec<String> = info.features.iter().filter_map(|f| edits.output_name(&f.key, &f.key)).collect();
+        names.sort();
+        if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
+            return Err(format!("{}: two features would have this name", w[0]));
+        }
+        Ok(())
     }
 
     fn validate(&self, path: &Path) -> Result<Vec<Finding>, DriverError> {

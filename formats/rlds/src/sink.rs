@@ -148,6 +148,16 @@ impl RldsSink {
                 .map_err(|e| DriverError::new(path, e.to_string()))?;
             verbatim = None;
         }
+        if rlds.is_some() && !options.feature_edits.is_empty() {
+            let edits = &options.feature_edits;
+            for key in &edits.drop {
+                features.edit_step(key, None).map_err(|e| DriverError::new(path, e.to_string()).key(key))?;
+            }
+            for (old, new) in &edits.rename {
+                features.edit_step(old, Some(new)).map_err(|e| DriverError::new(path, e.to_string()).key(old))?;
+            }
+            verbatim = None;
+        }
         if own.unify_actions {
             let src = rlds.filter(|s| s.profile.is_some_and(|p| p.can_unify())).ok_or_else(|| {
                 DriverError::new(
@@ -371,10 +381,25 @@ fn encode_rlds_segment(
     curation: bool,
 ) -> Result<(Bytes, bool), DriverError> {
     let index = segment.source_index;
-    if segment.is_whole_episode() && !curation && !unify {
+    let edits = &options.feature_edits;
+    if segment.is_whole_episode() && !curation && !unify && edits.is_empty() {
         return Ok((source.payload(index)?, true));
     }
     let mut example = source.example(index)?;
+    if !edits.is_empty() {
+        // `--drop-feature` / `--rename-feature`: the step entries under their new keys.
+        let entries = example
+            .entries()
+            .iter()
+            .filter_map(|entry| match entry.key.strip_prefix(&format!("{STEPS}/")) {
+                Some(key) => edits
+                    .output_name(key, key)
+                    .map(|new| FeatureEntry { key: format!("{STEPS}/{new}"), ..entry.clone() }),
+                None => Some(entry.clone()),
+            })
+            .collect();
+        example = Example::from_entries(entries);
+    }
     if unify {
         let unified = source.unified_action_of(index, &example)?;
         unify_action(&mut example, &unified);

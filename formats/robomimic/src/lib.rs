@@ -17,7 +17,7 @@ use std::io::Read;
 use std::path::Path;
 
 use scizor_episode::{Check, Finding, FixReport};
-use scizor_episode::{Driver, DriverError, Probe, Sink, SinkOptions, Source};
+use scizor_episode::{DatasetInfo, Driver, DriverError, FeatureEdit, FeatureEdits, Probe, Sink, SinkOptions, Source};
 
 pub use layout::{
     control_frequency, demo_number, must_be_per_step, PER_CHUNK_NAMES, PER_EPISODE_NAMES, REMOVAL_REASON, SAMPLE_MASK,
@@ -34,6 +34,50 @@ pub struct RobomimicDriver;
 impl Driver for RobomimicDriver {
     fn name(&self) -> &'static str {
         "robomimic"
+    }
+
+    /// `actions` stays; a renamed dataset stays in its group (`obs/x` -> `obs/y`, which also
+    /// renames `next_obs/x`), with a name of letters, digits and underscores, on no other
+    /// feature's name.
+    fn check_feature_edits(&self, info: &DatasetInfo, edits: &FeatureEdits) -> Result<(), String> {
+        const REQUIRED: [&str; 1] = ["actions"];
+        for key in edits.drop.iter().chain(edits.rename.iter().map(|(old, _)| old)) {
+            if REQUIRED.contains(&key.as_str()) {
+                return Err(format!(
+                    "{key}: robomimic requires it (a demo's actions); it cannot be dropped or renamed"
+                ));
+            }
+        }
+        let mut names: Vec<String> = info
+            .features
+            .iter()
+            .filter_map(|f| {
+                let obs_pair = f.key.strip_prefix("next_obs/").map(|leaf| format!("obs/{leaf}"));
+                match obs_pair {
+                    Some(obs) if edits.of(&f.key) == FeatureEdit::Keep && edits.of(&obs) != FeatureEdit::Keep => {
+                        edits.output_name(&obs, &obs).map(|n| format!("next_obs/{}", n.trim_start_matches("obs/")))
+                    }
+                    _ => edits.output_name(&f.key, &f.key),
+                }
+            })
+            .collect();
+        for (old, new) in &edits.rename {
+            let parent = |k: &str| k.rsplit_once('/').map(|(p, _)| p.to_string()).unwrap_or_default();
+            let leaf = new.rsplit('/').next().unwrap_or(new);
+            if parent(old) != parent(new) {
+                let group = parent(old);
+                let group = if group.is_empty() { "the demo".to_string() } else { format!("{group}/") };
+                return Err(format!("{old} -> {new}: a robomimic dataset keeps its group ({group})"));
+            }
+            if leaf.is_empty() || !leaf.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
+                return Err(format!("{old} -> {new}: a robomimic name is letters, digits and underscores"));
+            }
+        }
+        names.sort();
+        if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
+            return Err(format!("{}: two features would have this name", w[0]));
+        }
+        Ok(())
     }
 
     fn description(&self) -> &'static str {

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use hdf5::{File, Group};
 use scizor_episode::segment::SegmentScores;
-use scizor_episode::{DriverError, Segment, Sink, SinkOptions, SinkReport, Source};
+use scizor_episode::{DriverError, FeatureEdit, Segment, Sink, SinkOptions, SinkReport, Source};
 
 use crate::chunks::ChunkWriter;
 use crate::h5;
@@ -117,7 +117,8 @@ impl RobomimicSink {
             if m.path == SAMPLE_MASK || m.path == REMOVAL_REASON || m.role == Role::PerChunk {
                 continue;
             }
-            let (parent_path, leaf) = m.path.rsplit_once('/').unwrap_or(("", m.path.as_str()));
+            let Some(target) = self.edited_path(&m.path) else { continue };
+            let (parent_path, leaf) = target.rsplit_once('/').unwrap_or(("", target.as_str()));
             let located = |e: &dyn std::fmt::Display| {
                 DriverError::new(&src.path, e.to_string()).episode(src_demo.name.clone()).key(m.path.clone())
             };
@@ -143,6 +144,44 @@ impl RobomimicSink {
         for (segment, out, name) in segments {
             h5::write_int_attr(out, "num_samples", segment.len() as i64)
                 .map_err(|e| self.error(name, "writing num_samples", e))?;
+        }
+        Ok(())
+    }
+
+    /// Where a demo member goes under `--drop-feature` / `--rename-feature` (None: left out).
+    /// An edit of `obs/x` applies to `next_obs/x` too, so the pair stays a pair.
+    fn edited_path(&self, path: &str) -> Option<String> {
+        let edits = &self.options.feature_edits;
+        if let Some(leaf) = path.strip_prefix("next_obs/") {
+            let obs = format!("obs/{leaf}");
+            if edits.of(path) == FeatureEdit::Keep && edits.of(&obs) != FeatureEdit::Keep {
+                let new = edits.output_name(&obs, &obs)?;
+                return Some(format!("next_obs/{}", new.trim_start_matches("obs/")));
+            }
+        }
+        edits.output_name(path, path)
+    }
+
+    /// A whole demo member by member (each dataset by H5Ocopy, as stored), with the edits:
+    /// dropped datasets are never copied, so the file holds no freed space.
+    fn copy_demo_edited(&self, from: &Group, name: &str) -> Result<(), String> {
+        let out = self.data.create_group(name).map_err(|e| e.to_string())?;
+        h5::copy_attributes(from, &out, &[]).map_err(|e| e.to_string())?;
+        self.copy_members_edited(from, &out, "")
+    }
+
+    fn copy_members_edited(&self, from: &Group, to: &Group, prefix: &str) -> Result<(), String> {
+        for member in from.member_names().map_err(|e| e.to_string())? {
+            let path = if prefix.is_empty() { member.clone() } else { format!("{prefix}/{member}") };
+            if let Ok(group) = from.group(&member) {
+                let sub = to.create_group(&member).map_err(|e| format!("{path}: {e}"))?;
+                h5::copy_attributes(&group, &sub, &[]).map_err(|e| format!("{path}: {e}"))?;
+                self.copy_members_edited(&group, &sub, &path)?;
+            } else if let Some(target) = self.edited_path(&path) {
+                let leaf = target.rsplit('/').next().unwrap_or(&target);
+                let dataset = from.dataset(&member).map_err(|e| format!("{path}: {e}"))?;
+                dataset.copy_to(to, leaf).map_err(|e| format!("{path}: {e}"))?;
+            }
         }
         Ok(())
     }
@@ -350,7 +389,12 @@ impl Sink for RobomimicSink {
                 let (_, src_group) = src.demo_group(segment.source_index)?;
                 // H5Ocopy fails on what it reads far more often than on what it writes: a
                 // damaged input is named, with its demo.
-                src_group.copy_to(&self.data, &name).map_err(|e| {
+                let copied = if self.options.feature_edits.is_empty() {
+                    src_group.copy_to(&self.data, &name).map_err(|e| e.to_string())
+                } else {
+                    self.copy_demo_edited(&src_group, &name)
+                };
+                copied.map_err(|e| {
                     let what = format!("copying {} from {}", segment.source_key, src.path.display());
                     self.error(&name, &what, e)
                 })?;

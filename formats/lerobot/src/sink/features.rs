@@ -38,13 +38,19 @@ pub fn lerobot_name(key: &str, camera: bool) -> String {
     lerobot_feature_name(&plan_feature(key, kind)).unwrap_or_else(|| key.replace('/', "."))
 }
 
+/// A LeRobot source's own features, less the dropped ones and under their new names
+/// (`--drop-feature` / `--rename-feature` name them by their neutral key, as `info` lists them).
 pub(super) fn native_features(src: &LeRobotSource, options: &SinkOptions) -> Vec<OutFeature> {
     src.info
         .features
         .iter()
         .filter(|f| !f.is_default() && (f.name != IS_SAMPLE || !options.record_provenance))
-        .map(|f| OutFeature {
-            name: f.name.clone(),
+        .filter_map(|f| {
+            let name = options.feature_edits.output_name(&crate::source::neutral_key(&f.name), &f.name)?;
+            Some((f, name))
+        })
+        .map(|(f, name)| OutFeature {
+            name,
             source_key: f.name.clone(),
             storage: match f.dtype.as_str() {
                 "video" => Storage::Video,

@@ -81,14 +81,14 @@ impl LeRobotSink {
             for feature in self.features.clone() {
                 match &feature.storage {
                     Storage::Video => {
-                        let plan = self.plan_native_video(src, &src_meta, &feature.name, &ts_src, a, b)?;
+                        let plan = self.plan_native_video(src, &src_meta, &feature.source_key, &ts_src, a, b)?;
                         videos.push((feature.name.clone(), plan));
                         if !whole {
                             // A cut segment's visual stats are its own: lerobot's frame sample of
                             // the segment, decoded from the source video.
-                            let feature_stats = segment_visual_stats(src, &src_meta, &feature.name, &ts_src)?;
+                            let feature_stats = segment_visual_stats(src, &src_meta, &feature.source_key, &ts_src)?;
                             stats_map.insert(feature.name.clone(), feature_stats);
-                        } else if let Some(s) = src_meta.stats.get(&feature.name) {
+                        } else if let Some(s) = src_meta.stats.get(&feature.source_key) {
                             stats_map.insert(feature.name.clone(), s.clone());
                         }
                     }
@@ -99,9 +99,9 @@ impl LeRobotSink {
                                 .key(feature.source_key.clone()));
                         };
                         let field = rows.schema().field_with_name(&feature.source_key).unwrap().clone();
-                        columns.push((field, col.clone()));
+                        columns.push((field.with_name(&feature.name), col.clone()));
                         if whole {
-                            if let Some(s) = src_meta.stats.get(&feature.name) {
+                            if let Some(s) = src_meta.stats.get(&feature.source_key) {
                                 stats_map.insert(feature.name.clone(), s.clone());
                                 continue;
                             }
@@ -109,7 +109,7 @@ impl LeRobotSink {
                         if let Ok(Column::Numeric(c)) = column_from_arrow(col.as_ref()) {
                             stats_map.insert(feature.name.clone(), stats::column_stats(&c));
                         } else if matches!(feature.storage, Storage::Image) {
-                            if let Some(s) = src_meta.stats.get(&feature.name) {
+                            if let Some(s) = src_meta.stats.get(&feature.source_key) {
                                 stats_map.insert(feature.name.clone(), s.clone());
                             }
                         }
@@ -258,9 +258,11 @@ impl LeRobotSink {
             Some(s) => s.clone(),
             None => {
                 let mut metadata: std::collections::HashMap<String, String> = std::collections::HashMap::new();
-                if let Some(src) = source.as_any().downcast_ref::<LeRobotSource>() {
+                let native = source.as_any().downcast_ref::<LeRobotSource>();
+                if let Some(src) = native.filter(|_| self.options.feature_edits.is_empty()) {
                     // The source's schema metadata (huggingface or pandas) describes the same
-                    // columns with the same types, so it stays.
+                    // columns with the same types, so it stays (after feature edits it would
+                    // not: ours describes the columns written).
                     if let Ok(rows) = src.episode_rows(segment.source_index) {
                         metadata = rows.schema().metadata().iter().map(|(k, v)| (k.clone(), v.clone())).collect();
                     }
