@@ -71,6 +71,20 @@ fn assert_planted_removed(plan: &Value, planted: &Planted, total_frames: usize, 
     assert!(others_removed * 20 <= others, "{others_removed} of {others} unplanted frames removed (more than 5%)");
 }
 
+/// The first `head` and last `tail` frames of every episode of a dataset (as `info` lists
+/// them), and its frame count.
+fn planted_ends(dataset: &Path, flags: &[&str], head: usize, tail: usize) -> (Planted, usize) {
+    let info = cli(&[&["info", s(dataset), "--json"][..], flags].concat()).ok().json();
+    let mut planted = Planted::new();
+    let mut total = 0;
+    for (key, len) in info["episode_keys"].as_array().unwrap().iter().zip(info["episode_lengths"].as_array().unwrap()) {
+        let len = len.as_u64().unwrap() as usize;
+        total += len;
+        planted.insert(key.as_str().unwrap().to_string(), (0..head).chain(len - tail..len).collect());
+    }
+    (planted, total)
+}
+
 fn read_plan(path: &Path) -> Value {
     serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
 }
@@ -288,14 +302,7 @@ fn trim_idle_removes_planted_still_frames_of_the_lerobot_fixture_and_lerobot_rea
     common::copy_writable(&fixture("lerobot/v21_g1"), &root);
     let (head, tail) = (30, 45); // 1 s and 1.5 s at 30 fps
     python_snippet(PLANT_LEROBOT, &[s(&root), &head.to_string(), &tail.to_string()]).ok();
-    let info = cli(&["info", s(&root), "--skip-corrupt", "--json"]).ok().json();
-    let mut planted = Planted::new();
-    let mut total = 0;
-    for (key, len) in info["episode_keys"].as_array().unwrap().iter().zip(info["episode_lengths"].as_array().unwrap()) {
-        let len = len.as_u64().unwrap() as usize;
-        total += len;
-        planted.insert(key.as_str().unwrap().to_string(), (0..head).chain(len - tail..len).collect());
-    }
+    let (planted, total) = planted_ends(&root, &["--skip-corrupt"], head, tail);
     let (out, plan) = (dir.path().join("trimmed"), dir.path().join("plan.json"));
     cli(&[
         "prune",
@@ -361,14 +368,7 @@ fn trim_idle_removes_planted_still_frames_of_the_rlds_fixture_and_tfds_reads_the
     // 10-step episodes at 5 Hz: 0.6 s still at each end, 0.8 s of motion between.
     let (head, tail) = (3, 3);
     python_snippet(PLANT_RLDS, &[s(&version), &head.to_string(), &tail.to_string()]).ok();
-    let info = cli(&["info", s(&version), "--json"]).ok().json();
-    let mut planted = Planted::new();
-    let mut total = 0;
-    for (key, len) in info["episode_keys"].as_array().unwrap().iter().zip(info["episode_lengths"].as_array().unwrap()) {
-        let len = len.as_u64().unwrap() as usize;
-        total += len;
-        planted.insert(key.as_str().unwrap().to_string(), (0..head).chain(len - tail..len).collect());
-    }
+    let (planted, total) = planted_ends(&version, &[], head, tail);
     let (out, plan) = (dir.path().join("trimmed"), dir.path().join("plan.json"));
     cli(&["prune", s(&version), s(&out), "--trim-idle", "0.5", "--no-scores", "--plan-out", s(&plan), "--quiet"]).ok();
     assert_planted_removed(&read_plan(&plan), &planted, total, "trim_idle");
