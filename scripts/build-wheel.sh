@@ -25,6 +25,11 @@ PROFILE="${WHEEL_PROFILE:-release}"
 # patches it), which would take target/release/scizor-convert from the quick start and the
 # benchmarks, or target/debug/scizor-convert from the tests.
 export CARGO_TARGET_DIR="$PWD/target/wheel-build"
+# maturin patches the binary in place (through cargo's hard link), so a second build would find
+# it already patched and fail: the binary is linked afresh each time (the rest stays built).
+PROFILE_DIR=$([ "$PROFILE" = dev ] && echo debug || echo "$PROFILE")
+rm -f "$CARGO_TARGET_DIR/$PROFILE_DIR/scizor-convert"
+find "$CARGO_TARGET_DIR/$PROFILE_DIR/deps" -maxdepth 1 -type f -name 'scizor_convert-*' ! -name '*.d' -delete 2>/dev/null || true
 # Debian 12's glibc is 2.36: the wheel is tagged for it and newer.
 OUT=target/wheels/$PROFILE
 rm -rf "$OUT"

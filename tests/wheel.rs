@@ -31,6 +31,13 @@ fn the_wheel_installs_in_a_fresh_venv_and_runs_the_cli_and_the_module_on_its_bun
         .current_dir(&root));
     let wheel = built.lines().last().unwrap().trim().to_string();
     assert!(wheel.ends_with(".whl"), "{built}");
+    // Again: maturin patches the binary it packages in place, and a second build once found it
+    // patched and failed ("required library libavformat-....so.59 could not be located").
+    let again = run(Command::new("bash")
+        .arg(root.join("scripts/build-wheel.sh"))
+        .env("WHEEL_PROFILE", "dev")
+        .current_dir(&root));
+    assert_eq!(again.lines().last().unwrap().trim(), wheel);
     let dir = tempfile::tempdir().unwrap();
     let venv = dir.path().join("venv");
     run(Command::new("python3").args(["-m", "venv", s(&venv)]));
