@@ -279,7 +279,7 @@ pub struct RuleArgs {
     #[arg(long, value_name = "X", value_parser = non_negative, default_value_t = rules::DEFAULT_STATE_TOLERANCE)]
     pub idle_state_tol: f64,
     /// Remove the frame ranges of a CSV (with a header) or Parquet table of `episode, start,
-    /// end` (end exclusive; episode: its key, or its position from 0 as an integer)
+    /// end` (end exclusive; episode: its key, or a number as --episodes reads it)
     #[arg(long, value_name = "FILE")]
     pub remove_frames: Option<PathBuf>,
     /// With rules, leave out the scores stored in the input and decide from the rules alone

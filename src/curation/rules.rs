@@ -271,10 +271,12 @@ fn read_table(path: &Path) -> Result<Vec<RecordBatch>, Error> {
 }
 
 /// `--remove-frames`: rows of `episode, start, end` (end exclusive), the episode as its key
-/// (text) or its position from 0 in the dataset's order (an integer column). Every range must
-/// lie inside its episode.
+/// (text) or a number (an integer column): the key where every key is a number (LeRobot's
+/// episode_index), else the position from 0 in the dataset's order, as `--episodes` reads
+/// numbers. Every range must lie inside its episode.
 pub fn read_ranges(path: &Path, episodes: &[EpisodeEntry]) -> Result<Vec<(usize, usize, usize)>, Error> {
     let by_key: HashMap<&str, usize> = episodes.iter().enumerate().map(|(i, e)| (e.key.as_str(), i)).collect();
+    let numeric_keys = !episodes.is_empty() && episodes.iter().all(|e| e.key.parse::<u64>().is_ok());
     let mut ranges = Vec::new();
     let mut row_no = 0;
     for batch in read_table(path)? {
@@ -309,6 +311,14 @@ pub fn read_ranges(path: &Path, episodes: &[EpisodeEntry]) -> Result<Vec<(usize,
                 return Err(at("episode, start and end must not be empty".into()));
             }
             let index = match (&positions, &keys) {
+                // As --episodes: a number is the key where every key is one (LeRobot's
+                // episode_index), else a position from 0.
+                (Some(p), _) if numeric_keys => {
+                    let p = p.value(row);
+                    *by_key
+                        .get(p.to_string().as_str())
+                        .ok_or_else(|| at(format!("episode {p} is not in the dataset")))?
+                }
                 (Some(p), _) => {
                     let p = p.value(row);
                     usize::try_from(p).ok().filter(|p| *p < episodes.len()).ok_or_else(|| {
@@ -395,6 +405,17 @@ mod tests {
 
     fn entries() -> Vec<EpisodeEntry> {
         vec![EpisodeEntry { key: "demo_0".into(), len: 10 }, EpisodeEntry { key: "demo_1".into(), len: 5 }]
+    }
+
+    #[test]
+    fn numbers_are_keys_where_every_key_is_a_number() {
+        let dir = tempfile::tempdir().unwrap();
+        let table = dir.path().join("lerobot.csv");
+        std::fs::write(&table, "episode,start,end\n4,0,2\n").unwrap();
+        let lerobot = vec![EpisodeEntry { key: "1".into(), len: 10 }, EpisodeEntry { key: "4".into(), len: 5 }];
+        assert_eq!(read_ranges(&table, &lerobot).unwrap(), vec![(1, 0, 2)]);
+        std::fs::write(&table, "episode,start,end\n0,0,2\n").unwrap();
+        assert!(read_ranges(&table, &lerobot).unwrap_err().to_string().contains("episode 0 is not in the dataset"));
     }
 
     #[test]
