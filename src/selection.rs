@@ -3,7 +3,7 @@
 //! against the dataset before anything is written, so a list naming an episode that is not
 //! there is an error, never an empty output.
 
-use scizor_episode::{DriverError, Source};
+use scizor_episode::{DriverError, EpisodeEntry, Source};
 
 use crate::error::Error;
 
@@ -129,22 +129,32 @@ impl Selection {
     }
 }
 
+/// The episode a number names: its key where every key is a number (LeRobot's episode_index),
+/// else its position from 0 in the dataset's order. `--episodes` and `--remove-frames` read
+/// numbers this way.
+pub fn episode_by_number(episodes: &[EpisodeEntry], n: u64) -> Option<usize> {
+    if numeric_keys(episodes) {
+        episodes.iter().position(|e| e.key.parse::<u64>().ok() == Some(n))
+    } else {
+        usize::try_from(n).ok().filter(|i| *i < episodes.len())
+    }
+}
+
+/// Whether every key is a number (LeRobot's episode_index), so that numbers name keys.
+pub fn numeric_keys(episodes: &[EpisodeEntry]) -> bool {
+    !episodes.is_empty() && episodes.iter().all(|e| e.key.parse::<u64>().is_ok())
+}
+
 /// `--episodes 0-9,demo_12`: keys, numbers and inclusive ranges of numbers. A number is an
 /// episode key where every key is a number (LeRobot's episode_index), else a position from 0
 /// in the dataset's order; an item that is exactly a key is that key (RLDS keys hold dashes).
 pub fn episode_list(source: &dyn Source, list: &str, flag: &str) -> Result<Vec<usize>, Error> {
     let episodes = source.episodes();
-    let numeric_keys = !episodes.is_empty() && episodes.iter().all(|e| e.key.parse::<u64>().is_ok());
     let by_number = |n: u64| -> Result<usize, Error> {
-        let found = if numeric_keys {
-            episodes.iter().position(|e| e.key.parse::<u64>().ok() == Some(n))
-        } else {
-            usize::try_from(n).ok().filter(|i| *i < episodes.len())
-        };
-        found.ok_or_else(|| {
+        episode_by_number(episodes, n).ok_or_else(|| {
             dataset_error(
                 source,
-                if numeric_keys {
+                if numeric_keys(episodes) {
                     format!("{flag}: episode {n} is not in the dataset")
                 } else {
                     format!(

@@ -276,7 +276,6 @@ fn read_table(path: &Path) -> Result<Vec<RecordBatch>, Error> {
 /// numbers. Every range must lie inside its episode.
 pub fn read_ranges(path: &Path, episodes: &[EpisodeEntry]) -> Result<Vec<(usize, usize, usize)>, Error> {
     let by_key: HashMap<&str, usize> = episodes.iter().enumerate().map(|(i, e)| (e.key.as_str(), i)).collect();
-    let numeric_keys = !episodes.is_empty() && episodes.iter().all(|e| e.key.parse::<u64>().is_ok());
     let mut ranges = Vec::new();
     let mut row_no = 0;
     for batch in read_table(path)? {
@@ -311,18 +310,16 @@ pub fn read_ranges(path: &Path, episodes: &[EpisodeEntry]) -> Result<Vec<(usize,
                 return Err(at("episode, start and end must not be empty".into()));
             }
             let index = match (&positions, &keys) {
-                // As --episodes: a number is the key where every key is one (LeRobot's
-                // episode_index), else a position from 0.
-                (Some(p), _) if numeric_keys => {
-                    let p = p.value(row);
-                    *by_key
-                        .get(p.to_string().as_str())
-                        .ok_or_else(|| at(format!("episode {p} is not in the dataset")))?
-                }
+                // A number as --episodes reads it.
                 (Some(p), _) => {
                     let p = p.value(row);
-                    usize::try_from(p).ok().filter(|p| *p < episodes.len()).ok_or_else(|| {
-                        at(format!("episode {p} is not a position of the {} episodes", episodes.len()))
+                    let found = u64::try_from(p).ok().and_then(|n| crate::selection::episode_by_number(episodes, n));
+                    found.ok_or_else(|| {
+                        at(if crate::selection::numeric_keys(episodes) {
+                            format!("episode {p} is not in the dataset")
+                        } else {
+                            format!("episode {p} is not a position of the {} episodes", episodes.len())
+                        })
                     })?
                 }
                 (None, Some(k)) => {

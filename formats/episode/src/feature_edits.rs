@@ -48,6 +48,12 @@ impl FeatureEdits {
     }
 }
 
+/// The first name two output features would share, for a driver's `check_feature_edits`.
+pub fn first_clash(mut names: Vec<String>) -> Option<String> {
+    names.sort();
+    names.windows(2).find(|w| w[0] == w[1]).map(|w| w[0].clone())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

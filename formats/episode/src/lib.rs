@@ -26,7 +26,7 @@ pub use driver::{
 pub use dtype::DType;
 pub use episode::{AttrValue, Episode, Provenance};
 pub use error::{DriverError, Location};
-pub use feature_edits::{FeatureEdit, FeatureEdits};
+pub use feature_edits::{first_clash, FeatureEdit, FeatureEdits};
 pub use finding::{Check, Finding, FixReport, Severity};
 pub use scores::{ChunkSimilarity, EpisodeScores};
 pub use segment::{FrameRole, Segment};

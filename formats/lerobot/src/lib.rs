@@ -80,9 +80,8 @@ impl Driver for LeRobotDriver {
                 return Err(format!("{old} -> {new}: a LeRobot camera is named observation.images.<name>"));
             }
         }
-        names.sort();
-        if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
-            return Err(format!("{}: two features would have this name", w[0]));
+        if let Some(name) = scizor_episode::first_clash(names) {
+            return Err(format!("{name}: two features would have this name"));
         }
         Ok(())
     }

@@ -89,10 +89,9 @@ impl Driver for RldsDriver {
                 return Err(format!("{old} -> {new}: a TFDS feature name is lower-case letters, digits and _"));
             }
         }
-        let mut names: Vec<String> = info.features.iter().filter_map(|f| edits.output_name(&f.key, &f.key)).collect();
-        names.sort();
-        if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
-            return Err(format!("{}: two features would have this name", w[0]));
+        let names: Vec<String> = info.features.iter().filter_map(|f| edits.output_name(&f.key, &f.key)).collect();
+        if let Some(name) = scizor_episode::first_clash(names) {
+            return Err(format!("{name}: two features would have this name"));
         }
         Ok(())
     }

@@ -48,7 +48,7 @@ impl Driver for RobomimicDriver {
                 ));
             }
         }
-        let mut names: Vec<String> = info
+        let names: Vec<String> = info
             .features
             .iter()
             .filter_map(|f| {
@@ -73,9 +73,8 @@ impl Driver for RobomimicDriver {
                 return Err(format!("{old} -> {new}: a robomimic name is letters, digits and underscores"));
             }
         }
-        names.sort();
-        if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
-            return Err(format!("{}: two features would have this name", w[0]));
+        if let Some(name) = scizor_episode::first_clash(names) {
+            return Err(format!("{name}: two features would have this name"));
         }
         Ok(())
     }
