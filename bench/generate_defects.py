@@ -18,7 +18,12 @@ release.  A steady demonstration is a monotonic walk through that path: progress
 the path, in "nominal frames") advances by about one unit per frame, with smooth speed jitter
 (about +-15 %), mild easing near the waypoints, and per-demo start / cube / goal positions, path
 curvature, heights, yaw, lighting and table texture, so no two demos are alike.  Steady length:
---min-len .. --max-len frames (default 100-200 at 20 Hz); defects add frames on top.  Nothing in an
+with --pace per-demo (the default, the design of the earlier measurements) drawn from --min-len ..
+--max-len frames (100-200 at 20 Hz) whatever the path, so steady demos of similar paths differ in
+speed up to 2x, a spread across demonstrators that the labels call clean and that a two-frame
+progress model reads as lag (docs/benchmarks.md); with --pace common one pace for every demo, set
+so that the mean steady length is the middle of that range, and lengths follow the paths.  Defects
+add frames on top.  Nothing in an
 image changes over time but the arm, gripper, cube and shadows, plus optional per-frame Gaussian
 sensor noise (--image-noise, sigma in grey levels, default 0: gzip then stores a frame in about
 1.9 KB because consecutive frames share most bytes; sigma 1 costs about 13.6 KB a frame, 7x, and
@@ -194,6 +199,7 @@ class Scene:
     cube_yaw: float
     light: np.ndarray  # (3,) per-channel gain
     cam_shift: np.ndarray  # (2,) pixels (84-px units)
+    path: float  # the path's weighted length (m): nominal frames = fixed frames + path x frames per metre
 
     def pose(self, u: float) -> Pose:
         u = min(max(u, 0.0), self.total)
@@ -265,7 +271,7 @@ def make_scene(rng: np.random.Generator, length: int) -> Scene:
         u, p, yaw, g = u + dur, p1, yaw1, g1
     light = rng.uniform(0.88, 1.12) * (1 + rng.normal(0, 0.03, 3))
     return Scene(start, cube, goal, segments, keys["approach"][1], keys["close"][0], keys["close"][1],
-                 keys["release"][0], u, cube_yaw, light, rng.uniform(-1.5, 1.5, 2))
+                 keys["release"][0], u, cube_yaw, light, rng.uniform(-1.5, 1.5, 2), sum(dists))
 
 
 # --------------------------------------------------------------------------------------------
@@ -713,6 +719,14 @@ def generate(args):
     names = [f"demo_{i}" for i in range(args.demos)]
     len_rng = rng_for(args.seed, STREAM_LENGTHS)
     lengths = [int(len_rng.integers(args.min_len, args.max_len + 1)) for _ in names]
+    if args.pace == "common":
+        # Every steady demo moves at one pace (frames per metre of path), set so that the mean
+        # steady length is the middle of --min-len..--max-len: lengths then differ only as
+        # the paths do (and the within-demo speed jitter stays).
+        paths = [make_scene(rng_for(args.seed, STREAM_SCENE, i), 100).path for i in range(len(names))]
+        fixed = CLOSE_FRAMES + RELEASE_FRAMES
+        pace = ((args.min_len + args.max_len) / 2 - fixed) / np.mean(paths)
+        lengths = [int(round(fixed + pace * path)) for path in paths]
     plan = choose_defects(args, names)
     per_demo, defects_meta, sheet, nominal = [], [], None, {}
     total = 0
@@ -865,6 +879,10 @@ def parse_args(argv=None):
     p.add_argument("--compress", choices=["gzip", "none"], default="gzip", help="filter for obs/* (gzip level 4)")
     p.add_argument("--min-len", type=int, default=100, help="shortest steady demo (frames, before defects)")
     p.add_argument("--max-len", type=int, default=200, help="longest steady demo (frames, before defects)")
+    p.add_argument("--pace", choices=["per-demo", "common"], default="per-demo",
+                   help="per-demo: each steady demo's length is drawn from --min-len..--max-len whatever its "
+                        "path, so demos of similar paths differ in speed up to 2x (an unlabelled pace spread "
+                        "across demonstrators); common: one pace for every demo, lengths follow the paths")
     p.add_argument("--defect-types", default=",".join(DEFECT_TYPES),
                    help="comma-separated subset of " + ",".join(DEFECT_TYPES))
     p.add_argument("--max-defects", type=int, default=2, help="defects per defective demo, at most")
