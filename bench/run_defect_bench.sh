@@ -14,16 +14,23 @@
 #                 so steady demos differ in speed up to 2x and a two-frame progress model reads the
 #                 slower ones as lagging (docs/benchmarks.md); results in bench/out/defects_results.md.
 #   SEEDS="42 1 2" the default pipeline's model seeds (one row each).
+#   DEMOS=60      demos generated (half of them defective); 120 doubles every defect count (20
+#                 pauses instead of 10), for recall figures that one pause moves by 5% not 10%;
+#                 results then in bench/out/common_120 (or per_demo_120).
 source "$(dirname "$0")/prologue.sh"
 PACE=${PACE:-common}
 SEEDS=${SEEDS:-42 1 2}
+DEMOS=${DEMOS:-60}
 case "$PACE" in
     common) OUT=bench/out/common_pace ;;
     per-demo) OUT=bench/out ;;
     *) echo "PACE must be common or per-demo" >&2; exit 2 ;;
 esac
+if [ "$DEMOS" != 60 ]; then OUT=bench/out/${PACE//-/_}_$DEMOS; fi
+[ "$OUT" != bench/out/per_demo_60 ] || OUT=bench/out
 mkdir -p "$OUT"
-[ -f "$OUT/defects.hdf5" ] || "$PY" bench/generate_defects.py --pace "$PACE" --out "$OUT/defects.hdf5" --labels "$OUT/defects_labels.parquet"
+[ -f "$OUT/defects.hdf5" ] || "$PY" bench/generate_defects.py --pace "$PACE" --demos "$DEMOS" \
+    --out "$OUT/defects.hdf5" --labels "$OUT/defects_labels.parquet"
 for seed in $SEEDS; do
     rm -rf "$OUT/defects_scores_$seed.parquet" "$OUT/defects_model_$seed"
     /usr/bin/time -f "%e" -o "$OUT/defects_time_$seed.txt" "$BIN" score "$OUT/defects.hdf5" --out "$OUT/defects_scores_$seed.parquet" \
@@ -59,7 +66,7 @@ row() {   # name, scores table[, labels]
     "$PY" bench/eval_defects.py "${3:-$OUT/defects_labels.parquet}" "$2" --tolerance 20 --markdown-row "$1" 2>/dev/null
 }
 {
-    echo "Command: PACE=$PACE SEEDS=\"$SEEDS\" bench/run_defect_bench.sh; machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); $(date -u +%F)"
+    echo "Command: PACE=$PACE DEMOS=$DEMOS SEEDS=\"$SEEDS\" bench/run_defect_bench.sh; machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); $(date -u +%F)"
     echo -n "Scoring time (train 6000 steps + predict + dedup), s:"
     for seed in $SEEDS; do echo -n " HDF5 seed $seed $(cat "$OUT/defects_time_$seed.txt"), video seed $seed $(cat "$OUT/lerobot_time_$seed.txt");"; done
     echo " camera only $(cat "$OUT/camera_only_time.txt")"
