@@ -27,7 +27,6 @@ case "$PACE" in
     *) echo "PACE must be common or per-demo" >&2; exit 2 ;;
 esac
 if [ "$DEMOS" != 60 ]; then OUT=bench/out/${PACE//-/_}_$DEMOS; fi
-[ "$OUT" != bench/out/per_demo_60 ] || OUT=bench/out
 mkdir -p "$OUT"
 [ -f "$OUT/defects.hdf5" ] || "$PY" bench/generate_defects.py --pace "$PACE" --demos "$DEMOS" \
     --out "$OUT/defects.hdf5" --labels "$OUT/defects_labels.parquet"

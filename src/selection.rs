@@ -129,20 +129,41 @@ impl Selection {
     }
 }
 
-/// The episode a number names: its key where every key is a number (LeRobot's episode_index),
-/// else its position from 0 in the dataset's order. `--episodes` and `--remove-frames` read
-/// numbers this way.
-pub fn episode_by_number(episodes: &[EpisodeEntry], n: u64) -> Option<usize> {
-    if numeric_keys(episodes) {
-        episodes.iter().position(|e| e.key.parse::<u64>().ok() == Some(n))
-    } else {
-        usize::try_from(n).ok().filter(|i| *i < episodes.len())
-    }
+/// How numbers name episodes: by key where every key is a number (LeRobot's episode_index),
+/// else by position from 0 in the dataset's order. `--episodes` and `--remove-frames` read
+/// numbers this way. Built once per list or table, so a long range or table is one lookup a
+/// number.
+pub struct EpisodeNumbers {
+    /// Key number -> position, when every key is a number.
+    by_key: Option<std::collections::HashMap<u64, usize>>,
+    count: usize,
 }
 
-/// Whether every key is a number (LeRobot's episode_index), so that numbers name keys.
-pub fn numeric_keys(episodes: &[EpisodeEntry]) -> bool {
-    !episodes.is_empty() && episodes.iter().all(|e| e.key.parse::<u64>().is_ok())
+impl EpisodeNumbers {
+    pub fn new(episodes: &[EpisodeEntry]) -> Self {
+        let mut by_key = std::collections::HashMap::new();
+        let all_numbers = episodes.iter().enumerate().all(|(i, e)| match e.key.parse::<u64>() {
+            Ok(n) => {
+                by_key.entry(n).or_insert(i); // the first of equal keys, as a scan finds it
+                true
+            }
+            Err(_) => false,
+        });
+        Self { by_key: (all_numbers && !episodes.is_empty()).then_some(by_key), count: episodes.len() }
+    }
+
+    /// The position of the episode `n` names.
+    pub fn get(&self, n: u64) -> Option<usize> {
+        match &self.by_key {
+            Some(by_key) => by_key.get(&n).copied(),
+            None => usize::try_from(n).ok().filter(|i| *i < self.count),
+        }
+    }
+
+    /// Whether numbers are keys (else positions).
+    pub fn are_keys(&self) -> bool {
+        self.by_key.is_some()
+    }
 }
 
 /// `--episodes 0-9,demo_12`: keys, numbers and inclusive ranges of numbers. A number is an
@@ -150,11 +171,12 @@ pub fn numeric_keys(episodes: &[EpisodeEntry]) -> bool {
 /// in the dataset's order; an item that is exactly a key is that key (RLDS keys hold dashes).
 pub fn episode_list(source: &dyn Source, list: &str, flag: &str) -> Result<Vec<usize>, Error> {
     let episodes = source.episodes();
+    let numbers = EpisodeNumbers::new(episodes);
     let by_number = |n: u64| -> Result<usize, Error> {
-        episode_by_number(episodes, n).ok_or_else(|| {
+        numbers.get(n).ok_or_else(|| {
             dataset_error(
                 source,
-                if numeric_keys(episodes) {
+                if numbers.are_keys() {
                     format!("{flag}: episode {n} is not in the dataset")
                 } else {
                     format!(

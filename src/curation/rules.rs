@@ -276,6 +276,7 @@ fn read_table(path: &Path) -> Result<Vec<RecordBatch>, Error> {
 /// numbers. Every range must lie inside its episode.
 pub fn read_ranges(path: &Path, episodes: &[EpisodeEntry]) -> Result<Vec<(usize, usize, usize)>, Error> {
     let by_key: HashMap<&str, usize> = episodes.iter().enumerate().map(|(i, e)| (e.key.as_str(), i)).collect();
+    let numbers = crate::selection::EpisodeNumbers::new(episodes);
     let mut ranges = Vec::new();
     let mut row_no = 0;
     for batch in read_table(path)? {
@@ -313,9 +314,9 @@ pub fn read_ranges(path: &Path, episodes: &[EpisodeEntry]) -> Result<Vec<(usize,
                 // A number as --episodes reads it.
                 (Some(p), _) => {
                     let p = p.value(row);
-                    let found = u64::try_from(p).ok().and_then(|n| crate::selection::episode_by_number(episodes, n));
+                    let found = u64::try_from(p).ok().and_then(|n| numbers.get(n));
                     found.ok_or_else(|| {
-                        at(if crate::selection::numeric_keys(episodes) {
+                        at(if numbers.are_keys() {
                             format!("episode {p} is not in the dataset")
                         } else {
                             format!("episode {p} is not a position of the {} episodes", episodes.len())
