@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Does curation help a trained policy? The whole benchmark, from a clean clone:
-#   bench/policy/run.sh            2 tasks x 5 arms x 3 seeds x 50 rollouts (about 80 min on 2 cores)
+#   bench/policy/run.sh            2 tasks x 5 arms x 3 seeds x 50 rollouts (111 min on 2 cores from a
+#                                  clean clone, 20 of them the build and the venv; docs/benchmarks.md)
 # Settings (environment): TASKS ("Lift Stack"), DEMOS (100), SEEDS (3), ROLLOUTS (50), STEPS (20000
 # BC steps), JOBS (parallel runs; the machine's cores), TRAINER (auto: torch, else numpy),
 # POLICY_OUT (bench/out/policy), DOC (docs/benchmarks.md; "none" leaves the doc alone),
